@@ -1,0 +1,1 @@
+"""Training, evaluation, robustness sweeps and reports over any PolicyPredictor."""

@@ -1,0 +1,234 @@
+"""The ``fin-env`` command: thin argparse dispatch onto library functions.
+
+Every sub-command prints a human-readable summary, or with ``--json`` one JSON object on stdout (the keys are a
+contract other tools read). ``--out DIR`` writes figures (PNG) and time series (CSV). Errors in user input exit with
+status 2 and one line naming the problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from fin_env import __version__
+from fin_env.config import ConfigError, VehicleConfig, builtin_vehicles, load_vehicle
+
+__all__ = ["main"]
+
+
+def _emit(args: argparse.Namespace, result: dict[str, Any], title: str) -> None:
+    if args.json:
+        print(json.dumps(result))
+        return
+    print(title)
+    width = max(len(k) for k in result) if result else 0
+    for key, value in result.items():
+        shown = f"{value:.4f}" if isinstance(value, float) else str(value)
+        print(f"  {key:<{width}}  {shown}")
+
+
+def _vehicle(args: argparse.Namespace) -> VehicleConfig:
+    return load_vehicle(args.vehicle)
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _membership(text: str) -> float:
+    value = float(text)
+    if not -1.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"a membership must be in [-1, 1], got {text}")
+    return value
+
+
+# --------------------------------------------------------------------------------------------------------------------
+# sub-commands
+
+
+def cmd_thrust_drag(args: argparse.Namespace) -> int:
+    """Two-fin max-thrust set against hull drag over speed (the paper's Fig. 8)."""
+    from fin_env.characterisation import thrust_drag_curve
+
+    vehicle = _vehicle(args)
+    curve = thrust_drag_curve(vehicle, drag_scale=args.drag_scale)
+    result: dict[str, Any] = {"crossing_speed_mps": curve.crossing_speed_mps, "vehicle": vehicle.name}
+    if args.out:
+        from fin_env.rendering import plot_thrust_drag
+
+        png = plot_thrust_drag(curve, Path(args.out) / "thrust_drag.png", f"{vehicle.name}: fin thrust vs hull drag")
+        result["figure"] = str(png)
+    _emit(args, result, f"thrust = drag ({vehicle.name}, drag scale {args.drag_scale})")
+    return 0
+
+
+def _fin_memberships(args: argparse.Namespace, vehicle: VehicleConfig) -> dict[str, float]:
+    """Per-fin thrust memberships from --left-thrust/--right-thrust (every fin on that side) and --thrust FIN=V."""
+    names = vehicle.fin_model.fin_names
+    values: dict[str, float] = {}
+    for side in ("left", "right"):
+        value = getattr(args, f"{side}_thrust")
+        if value is not None:
+            for name in names:
+                if name == side or name.endswith(f"_{side}"):
+                    values[name] = value
+    for item in args.thrust or []:
+        name, _, text = item.partition("=")
+        if name not in names:
+            raise ConfigError(f"--thrust {item}: unknown fin {name!r}; vehicle {vehicle.name} has {list(names)}")
+        values[name] = _membership(text)
+    return values
+
+
+def cmd_open_loop(args: argparse.Namespace) -> int:
+    """Fixed memberships from hover, no sensors or controller: the straight-line speed metrics."""
+    from fin_env.characterisation import open_loop_run, straight_speed_metrics
+
+    vehicle = _vehicle(args)
+    traj = open_loop_run(vehicle, _fin_memberships(args, vehicle), args.duration, drag_scale=args.drag_scale)
+    result: dict[str, Any] = straight_speed_metrics(traj) if args.duration >= 15.0 else {}
+    if not result:
+        speed = traj.speed_mps
+        result = {
+            "top_speed": float(traj.cycle_means(speed).max()),
+            "mean_speed": traj.mean_over(speed, 0, args.duration),
+        }
+    if args.out:
+        from fin_env.rendering import plot_trajectory
+
+        out = Path(args.out)
+        traj.to_csv(out / "open_loop.csv")
+        plot_trajectory(traj, out / "open_loop.png", f"{vehicle.name} open loop, drag × {args.drag_scale}")
+        result["csv"] = str(out / "open_loop.csv")
+        result["figure"] = str(out / "open_loop.png")
+    _emit(args, result, f"open loop from hover ({vehicle.name}, {args.duration:g} s, drag × {args.drag_scale})")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Speed of the simulator; --plant times the plant alone."""
+    from fin_env.bench import bench_plant
+
+    vehicle = _vehicle(args)
+    result: dict[str, Any] = bench_plant(vehicle, cycles=args.cycles, repeats=args.repeats)
+    _emit(args, result, f"plant speed ({vehicle.name}, median of {args.repeats} runs of {args.cycles} cycles)")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The main job: the paper's plant checks, written to a report folder."""
+    from fin_env.characterisation import open_loop_run, straight_speed_metrics, thrust_drag_curve
+    from fin_env.rendering import plot_thrust_drag, plot_trajectory
+    from fin_env.trajectory import atomic_write_text
+
+    out = Path(args.out)
+    vehicle = load_vehicle("two_fin")
+    curve = thrust_drag_curve(vehicle)
+    plot_thrust_drag(curve, out / "thrust_drag.png")
+    rows = [("thrust = drag crossing (m/s)", curve.crossing_speed_mps, "0.35 ± 0.01")]
+    for scale, label in ((1.0, "nominal"), (1.85, "drag × 1.85")):
+        traj = open_loop_run(vehicle, {"left": 1.0, "right": 1.0}, 15.0, drag_scale=scale)
+        metrics = straight_speed_metrics(traj)
+        plot_trajectory(traj, out / f"open_loop_drag_{scale:g}.png", f"open loop, {label}")
+        if scale == 1.0:
+            rows += [
+                ("speed at 5 s (m/s)", metrics["speed_at_5s"], "≥ 0.31"),
+                ("top speed (m/s)", metrics["top_speed"], "0.35 ± 0.02"),
+                ("mean speed 0–10 s (m/s)", metrics["mean_speed_10s"], "0.28 ± 0.015"),
+                ("mean speed 0–15 s (m/s)", metrics["mean_speed_15s"], "0.30 ± 0.02"),
+            ]
+        else:
+            rows.append(("mean speed 0–10 s, drag × 1.85 (m/s)", metrics["mean_speed_10s"], "0.24 ± 0.015"))
+    lines = [
+        "# fin-env demo report",
+        "",
+        "Open-loop plant checks of the two-fin vehicle (paper-model §8 rows 1, 3, 4).",
+        "",
+        "| metric | value | band |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {name} | {value:.3f} | {band} |" for name, value, band in rows]
+    lines += [
+        "",
+        "![thrust vs drag](thrust_drag.png)",
+        "",
+        "![open loop](open_loop_drag_1.png)",
+        "",
+        "![open loop, extra drag](open_loop_drag_1.85.png)",
+        "",
+    ]
+    atomic_write_text(out / "report.md", "\n".join(lines))
+    for name, value, band in rows:
+        print(f"  {name:<40} {value:7.3f}   band {band}")
+    print(f"report written to {out.resolve() / 'report.md'}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------------------
+# parser
+
+
+def _add_common(p: argparse.ArgumentParser, *, vehicle: bool = True, out: bool = True) -> None:
+    if vehicle:
+        p.add_argument("--vehicle", default="two_fin", help=f"built-in vehicle {builtin_vehicles()} or a YAML path")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    if out:
+        p.add_argument("--out", metavar="DIR", help="write figures (PNG) and time series (CSV) here")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``fin-env`` argument parser."""
+    parser = argparse.ArgumentParser(prog="fin-env", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"fin-env {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    commands: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
+        "thrust-drag": (cmd_thrust_drag, "fin thrust vs hull drag and their crossing speed (Fig. 8)"),
+        "open-loop": (cmd_open_loop, "fixed fin memberships from hover: speed metrics"),
+        "bench": (cmd_bench, "speed of the simulator"),
+        "demo": (cmd_demo, "the main job: paper checks written to a report folder"),
+    }
+    parsers = {}
+    for name, (func, help_text) in commands.items():
+        p = sub.add_parser(name, help=help_text, description=func.__doc__)
+        p.set_defaults(func=func)
+        parsers[name] = p
+    p = parsers["thrust-drag"]
+    _add_common(p)
+    p.add_argument("--drag-scale", type=_positive_float, default=1.0, help="multiply hull drag (default 1)")
+    p = parsers["open-loop"]
+    _add_common(p)
+    p.add_argument("--left-thrust", type=_membership, help="thrust membership of the left fin(s), in [-1, 1]")
+    p.add_argument("--right-thrust", type=_membership, help="thrust membership of the right fin(s), in [-1, 1]")
+    p.add_argument("--thrust", action="append", metavar="FIN=VALUE", help="thrust membership of one named fin")
+    p.add_argument("--duration", type=_positive_float, default=15.0, help="simulated seconds (default 15)")
+    p.add_argument("--drag-scale", type=_positive_float, default=1.0, help="multiply hull drag (default 1)")
+    p = parsers["bench"]
+    _add_common(p, out=False)
+    p.add_argument("--plant", action="store_true", help="time the plant alone (one fin cycle of RK4 substeps)")
+    p.add_argument("--cycles", type=int, default=2000, help="fin cycles per timed run (default 2000)")
+    p.add_argument("--repeats", type=int, default=5, help="timed runs; the median is reported (default 5)")
+    p = parsers["demo"]
+    p.add_argument("--out", default="fin-env-report", metavar="DIR", help="report folder (default fin-env-report)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fin-env`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ConfigError, ValueError) as exc:
+        print(f"fin-env {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,277 @@
+"""Pectoral-fin force model: kinematics sets, memberships, bias rotation, inflow fall-off, intra-cycle shape.
+
+Each kinematics set (gait) is stored as a table of Fourier coefficients of its per-fin body-x and body-z force over
+the flap phase τ ∈ [0, 1), at each point of a common inflow-speed grid::
+
+    F_c(τ, U) = a0(U) + Σ_k a_k(U)·cos 2πkτ + b_k(U)·sin 2πkτ,     c ∈ {X (forward), Z (down)}
+
+with the coefficients linear in U between grid points (held beyond the ends). The analytic sets of paper-model §4.2
+are represented exactly (their shapes are single harmonics and their speed fall-off is piecewise linear with its
+breakpoints on the grid); a user's CSV set is reduced to its first harmonics.
+
+Because forces superpose linearly in the memberships (paper-model §4.2 "Blending"), and the bias rotation β and the
+thrust efficiency η are constant over a cycle, a fin's whole cycle command collapses into one blended, rotated, scaled
+coefficient table, built once per cycle (``build_command_table``). The substep only interpolates in the fin's local
+inflow speed and sums the harmonics (``add_fin_wrench``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fin_env._compile import jit
+from fin_env.config import (
+    KINEMATICS_SET_NAMES,
+    AnalyticKinematicsSet,
+    FinModel,
+    TabulatedKinematicsSet,
+)
+from fin_env.dynamics.packing import P_FINPOS, P_NFIN
+
+__all__ = [
+    "COMPOSITION_CODES",
+    "KinematicsLibrary",
+    "add_fin_wrench",
+    "build_command_table",
+    "compose_weights",
+]
+
+SET_MAX_THRUST, SET_UP_LIFT, SET_DOWN_LIFT, SET_REVERSE, SET_IDLE = range(5)
+COMPOSITION_CODES = {"lift_priority": 0, "normalize": 1}
+_RESAMPLE = 256  # uniform phase samples used to take a CSV set's Fourier coefficients
+
+
+def n_coefficients(n_harmonics: int) -> int:
+    """Coefficients per channel: a0 and (a_k, b_k) for k = 1..H."""
+    return 1 + 2 * n_harmonics
+
+
+def _analytic_breakpoints(spec: AnalyticKinematicsSet) -> list[float]:
+    return [-spec.thrust_zero_speed_mps, 0.0, spec.thrust_zero_speed_mps]
+
+
+def _analytic_coefficients(spec: AnalyticKinematicsSet, speeds: np.ndarray, n_harmonics: int) -> np.ndarray:
+    """Exact coefficients (n_U, 2, n_coef) of an analytic set on the speed grid."""
+    coef = np.zeros((len(speeds), 2, n_coefficients(n_harmonics)))
+    uz = spec.thrust_zero_speed_mps
+    sign = 1.0 if spec.mean_thrust_n >= 0 else -1.0
+    falloff = np.maximum(0.0, 1.0 - sign * speeds / uz)
+    thrust = spec.mean_thrust_n * falloff
+    coef[:, 0, 0] = thrust
+    coef[:, 0, 2 * spec.thrust_ripple_harmonic - 1] = -spec.thrust_ripple_fraction * thrust
+    # body z is down: Z = -(L̄ + A_L sin(2π n τ + φ))
+    k = spec.lift_ripple_harmonic
+    coef[:, 1, 0] = -spec.mean_lift_n
+    coef[:, 1, 2 * k - 1] = -spec.lift_ripple_n * math.sin(spec.lift_ripple_phase_rad)
+    coef[:, 1, 2 * k] = -spec.lift_ripple_n * math.cos(spec.lift_ripple_phase_rad)
+    return coef
+
+
+def fourier_coefficients(phase: np.ndarray, values: np.ndarray, n_harmonics: int) -> np.ndarray:
+    """[a0, a1, b1, ..., aH, bH] of a periodic history sampled at increasing phases in [0, 1)."""
+    grid = np.arange(_RESAMPLE) / _RESAMPLE
+    resampled = np.interp(grid, phase, values, period=1.0)
+    spectrum = np.fft.rfft(resampled) / _RESAMPLE
+    coef = np.zeros(n_coefficients(n_harmonics))
+    coef[0] = spectrum[0].real
+    for k in range(1, n_harmonics + 1):
+        coef[2 * k - 1] = 2.0 * spectrum[k].real
+        coef[2 * k] = -2.0 * spectrum[k].imag
+    return coef
+
+
+def _tabulated_coefficients(spec: TabulatedKinematicsSet, speeds: np.ndarray, n_harmonics: int) -> np.ndarray:
+    table_speeds, phases, fxs, fzs = spec.table()
+    per_speed = np.array(
+        [
+            [fourier_coefficients(ph, fx, n_harmonics), fourier_coefficients(ph, fz, n_harmonics)]
+            for ph, fx, fz in zip(phases, fxs, fzs, strict=True)
+        ]
+    )  # (n_table, 2, n_coef)
+    coef = np.empty((len(speeds), 2, n_coefficients(n_harmonics)))
+    for c in range(2):
+        for j in range(coef.shape[2]):
+            coef[:, c, j] = np.interp(speeds, table_speeds, per_speed[:, c, j])
+    return coef
+
+
+@dataclass(frozen=True)
+class KinematicsLibrary:
+    """Every kinematics set of a vehicle as Fourier tables on one shared inflow-speed grid.
+
+    Attributes:
+        names: set names in library order (``config.KINEMATICS_SET_NAMES``).
+        speed_grid: inflow speeds U (m/s), increasing.
+        tables: coefficients, shape (n_sets, n_U, 2, n_coef); channel 0 is body x, 1 is body z, per fin, zero bias.
+        n_harmonics: harmonics H kept per channel.
+    """
+
+    names: tuple[str, ...]
+    speed_grid: np.ndarray
+    tables: np.ndarray
+    n_harmonics: int
+
+    @classmethod
+    def from_config(cls, fin_model: FinModel) -> KinematicsLibrary:
+        """Tabulate the vehicle's kinematics sets."""
+        specs = fin_model.kinematics_sets.ordered()
+        breakpoints: set[float] = set()
+        n_harmonics = 1
+        for spec in specs:
+            if isinstance(spec, AnalyticKinematicsSet):
+                breakpoints.update(_analytic_breakpoints(spec))
+                n_harmonics = max(n_harmonics, spec.thrust_ripple_harmonic, spec.lift_ripple_harmonic)
+            else:
+                breakpoints.update(float(s) for s in spec.table()[0])
+                n_harmonics = max(n_harmonics, spec.n_harmonics)
+        speeds = np.array(sorted(breakpoints))
+        tables = np.stack(
+            [
+                _analytic_coefficients(spec, speeds, n_harmonics)
+                if isinstance(spec, AnalyticKinematicsSet)
+                else _tabulated_coefficients(spec, speeds, n_harmonics)
+                for spec in specs
+            ]
+        )
+        return cls(KINEMATICS_SET_NAMES, speeds, np.ascontiguousarray(tables), n_harmonics)
+
+    def mean_force(self, set_name: str, inflow_speed_mps: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Cycle-mean (X, Z) force of one fin running ``set_name`` alone at zero bias (N)."""
+        j = self.names.index(set_name)
+        speed = np.asarray(inflow_speed_mps, dtype=float)
+        x = np.interp(speed, self.speed_grid, self.tables[j, :, 0, 0])
+        z = np.interp(speed, self.speed_grid, self.tables[j, :, 1, 0])
+        return x, z
+
+    def force_history(self, set_name: str, inflow_speed_mps: float, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Intra-cycle (X, Z) force of one fin running ``set_name`` alone at zero bias, at the given phases (N)."""
+        j = self.names.index(set_name)
+        phase = np.asarray(phase, dtype=float)
+        out = []
+        for c in range(2):
+            coef = np.array(
+                [
+                    np.interp(inflow_speed_mps, self.speed_grid, self.tables[j, :, c, k])
+                    for k in range(self.tables.shape[3])
+                ]
+            )
+            value = np.full_like(phase, coef[0])
+            for k in range(1, self.n_harmonics + 1):
+                value += coef[2 * k - 1] * np.cos(2 * np.pi * k * phase) + coef[2 * k] * np.sin(2 * np.pi * k * phase)
+            out.append(value)
+        return out[0], out[1]
+
+
+@jit
+def compose_weights(thrust_membership: float, lift_membership: float, composition: int, out: np.ndarray) -> None:
+    """Per-fin kinematics-set weights from signed thrust and lift memberships in [−1, 1].
+
+    A positive thrust membership selects the max-thrust set, a negative one the reverse set; a positive lift
+    membership selects the up-lift set, a negative one the down-lift set. When |μ_T| + |μ_L| > 1 the fin is shared
+    by ``composition``: 0 = lift priority (w_L = |μ_L|, w_T = min(|μ_T|, 1 − w_L)), 1 = both scaled to sum to 1. The
+    rest goes to the idle set. Writes the 5 weights (library order) into ``out``.
+    """
+    w_t = min(1.0, abs(thrust_membership))
+    w_l = min(1.0, abs(lift_membership))
+    if w_t + w_l > 1.0:
+        if composition == 0:
+            w_t = 1.0 - w_l
+        else:
+            total = w_t + w_l
+            w_t /= total
+            w_l /= total
+    out[SET_MAX_THRUST] = w_t if thrust_membership > 0.0 else 0.0
+    out[SET_REVERSE] = w_t if thrust_membership < 0.0 else 0.0
+    out[SET_UP_LIFT] = w_l if lift_membership > 0.0 else 0.0
+    out[SET_DOWN_LIFT] = w_l if lift_membership < 0.0 else 0.0
+    out[SET_IDLE] = max(0.0, 1.0 - w_t - w_l)
+
+
+@jit
+def build_command_table(
+    library: np.ndarray,
+    thrust_membership: np.ndarray,
+    lift_membership: np.ndarray,
+    bias_rad: np.ndarray,
+    efficiency: np.ndarray,
+    composition: int,
+    out: np.ndarray,
+) -> None:
+    """One cycle's per-fin force table: η_i · R(β_i) · Σ_j w_ij · library_j, shape (n_fins, n_U, 2, n_coef).
+
+    The bias β rotates the force vector in the body x–z plane, positive nose-up: X = X₀ cos β + Z₀ sin β,
+    Z = −X₀ sin β + Z₀ cos β (paper-model §4.2).
+    """
+    n_sets, n_u, _, n_coef = library.shape
+    weights = np.empty(n_sets)
+    for f in range(out.shape[0]):
+        compose_weights(thrust_membership[f], lift_membership[f], composition, weights)
+        c, s = math.cos(bias_rad[f]), math.sin(bias_rad[f])
+        eta = efficiency[f]
+        for i in range(n_u):
+            for k in range(n_coef):
+                x0 = 0.0
+                z0 = 0.0
+                for j in range(n_sets):
+                    x0 += weights[j] * library[j, i, 0, k]
+                    z0 += weights[j] * library[j, i, 1, k]
+                out[f, i, 0, k] = eta * (c * x0 + s * z0)
+                out[f, i, 1, k] = eta * (-s * x0 + c * z0)
+
+
+@jit
+def harmonic_basis(phase: float, out: np.ndarray) -> None:
+    """[1, cos 2πτ, sin 2πτ, cos 4πτ, sin 4πτ, ...] at phase τ, into ``out`` (length n_coef)."""
+    out[0] = 1.0
+    c1, s1 = math.cos(2.0 * math.pi * phase), math.sin(2.0 * math.pi * phase)
+    ck, sk = 1.0, 0.0
+    for k in range(1, (out.shape[0] - 1) // 2 + 1):
+        ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
+        out[2 * k - 1] = ck
+        out[2 * k] = sk
+
+
+@jit
+def add_fin_wrench(
+    nu_r: np.ndarray,
+    params: np.ndarray,
+    table: np.ndarray,
+    speed_grid: np.ndarray,
+    basis: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Add every fin's force and moment at the current phase (``basis`` from ``harmonic_basis``) to ``out``.
+
+    Fin i at r_i sees the local axial inflow U_i = u_r + q·z_i − r·y_i; its force (X, 0, Z) gives the moment
+    r_i × F = (y·Z, z·X − x·Z, −y·X).
+    """
+    n_u = speed_grid.shape[0]
+    n_coef = basis.shape[0]
+    for f in range(int(params[P_NFIN])):
+        rx = params[P_FINPOS + 3 * f]
+        ry = params[P_FINPOS + 3 * f + 1]
+        rz = params[P_FINPOS + 3 * f + 2]
+        inflow = nu_r[0] + nu_r[4] * rz - nu_r[5] * ry
+        if inflow <= speed_grid[0]:
+            i0, i1, frac = 0, 0, 0.0
+        elif inflow >= speed_grid[n_u - 1]:
+            i0, i1, frac = n_u - 1, n_u - 1, 0.0
+        else:
+            i1 = 1
+            while speed_grid[i1] < inflow:
+                i1 += 1
+            i0 = i1 - 1
+            frac = (inflow - speed_grid[i0]) / (speed_grid[i1] - speed_grid[i0])
+        fx = 0.0
+        fz = 0.0
+        for k in range(n_coef):
+            fx += ((1.0 - frac) * table[f, i0, 0, k] + frac * table[f, i1, 0, k]) * basis[k]
+            fz += ((1.0 - frac) * table[f, i0, 1, k] + frac * table[f, i1, 1, k]) * basis[k]
+        out[0] += fx
+        out[2] += fz
+        out[3] += ry * fz
+        out[4] += rz * fx - rx * fz
+        out[5] += -ry * fx

@@ -1,0 +1,112 @@
+"""The plant as one object: a vehicle's packed parameters, kinematics library, state and buffers.
+
+``Plant`` is the thin stateful shell around the pure hot loop. It packs everything once, allocates every buffer once,
+and each ``step_cycle`` call builds the cycle's fin force table and integrates one fin cycle. It holds no randomness.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fin_env.config import VehicleConfig
+from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table
+from fin_env.dynamics.integrate import integrate_cycle
+from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, STATE_DIM, PlantModifiers, pack_params
+from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
+
+__all__ = ["Plant"]
+
+
+class Plant:
+    """6-DOF pectoral-fin vehicle stepped one fin cycle at a time.
+
+    Args:
+        vehicle: the validated vehicle.
+        modifiers: physical changes (drag scale, mass error, current) applied when packing.
+
+    Attributes:
+        state: the 13-element state ``[x, y, z, q0..q3, u, v, w, p, q, r]``.
+        time_s: simulated time since ``reset``.
+        record_x, record_xdot: state and derivative at the start of each substep of the last cycle.
+    """
+
+    def __init__(self, vehicle: VehicleConfig, modifiers: PlantModifiers | None = None) -> None:
+        self.vehicle = vehicle
+        self.fin_names = vehicle.fin_model.fin_names
+        self.n_fins = len(self.fin_names)
+        self.n_sub = vehicle.substeps_per_cycle
+        self.cycle_s = vehicle.fin_model.cycle_s
+        self.dt_s = self.cycle_s / self.n_sub
+        self.library = KinematicsLibrary.from_config(vehicle.fin_model)
+        self.composition = COMPOSITION_CODES[vehicle.fin_model.composition]
+        self.params = pack_params(vehicle, modifiers)
+        self.table = np.zeros((self.n_fins, *self.library.tables.shape[1:]))
+        self.state = np.zeros(STATE_DIM)
+        self.record_x = np.zeros((self.n_sub, STATE_DIM))
+        self.record_xdot = np.zeros((self.n_sub, STATE_DIM))
+        self.time_s = 0.0
+        self.reset()
+
+    def set_modifiers(self, modifiers: PlantModifiers | None) -> None:
+        """Repack the physical parameters (e.g. a new drag scale for the next episode)."""
+        self.params = pack_params(self.vehicle, modifiers)
+
+    def reset(
+        self,
+        position_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        euler_rad: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        nu: tuple[float, ...] = (0.0,) * 6,
+    ) -> None:
+        """Place the vehicle: NED position, ZYX Euler attitude (φ, θ, ψ) and body velocity ν."""
+        self.state[I_POS : I_POS + 3] = position_ned_m
+        self.state[I_QUAT : I_QUAT + 4] = quaternion_from_euler(*euler_rad)
+        self.state[I_NU : I_NU + 6] = nu
+        self.time_s = 0.0
+
+    def step_cycle(
+        self,
+        thrust_membership: np.ndarray,
+        lift_membership: np.ndarray,
+        bias_rad: np.ndarray,
+        efficiency: np.ndarray,
+    ) -> None:
+        """Latch one cycle's per-fin command and integrate the cycle.
+
+        Args:
+            thrust_membership: signed per-fin thrust membership in [−1, 1] (negative = reverse set).
+            lift_membership: signed per-fin lift membership in [−1, 1] (negative = down-lift set).
+            bias_rad: per-fin rotation bias β (rad).
+            efficiency: per-fin thrust efficiency η ≥ 0 multiplying all of that fin's forces.
+        """
+        build_command_table(
+            self.library.tables,
+            np.asarray(thrust_membership, dtype=np.float64),
+            np.asarray(lift_membership, dtype=np.float64),
+            np.asarray(bias_rad, dtype=np.float64),
+            np.asarray(efficiency, dtype=np.float64),
+            self.composition,
+            self.table,
+        )
+        integrate_cycle(
+            self.state, self.params, self.table, self.library.speed_grid, self.n_sub, self.record_x, self.record_xdot
+        )
+        self.time_s += self.cycle_s
+
+    @property
+    def position_ned_m(self) -> np.ndarray:
+        """NED position of the CG (m)."""
+        return self.state[I_POS : I_POS + 3].copy()
+
+    @property
+    def nu(self) -> np.ndarray:
+        """Body velocity ν = [u, v, w, p, q, r]."""
+        return self.state[I_NU : I_NU + 6].copy()
+
+    @property
+    def euler_rad(self) -> tuple[float, float, float]:
+        """ZYX Euler angles (φ, θ, ψ) (rad)."""
+        return euler_from_quaternion(*self.state[I_QUAT : I_QUAT + 4])
+
+    def is_finite(self) -> bool:
+        """False once the state has blown up."""
+        return bool(np.all(np.isfinite(self.state)))
