@@ -186,7 +186,7 @@ class TabulatedKinematicsSet(StrictModel):
     or ``inflow_speed_mps, phase, fx_n, fz_n``. ``phase`` is the flap phase τ in [0, 1); ``fx_n`` is the body-x
     (forward) force and ``fz_n`` the body-z (downward) force of one fin at zero bias, in newtons. Between listed
     speeds the forces are interpolated linearly; beyond them they are held at the nearest listed speed. Each speed's
-    phase history is reduced to its first ``n_harmonics`` Fourier harmonics.
+    phase history is fitted (least squares) by its first ``n_harmonics`` Fourier harmonics.
     """
 
     kind: Literal["csv"] = "csv"
@@ -367,9 +367,15 @@ def builtin_vehicles() -> list[str]:
 
 
 def _deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """Merge ``override`` into ``base``.
+
+    A mapping naming its own ``kind`` or ``path`` (a kinematics set of another kind) replaces the base's mapping
+    whole instead of merging into it.
+    """
     merged = dict(base)
     for key, value in override.items():
-        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+        replaces = isinstance(value, dict) and ("kind" in value or "path" in value)
+        if isinstance(value, dict) and isinstance(merged.get(key), dict) and not replaces:
             merged[key] = _deep_merge(merged[key], value)
         else:
             merged[key] = value

@@ -7,7 +7,7 @@ the flap phase τ ∈ [0, 1), at each point of a common inflow-speed grid::
 
 with the coefficients linear in U between grid points (held beyond the ends). The analytic sets of paper-model §4.2
 are represented exactly (their shapes are single harmonics and their speed fall-off is piecewise linear with its
-breakpoints on the grid); a user's CSV set is reduced to its first harmonics.
+breakpoints on the grid); a user's CSV set is fitted by its first harmonics.
 
 Because forces superpose linearly in the memberships (paper-model §4.2 "Blending"), and the bias rotation β and the
 thrust efficiency η are constant over a cycle, a fin's whole cycle command collapses into one blended, rotated, scaled
@@ -41,7 +41,6 @@ __all__ = [
 
 SET_MAX_THRUST, SET_UP_LIFT, SET_DOWN_LIFT, SET_REVERSE, SET_IDLE = range(5)
 COMPOSITION_CODES = {"lift_priority": 0, "normalize": 1}
-_RESAMPLE = 256  # uniform phase samples used to take a CSV set's Fourier coefficients
 
 
 def n_coefficients(n_harmonics: int) -> int:
@@ -71,15 +70,18 @@ def _analytic_coefficients(spec: AnalyticKinematicsSet, speeds: np.ndarray, n_ha
 
 
 def fourier_coefficients(phase: np.ndarray, values: np.ndarray, n_harmonics: int) -> np.ndarray:
-    """[a0, a1, b1, ..., aH, bH] of a periodic history sampled at increasing phases in [0, 1)."""
-    grid = np.arange(_RESAMPLE) / _RESAMPLE
-    resampled = np.interp(grid, phase, values, period=1.0)
-    spectrum = np.fft.rfft(resampled) / _RESAMPLE
+    """[a0, a1, b1, ..., aH, bH] fitted by least squares to a periodic history sampled at phases in [0, 1).
+
+    Exact for band-limited data; with fewer than 2H + 1 samples only the harmonics the samples determine are fitted
+    and the rest are zero.
+    """
     coef = np.zeros(n_coefficients(n_harmonics))
-    coef[0] = spectrum[0].real
-    for k in range(1, n_harmonics + 1):
-        coef[2 * k - 1] = 2.0 * spectrum[k].real
-        coef[2 * k] = -2.0 * spectrum[k].imag
+    fitted = min(n_harmonics, (len(phase) - 1) // 2)
+    columns = [np.ones_like(phase)]
+    for k in range(1, fitted + 1):
+        columns += [np.cos(2 * np.pi * k * phase), np.sin(2 * np.pi * k * phase)]
+    solution, *_ = np.linalg.lstsq(np.column_stack(columns), values, rcond=None)
+    coef[: len(solution)] = solution
     return coef
 
 
