@@ -98,3 +98,65 @@ def plot_trajectory(traj: Trajectory, path: Path, title: str = "") -> Path:
         fig.suptitle(title)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+class EpisodeRenderer:
+    """Frames of a running episode: top view, side view, attitude (true and estimated) and fin commands."""
+
+    def __init__(self, fin_names: tuple[str, ...], human: bool = False) -> None:
+        self.fin_names = fin_names
+        self.human = human
+        if human:
+            matplotlib.use(matplotlib.get_backend())  # keep whatever interactive backend the user configured
+        self.fig, axes = plt.subplots(2, 2, figsize=(8, 6), dpi=80)
+        self.axes = axes.ravel()
+
+    def draw(self, history: dict[str, list], commands: object) -> np.ndarray:
+        """Redraw from the episode history and return the RGB frame (H, W, 3) uint8."""
+        t = np.asarray(history["t"])
+        pos = np.array([p if p is not None else (np.nan,) * 3 for p in history["position"]])
+        euler = np.degrees(np.asarray(history["euler"]))
+        euler_est = np.degrees(np.asarray(history["euler_est"]))
+        action = np.asarray(history["action"])
+        top, side, att, fins = self.axes
+        for ax in self.axes:
+            ax.clear()
+            ax.grid(alpha=0.3)
+        top.plot(pos[:, 1], pos[:, 0], "b-")
+        top.plot(pos[-1, 1], pos[-1, 0], "bo")
+        target = getattr(commands, "target_ned", None)
+        if target is not None:
+            top.plot(target[1], target[0], "r*", ms=12)
+        top.set_title("top view (north up)")
+        top.set_xlabel("east (m)")
+        top.set_ylabel("north (m)")
+        top.axis("equal")
+        side.plot(pos[:, 0], pos[:, 2], "b-")
+        side.invert_yaxis()
+        side.set_title("side view")
+        side.set_xlabel("north (m)")
+        side.set_ylabel("depth (m)")
+        att.plot(t, euler[:, 0], "C0-", label="φ true")
+        att.plot(t, euler[:, 1], "C1-", label="θ true")
+        att.plot(t, euler_est[:, 0], "C0--", label="φ̂ EKF")
+        att.plot(t, euler_est[:, 1], "C1--", label="θ̂ EKF")
+        att.set_title("attitude (deg)")
+        att.set_xlabel("t (s)")
+        att.legend(fontsize=7, loc="upper left")
+        for i, name in enumerate(self.fin_names):
+            fins.step(t, action[:, 3 * i], where="pre", label=f"thrust {name}")
+            fins.step(t, action[:, 3 * i + 1], where="pre", ls="--", label=f"lift {name}")
+        fins.set_ylim(-1.05, 1.05)
+        fins.set_title("fin memberships")
+        fins.set_xlabel("t (s)")
+        fins.legend(fontsize=6, loc="lower left", ncol=2)
+        self.fig.tight_layout()
+        self.fig.canvas.draw()
+        frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+        if self.human:
+            plt.pause(0.001)
+        return frame
+
+    def close(self) -> None:
+        """Close the figure."""
+        plt.close(self.fig)

@@ -7,6 +7,10 @@
 #     0.350 m/s and u(5 s) >= 0.31 (§8 rows 1, 3, 4; §12.1).
 #   - Y_v, Z_w -0.03 (reference range -0.01 to -0.05): mid-range, insensitive (§12.1).
 #   - lift ripple carried by every non-idle kinematics set, so a fin's ripple scales with its activity (§12.1).
+#   - lift ripple cos-phased, L = L_bar + A_L cos(2 pi tau) (reference: sin). The fin phase restarts at every cycle
+#     latch; a sin-phased ripple then gives each cycle a net start-up impulse (an angle step A T/(I w) per cycle),
+#     which drove a sustained roll oscillation in the yaw turn and the four-fin hover. The cos phase has none
+#     (§12.5 names this fix); the cycle-mean forces and the ripple amplitude are unchanged.
 name: two_fin
 description: NRL two-fin test vehicle, flat elliptical hull, fixed vertical and horizontal stern tails.
 
@@ -63,21 +67,25 @@ fin_model:
       mean_lift_n: 0.0
       thrust_zero_speed_mps: 0.6   # U_z, ~ fin tip speed [SEED ~0.5 m/s]
       lift_ripple_n: 0.15          # A_L = 2 * T_max
+      lift_ripple_phase_rad: 1.5707963267948966   # cos-phased, see the header
     up_lift:
       mean_thrust_n: 0.015
       mean_lift_n: 0.074           # 20 deg pitch needs ~0.9 membership with BG = 2 mm
       thrust_zero_speed_mps: 0.6
       lift_ripple_n: 0.15
+      lift_ripple_phase_rad: 1.5707963267948966
     down_lift:
       mean_thrust_n: 0.015
       mean_lift_n: -0.074
       thrust_zero_speed_mps: 0.6
       lift_ripple_n: 0.15
+      lift_ripple_phase_rad: 1.5707963267948966
     reverse:
       mean_thrust_n: -0.075
       mean_lift_n: 0.0
       thrust_zero_speed_mps: 0.6
       lift_ripple_n: 0.15
+      lift_ripple_phase_rad: 1.5707963267948966
     idle:
       mean_thrust_n: 0.0
       mean_lift_n: 0.0

@@ -38,9 +38,10 @@ def test_intra_cycle_shape_matches_the_paper(two_fin: VehicleConfig) -> None:
     tau = np.linspace(0.0, 1.0, 101)
     x, z = lib.force_history("max_thrust", 0.0, tau)
     assert np.allclose(x, 0.075 * (1.0 - np.cos(4 * np.pi * tau)), atol=1e-12)  # zero at stroke reversal
-    assert np.allclose(-z, 0.15 * np.sin(2 * np.pi * tau), atol=1e-12)  # activity-scaled lift ripple
+    phase = two_fin.fin_model.kinematics_sets.max_thrust.lift_ripple_phase_rad
+    assert np.allclose(-z, 0.15 * np.sin(2 * np.pi * tau + phase), atol=1e-12)  # activity-scaled lift ripple
     x, z = lib.force_history("up_lift", 0.3, tau)
-    assert np.allclose(-z, 0.074 + 0.15 * np.sin(2 * np.pi * tau), atol=1e-12)
+    assert np.allclose(-z, 0.074 + 0.15 * np.sin(2 * np.pi * tau + phase), atol=1e-12)
     x, z = lib.force_history("idle", 0.0, tau)
     assert np.allclose(x, 0.0) and np.allclose(z, 0.0)
 
@@ -78,11 +79,12 @@ def write_vehicle_with_csv(tmp_path: Path, csv_text: str, n_harmonics: int = 4) 
 def test_csv_set_reproduces_the_analytic_set(tmp_path: Path, two_fin: VehicleConfig) -> None:
     """A CSV sampled from the analytic max-thrust set at three speeds gives back the same forces."""
     rows = ["inflow_speed_mps,phase,fx_n,fz_n"]
+    phase = two_fin.fin_model.kinematics_sets.max_thrust.lift_ripple_phase_rad
     for speed in (-0.6, 0.0, 0.6):
         for tau in np.arange(64) / 64:
             s = max(0.0, 1.0 - speed / 0.6)
             fx = 0.075 * s * (1 - np.cos(4 * np.pi * tau))
-            fz = -0.15 * np.sin(2 * np.pi * tau)
+            fz = -0.15 * np.sin(2 * np.pi * tau + phase)
             rows.append(f"{speed},{tau},{fx:.12f},{fz:.12f}")
     custom = load_vehicle(write_vehicle_with_csv(tmp_path, "\n".join(rows) + "\n"))
     lib_csv = KinematicsLibrary.from_config(custom.fin_model)

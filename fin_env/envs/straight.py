@@ -1,0 +1,78 @@
+"""FinUUV-Straight-v0: hold a commanded speed and heading with level attitude."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
+from fin_env.envs.docs import task_docstring
+from fin_env.envs.rewards import bounded_square, effort
+
+__all__ = ["StraightEnv"]
+
+
+class StraightEnv(FinUUVEnv):
+    """FinUUV-Straight-v0; the Gymnasium documentation sections are assembled by ``task_docstring`` below."""
+
+    max_episode_steps: ClassVar[int] = 75
+    success_window: ClassVar[int] = 10
+
+    @classmethod
+    def default_reward_weights(cls) -> dict[str, float]:
+        """Heading and speed tracking, level attitude, a little effort."""
+        return {"heading": 1.0, "speed": 1.0, "attitude": 0.5, "effort": 0.05}
+
+    def _sample_task(self, rng: np.random.Generator, options: dict[str, Any]) -> dict[str, Any]:
+        psi0 = math.radians(options.pop("heading_deg")) if "heading_deg" in options else rng.uniform(-math.pi, math.pi)
+        offset = rng.uniform(-math.radians(20.0), math.radians(20.0))
+        psi_d = math.radians(options.pop("heading_command_deg")) if "heading_command_deg" in options else psi0 + offset
+        speed = float(options.pop("speed_command")) if "speed_command" in options else rng.uniform(0.15, 0.25)
+        self.commands = Commands(speed=speed, heading=wrap_angle(psi_d))
+        self._streak = 0
+        return {"position_ned_m": (0.0, 0.0, 2.0), "euler_rad": (0.0, 0.0, psi0)}
+
+    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
+        t, w, c = self.true_estimate, self.reward_weights, self.commands
+        return {
+            "heading": -w["heading"] * bounded_square(wrap_angle(c.heading - t.heading), math.radians(10.0)),
+            "speed": -w["speed"] * bounded_square(c.speed - t.speed, 0.05),
+            "attitude": -w["attitude"] * bounded_square(math.hypot(t.roll, t.pitch), math.radians(5.0)),
+            "effort": -w["effort"] * effort(action),
+        }
+
+    def _task_status(self) -> tuple[bool, bool]:
+        t, c = self.true_estimate, self.commands
+        ok = (
+            abs(wrap_angle(c.heading - t.heading)) < math.radians(5.0)
+            and abs(c.speed - t.speed) < 0.05
+            and max(abs(t.roll), abs(t.pitch)) < math.radians(2.0)
+        )
+        self._streak = self._streak + 1 if ok else 0
+        return self._streak >= self.success_window, False
+
+
+StraightEnv.__doc__ = task_docstring(
+    description=(
+        "The two-fin vehicle starts from hover at 2 m depth and must reach and hold a commanded forward speed and "
+        "heading with level attitude: the paper's straight-line maneuver (§4.1, Fig. 6) and, with a weak fin, its "
+        "robustness test (§4.4, Fig. 12). One step is one fin cycle (0.4 s): the policy chooses every fin's "
+        "kinematics-set memberships and bias for the next cycle."
+    ),
+    rewards=(
+        "`heading` = −w·min((e_ψ/10°)², 4), `speed` = −w·min((e_u/0.05 m/s)², 4), `attitude` = "
+        "−w·min((φ² + θ²)/(5°)², 4), `effort` = −w·mean(action²)."
+    ),
+    starting_state=(
+        "Hover (ν = 0) at 2 m depth, level, heading ψ₀ ~ U(−π, π); command ψ_d = ψ₀ + U(−20°, 20°) and "
+        "u_d ~ U(0.15, 0.25) m/s. `reset(options=...)` may set `heading_deg`, `heading_command_deg` and "
+        "`speed_command` (1.0 asks for full thrust, the paper's run)."
+    ),
+    termination="physical failure only (a tracking task does not end on success).",
+    success="the last 10 cycles (4 s) all within 5° of heading, 0.05 m/s of speed and 2° of attitude.",
+    max_episode_steps=StraightEnv.max_episode_steps,
+    vehicle="two_fin",
+    weights=StraightEnv.default_reward_weights(),
+)
