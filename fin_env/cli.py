@@ -171,6 +171,27 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_ekf(args: argparse.Namespace) -> int:
+    """Sensors, attitude EKF, gyro-only integration and dead reckoning on a scripted pitch/roll run (Fig. 5)."""
+    from fin_env.config import EKFConfig, InsConfig
+    from fin_env.sensing.experiment import plot_ins_run, run_ins_experiment
+
+    if args.seed < 0:
+        raise ValueError(f"--seed {args.seed}: must be ≥ 0")
+    vehicle = _vehicle(args)
+    ins = InsConfig(ekf=EKFConfig(policy=args.policy, mode=args.mode))
+    run = run_ins_experiment(vehicle, ins, duration_s=args.duration, seed=args.seed)
+    result: dict[str, Any] = dict(run.metrics)
+    result.update(vehicle=vehicle.name, seed=args.seed, ekf_policy=args.policy, ekf_mode=args.mode)
+    title = f"{vehicle.name}: attitude EKF vs gyro integration ({args.policy} Q/R, {args.mode}, seed {args.seed})"
+    if args.out:
+        out = Path(args.out)
+        result["csv"] = str(run.to_csv(out / "ekf.csv"))
+        result["figure"] = str(plot_ins_run(run, out / "ekf.png", title))
+    _emit(args, result, title)
+    return 0
+
+
 # --------------------------------------------------------------------------------------------------------------------
 # parser
 
@@ -193,6 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
         "open-loop": (cmd_open_loop, "fixed fin memberships from hover: speed metrics"),
         "bench": (cmd_bench, "speed of the simulator"),
         "demo": (cmd_demo, "the main job: paper checks written to a report folder"),
+        "ekf": (cmd_ekf, "INS run: attitude EKF vs gyro integration (Fig. 5) and dead reckoning"),
     }
     parsers = {}
     for name, (func, help_text) in commands.items():
@@ -216,6 +238,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=5, help="timed runs; the median is reported (default 5)")
     p = parsers["demo"]
     p.add_argument("--out", default="fin-env-report", metavar="DIR", help="report folder (default fin-env-report)")
+    p = parsers["ekf"]
+    _add_common(p)
+    p.add_argument("--duration", type=_positive_float, default=30.0, help="simulated seconds (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every sensor and position-fix draw (default 0)")
+    p.add_argument("--policy", choices=["paper", "honest"], default="paper", help="EKF Q/R policy (default paper)")
+    p.add_argument(
+        "--mode", choices=["cycle", "sensor_rate"], default="cycle", help="one EKF step per fin cycle or per sample"
+    )
     return parser
 
 

@@ -5,6 +5,17 @@ models. Code below this package receives typed, frozen objects and never re-chec
 """
 
 from fin_env.config.base import ConfigError, StrictModel, format_validation_error
+from fin_env.config.sensing import (
+    AccelerometerConfig,
+    CompassConfig,
+    DeadReckoningConfig,
+    DepthSensorConfig,
+    EKFConfig,
+    ExcitationConfig,
+    GyroConfig,
+    InsConfig,
+    SensorsConfig,
+)
 from fin_env.config.vehicle import (
     KINEMATICS_SET_NAMES,
     AddedMass,
@@ -44,4 +55,13 @@ __all__ = [
     "builtin_vehicles",
     "format_validation_error",
     "load_vehicle",
+    "AccelerometerConfig",
+    "CompassConfig",
+    "DeadReckoningConfig",
+    "DepthSensorConfig",
+    "EKFConfig",
+    "ExcitationConfig",
+    "GyroConfig",
+    "InsConfig",
+    "SensorsConfig",
 ]

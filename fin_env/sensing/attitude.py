@@ -1,0 +1,213 @@
+"""Attitude estimation per fin cycle: the EKF's noise policies (paper-model §2.6) and its schedule (§1, §2.5).
+
+**Noise policies.** σ² = (noise density)² × bandwidth for every sensor (the seed's rule); the bandwidth is the
+single-pole filter's equivalent noise bandwidth (π/2)·f_c by default. An average of N independent samples has
+variance σ²/N. With rate-input covariance Σ_u = diag(σ_p², σ_q², σ_r²):
+
+- ``paper``: Q = Δt²·G Σ_u Gᵀ + σ_m²·(Δt/T)·I, R = diag(σ_a²)/N — white noise only; σ_m is a small model noise.
+- ``honest``: adds what the hardware chain really does: Σ_u gains a rate floor (about 2 °/s, covering the gyro's
+  zero-count bias) and the square-law resolution (k·(2|n| + 1))²/12 at the measured rate; R gains the ADC floor
+  LSB²/12, the unmodelled-acceleration variance σ_dyn² (plus the flapping ripple in sensor-rate mode) and
+  k_a·(‖z‖ − g)² (the seed: "the measurement noise varies with the accelerations experienced").
+
+σ_r of the compass-derived yaw rate is √2·σ_ψ/Δt_ψ, with σ_ψ = e_max/√3 of the uniform heading error and Δt_ψ the
+interval the derivative is taken over. A sensor switched to ``ideal`` contributes no noise (R keeps a 1e-4 m/s²
+floor so H P Hᵀ + R stays invertible).
+
+**Schedule** (``EKFConfig.mode``/``alignment``). In cycle mode a cycle's averaged accelerometer reading is centred
+on mid-cycle (the samples are taken mid-interval, ``SensorSuite``), whereas the cycle-end attitude differs from the
+mid-cycle one by θ̇·T/2 (1.6° at 8 °/s). With ``mid_cycle`` the filter state lives at mid-cycle: predict from the
+previous mid-cycle over the gyro samples in between (second half of the last cycle, first half of this one), update
+with the cycle average, then extrapolate half a cycle on the gyro for the cycle-end output (and its covariance),
+which is not fed back. ``cycle_end`` updates the end state with the average directly, as a naïve implementation
+would. ``sensor_rate`` predicts and updates at every sample and extrapolates to the cycle end.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fin_env.config import EKFConfig, SensorsConfig
+from fin_env.sensing.ekf import AttitudeEKF, GyroIntegrator, attitude_from_accel, input_jacobian, process_jacobian
+from fin_env.sensing.ekf import process_model as _f
+from fin_env.sensing.sensors import DEG, STANDARD_GRAVITY
+from fin_env.sensing.suite import CycleSamples
+
+__all__ = ["AttitudeEstimator", "NoisePolicy"]
+
+R_FLOOR_M_S2 = 1e-4
+
+
+class NoisePolicy:
+    """Q and R of the attitude EKF from the sensor configuration (see the module docstring).
+
+    Args:
+        ekf: the EKF configuration (policy, bandwidth convention, honest-policy terms).
+        sensors: the sensor configuration (noise densities, filters, ADC steps).
+        gravity_m_s2: g (m/s²).
+        cycle_s: the fin cycle T (s), the reference interval of the model noise.
+    """
+
+    def __init__(self, ekf: EKFConfig, sensors: SensorsConfig, gravity_m_s2: float, cycle_s: float) -> None:
+        self.ekf = ekf
+        self.gravity_m_s2 = gravity_m_s2
+        self.cycle_s = cycle_s
+        factor = 0.5 * math.pi if ekf.noise_bandwidth == "equivalent" else 1.0
+        acc, gyro, compass = sensors.accelerometer, sensors.gyro, sensors.compass
+        density_a = np.asarray(acc.noise_density_ug_per_rthz) * 1e-6 * STANDARD_GRAVITY
+        self.accel_var = np.zeros(3) if acc.ideal else density_a**2 * factor * acc.cutoff_hz
+        self.rate_var = 0.0 if gyro.ideal else (gyro.noise_density_dps_per_rthz * DEG) ** 2 * factor * gyro.cutoff_hz
+        self.heading_var = 0.0 if compass.ideal else (compass.accuracy_deg * DEG) ** 2 / 3.0
+        hardware_acc = not (acc.ideal or acc.gaussian_only)
+        self.accel_quant_var = acc.lsb_m_s2**2 / 12.0 if hardware_acc else 0.0
+        self.hardware_gyro = not (gyro.ideal or gyro.gaussian_only)
+        self.k_rad_s = gyro.square_law_constant_dps * DEG
+        self.model_var = (ekf.model_noise_deg * DEG) ** 2
+
+    def yaw_rate_var(self, interval_s: float) -> float:
+        """Variance of a compass-derivative yaw rate taken over ``interval_s`` (rad²/s²)."""
+        return 2.0 * self.heading_var / interval_s**2
+
+    def rate_input_cov(self, rate: np.ndarray, n_avg: int, yaw_interval_s: float) -> np.ndarray:
+        """Σ_u = diag(σ_p², σ_q², σ_r²) of a rate input averaged over ``n_avg`` samples."""
+        var = np.array([self.rate_var / n_avg, self.rate_var / n_avg, self.yaw_rate_var(yaw_interval_s)])
+        if self.ekf.policy == "honest":
+            var += (self.ekf.honest_rate_floor_dps * DEG) ** 2
+            if self.hardware_gyro:
+                k = self.k_rad_s
+                counts = np.sqrt(np.abs(rate[:2]) / k)
+                var[:2] += (k * (2.0 * counts + 1.0)) ** 2 / 12.0
+        return np.diag(var)
+
+    def process_cov(self, x: np.ndarray, u: np.ndarray, dt_s: float, n_avg: int, yaw_interval_s: float) -> np.ndarray:
+        """Q_k = Δt²·G Σ_u Gᵀ + σ_m²·(Δt/T)·I."""
+        g = input_jacobian(x)
+        q = dt_s**2 * g @ self.rate_input_cov(u, n_avg, yaw_interval_s) @ g.T
+        return q + self.model_var * (dt_s / self.cycle_s) * np.eye(2)
+
+    def measurement_cov(self, z: np.ndarray, n_avg: int, raw: bool) -> np.ndarray:
+        """R_k of an accelerometer reading averaged over ``n_avg`` samples (``raw``: a single sample, flapping in)."""
+        var = self.accel_var / n_avg + R_FLOOR_M_S2**2
+        if self.ekf.policy == "honest":
+            var = var + self.accel_quant_var + self.ekf.honest_dynamic_accel_std_m_s2**2
+            if raw:
+                var = var + self.ekf.honest_flapping_accel_std_m_s2**2
+            var = var + self.ekf.honest_accel_norm_gain * (float(np.linalg.norm(z)) - self.gravity_m_s2) ** 2
+        return np.diag(var)
+
+
+class AttitudeEstimator:
+    """The attitude EKF and the gyro-only integrator, stepped once per fin cycle on ``CycleSamples``.
+
+    Args:
+        ekf: the EKF configuration.
+        sensors: the sensor configuration (for the noise policy).
+        gravity_m_s2: g (m/s²).
+        cycle_s: fin cycle T (s).
+        sample_dt_s: spacing of the sensor samples (s).
+        compass_update_dt_s: interval of the compass updates (s), over which a per-sample yaw rate is taken.
+
+    Attributes:
+        estimate: EKF [φ̂, θ̂] at the end of the last cycle (rad).
+        covariance: its 2×2 covariance (rad²).
+        gyro_estimate: the gyro-only integrator's [φ, θ] at the end of the last cycle (rad).
+        posterior: the filter's own state after the last update (mid-cycle with ``mid_cycle``) and ``posterior_cov``.
+    """
+
+    def __init__(
+        self,
+        ekf: EKFConfig,
+        sensors: SensorsConfig,
+        gravity_m_s2: float,
+        cycle_s: float,
+        sample_dt_s: float,
+        compass_update_dt_s: float,
+    ) -> None:
+        self.config = ekf
+        self.cycle_s = cycle_s
+        self.sample_dt_s = sample_dt_s
+        self.compass_update_dt_s = compass_update_dt_s
+        self.policy = NoisePolicy(ekf, sensors, gravity_m_s2, cycle_s)
+        self.filter = AttitudeEKF(gravity_m_s2)
+        self.gyro = GyroIntegrator()
+        self.p0 = np.eye(2) * (ekf.initial_std_deg * DEG) ** 2
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything; the next cycle initialises from the accelerometer."""
+        self.cycles = 0
+        self.estimate = np.zeros(2)
+        self.covariance = self.p0.copy()
+        self.gyro_estimate = np.zeros(2)
+        self.posterior = np.zeros(2)
+        self.posterior_cov = self.p0.copy()
+        self._prev_half = np.zeros(2)
+
+    def _extrapolate(self, rate: np.ndarray, r: float, dt_s: float, n_avg: int, yaw_interval_s: float) -> None:
+        """Output = the filter state carried ``dt_s`` ahead on the gyro (not fed back), with its covariance."""
+        x = self.filter.x
+        u = np.array([rate[0], rate[1], r])
+        phi = np.eye(2) + dt_s * process_jacobian(x, u)
+        q = self.policy.process_cov(x, u, dt_s, n_avg, yaw_interval_s)
+        self.estimate = x + dt_s * _f(x, u)
+        self.covariance = phi @ self.filter.P @ phi.T + q
+
+    def step_cycle(self, s: CycleSamples) -> np.ndarray:
+        """Process one cycle of samples; returns the cycle-end estimate [φ̂, θ̂] (rad)."""
+        if self.config.mode == "sensor_rate":
+            self._step_sensor_rate(s)
+        else:
+            self._step_cycle_mode(s)
+        first = self.cycles == 0
+        u_cycle = np.array([s.rate_mean[0], s.rate_mean[1], s.yaw_rate_cycle])
+        if first:
+            self.gyro.initialise(self.estimate)
+        else:
+            self.gyro.step(u_cycle, self.cycle_s)
+        self.gyro_estimate = self.gyro.x.copy()
+        self.posterior = self.filter.x.copy()
+        self.posterior_cov = self.filter.P.copy()
+        self.cycles += 1
+        return self.estimate
+
+    def _step_cycle_mode(self, s: CycleSamples) -> None:
+        ekf, policy, n, big_t = self.filter, self.policy, s.n, self.cycle_s
+        r_cov = policy.measurement_cov(s.accel_mean, n, raw=False)
+        if self.config.alignment == "cycle_end":
+            if self.cycles == 0:
+                ekf.initialise(attitude_from_accel(s.accel_mean), self.p0)
+            else:
+                u = np.array([s.rate_mean[0], s.rate_mean[1], s.yaw_rate_cycle])
+                ekf.propagate(u, big_t, policy.process_cov(ekf.x, u, big_t, n, big_t))
+                ekf.correct(s.accel_mean.copy(), r_cov)
+            self.estimate, self.covariance = ekf.x.copy(), ekf.P.copy()
+            return
+        halves = s.rate_mean_halves
+        if self.cycles == 0:
+            ekf.initialise(attitude_from_accel(s.accel_mean), self.p0)
+        else:
+            rate = 0.5 * (self._prev_half + halves[0])
+            u = np.array([rate[0], rate[1], s.yaw_rate_cycle])
+            ekf.propagate(u, big_t, policy.process_cov(ekf.x, u, big_t, n, big_t))
+            ekf.correct(s.accel_mean.copy(), r_cov)
+        self._prev_half = halves[1].copy()
+        self._extrapolate(halves[1], s.yaw_rate_cycle, 0.5 * big_t, max(1, n - n // 2), big_t)
+
+    def _step_sensor_rate(self, s: CycleSamples) -> None:
+        ekf, policy, dt = self.filter, self.policy, self.sample_dt_s
+        start = 0
+        if self.cycles == 0:
+            ekf.initialise(attitude_from_accel(s.accel_m_s2[0]), self.p0)
+            start = 1
+        for j in range(start, s.n):
+            u = np.array([s.rate_rad_s[j, 0], s.rate_rad_s[j, 1], s.yaw_rate_rad_s[j]])
+            ekf.propagate(u, dt, policy.process_cov(ekf.x, u, dt, 1, self.compass_update_dt_s))
+            z = s.accel_m_s2[j].copy()
+            ekf.correct(z, policy.measurement_cov(z, 1, raw=True))
+        remaining = max(0.0, s.t_end_s - float(s.t_s[-1]))
+        if remaining > 0:
+            self._extrapolate(s.rate_rad_s[-1], float(s.yaw_rate_rad_s[-1]), remaining, 1, self.compass_update_dt_s)
+        else:
+            self.estimate, self.covariance = ekf.x.copy(), ekf.P.copy()

@@ -1,0 +1,498 @@
+"""INS sensor models: ADXL330 accelerometer, IDG300 square-law gyro, pressure depth sensor, tilt-compensated compass.
+
+Each model turns a block of true values at the plant's substep rate (uniform spacing ``dt_s``) into the samples the
+microcontroller reads, taken at every ``stride``-th substep starting at ``offset``. The analog parts run at the
+substep rate, the ADC parts at the sample instants (paper-model §3):
+
+- **Filters** (the accelerometer's 50 Hz RC, the gyro's 140 Hz) are single-pole low-passes, discretised exactly for
+  an input that is linear between substeps (first-order hold): y_k = a·y_{k−1} + b₀·u_{k−1} + b₁·u_k,
+  a = exp(−dt/τ), τ = 1/(2π f_c). Exact at any step, so the cutoff is the configured one even at a 100 Hz substep.
+- **White noise** of one-sided density N₀ passed through that filter is an Ornstein-Uhlenbeck process; it is
+  advanced exactly at the substep, n_k = a·n_{k−1} + √(1 − a²)·σ·ξ_k with stationary σ² = N₀²·(π/2)·f_c (the
+  filter's equivalent noise bandwidth). Samples 20 ms apart are then practically independent.
+- **ADC**: saturation, then round-half-up to counts, then the on-board conversion back to SI units.
+
+Every random draw comes from the ``numpy.random.Generator`` the model is given (one per sensor, spawned from the
+run's seed by ``SensorSuite``), never from ``np.random``. Per-run constants (random biases) are drawn at ``reset``.
+With ``ideal`` the sample is the true value; with ``gaussian_only`` it is the true value plus white Gaussian noise
+of the hardware chain's variance (see ``fin_env.config.sensing``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fin_env._compile import jit
+from fin_env.config import AccelerometerConfig, CompassConfig, DepthSensorConfig, GyroConfig
+
+__all__ = [
+    "STANDARD_GRAVITY",
+    "Accelerometer",
+    "Compass",
+    "DepthSensor",
+    "Gyro",
+    "lowpass_coefficients",
+    "wrap_angle",
+]
+
+STANDARD_GRAVITY = 9.80665  # m/s², the g of "±3 g" and "µg/√Hz"
+DEG = math.pi / 180.0
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+    """Wrap angles to [−π, π)."""
+    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def lowpass_coefficients(cutoff_hz: float, dt_s: float) -> tuple[float, float, float]:
+    """(a, b₀, b₁) of the exact first-order-hold discretisation of a single-pole low-pass at ``cutoff_hz``."""
+    tau = 1.0 / (2.0 * math.pi * cutoff_hz)
+    a = math.exp(-dt_s / tau)
+    b1 = 1.0 - tau / dt_s * (1.0 - a)
+    return a, (1.0 - a) - b1, b1
+
+
+def _stationary_std(density: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    """σ of white noise of one-sided density ``density`` after a single-pole filter at ``cutoff_hz``."""
+    return np.asarray(density, dtype=float) * math.sqrt(0.5 * math.pi * cutoff_hz)
+
+
+def _sample_slice(n_in: int, stride: int, offset: int) -> slice:
+    return slice(offset, n_in, stride)
+
+
+@jit
+def _filter_with_noise(
+    u: np.ndarray,
+    xi: np.ndarray,
+    a: float,
+    b0: float,
+    b1: float,
+    noise_std: np.ndarray,
+    y_state: np.ndarray,
+    u_state: np.ndarray,
+    n_state: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Low-pass ``u`` (n, m) and add filtered white noise, advancing the carried states; ``out`` (n, m)."""
+    g = math.sqrt(max(0.0, 1.0 - a * a))
+    for k in range(u.shape[0]):
+        for c in range(u.shape[1]):
+            y = a * y_state[c] + b0 * u_state[c] + b1 * u[k, c]
+            y_state[c] = y
+            u_state[c] = u[k, c]
+            nz = a * n_state[c] + g * noise_std[c] * xi[k, c]
+            n_state[c] = nz
+            out[k, c] = y + nz
+
+
+@jit
+def _accelerometer_adc(
+    analog: np.ndarray, bias: np.ndarray, lsb: float, limit: float, stride: int, offset: int, out: np.ndarray
+) -> None:
+    """Saturate, quantise (round half up) and convert back the samples of ``analog`` (n, 3) into ``out``."""
+    j = 0
+    for k in range(offset, analog.shape[0], stride):
+        for c in range(analog.shape[1]):
+            x = min(limit, max(-limit, analog[k, c] + bias[c]))
+            out[j, c] = lsb * math.floor(x / lsb + 0.5)
+        j += 1
+
+
+@jit
+def _gyro_adc(
+    analog: np.ndarray,
+    rate_bias: np.ndarray,
+    zero_count_error: np.ndarray,
+    count_noise: np.ndarray,
+    k_law: float,
+    limit: float,
+    n_max: float,
+    stride: int,
+    offset: int,
+    out: np.ndarray,
+) -> None:
+    """Square-law gyro ADC: n = round(sign(ω)√(|ω|/k) + δn₀ + noise), clipped to ±n_max, ω̂ = k·n·|n|."""
+    j = 0
+    for k in range(offset, analog.shape[0], stride):
+        for c in range(analog.shape[1]):
+            w = min(limit, max(-limit, analog[k, c] + rate_bias[c]))
+            n_true = math.copysign(math.sqrt(abs(w) / k_law), w)
+            n = math.floor(n_true + zero_count_error[c] + count_noise[j, c] + 0.5)
+            n = min(n_max, max(-n_max, n))
+            out[j, c] = k_law * n * abs(n)
+        j += 1
+
+
+class _FilteredSensor:
+    """Shared machinery of the two analog-filtered sensors: filter states, noise, sample buffers."""
+
+    def __init__(
+        self,
+        n_channels: int,
+        cutoff_hz: float,
+        density: np.ndarray,
+        rng: np.random.Generator,
+        dt_s: float,
+        stride: int,
+        offset: int,
+    ) -> None:
+        if stride < 1 or not 0 <= offset < stride:
+            raise ValueError(f"sampling stride {stride} and offset {offset} must satisfy 0 ≤ offset < stride")
+        self.rng = rng
+        self.dt_s = dt_s
+        self.stride = stride
+        self.offset = offset
+        self.n_channels = n_channels
+        self.cutoff_hz = cutoff_hz
+        self.a, self.b0, self.b1 = lowpass_coefficients(cutoff_hz, dt_s)
+        self.noise_std = _stationary_std(density, cutoff_hz)
+        self._y = np.zeros(n_channels)
+        self._u = np.zeros(n_channels)
+        self._n = np.zeros(n_channels)
+        self._primed = False
+        self._analog = np.zeros((0, n_channels))
+        self._out = np.zeros((0, n_channels))
+
+    def _reset_filter(self) -> None:
+        self._primed = False
+
+    def _buffers(self, n_in: int) -> tuple[np.ndarray, np.ndarray]:
+        n_out = len(range(self.offset, n_in, self.stride))
+        if self._analog.shape[0] != n_in:
+            self._analog = np.zeros((n_in, self.n_channels))
+        if self._out.shape[0] != n_out:
+            self._out = np.zeros((n_out, self.n_channels))
+        return self._analog, self._out
+
+    def _analog_path(self, truth: np.ndarray, analog: np.ndarray) -> None:
+        """Filter plus filtered noise at the substep rate; the filter starts in steady state on the first block."""
+        if not self._primed:
+            self._y[:] = truth[0]
+            self._u[:] = truth[0]
+            self._n[:] = self.noise_std * self.rng.standard_normal(self.n_channels)
+            self._primed = True
+        xi = self.rng.standard_normal(truth.shape)
+        _filter_with_noise(truth, xi, self.a, self.b0, self.b1, self.noise_std, self._y, self._u, self._n, analog)
+
+    def _simple_path(self, truth: np.ndarray, out: np.ndarray, noisy: bool) -> None:
+        out[:] = truth[_sample_slice(truth.shape[0], self.stride, self.offset)]
+        if noisy:
+            out += self.noise_std * self.rng.standard_normal(out.shape)
+
+
+class Accelerometer(_FilteredSensor):
+    """ADXL330: body specific force → 50 Hz RC → + noise → + bias → ±3 g → 0.46 m/s² counts → m/s².
+
+    Args:
+        config: the accelerometer's configuration.
+        rng: this sensor's generator.
+        dt_s: spacing of the true input (the plant substep, s).
+        stride: take a sample every ``stride`` inputs.
+        offset: index of the first sample in a block (``0 ≤ offset < stride``).
+    """
+
+    def __init__(
+        self, config: AccelerometerConfig, rng: np.random.Generator, dt_s: float, stride: int = 1, offset: int = 0
+    ) -> None:
+        density = np.asarray(config.noise_density_ug_per_rthz) * 1e-6 * STANDARD_GRAVITY
+        super().__init__(3, config.cutoff_hz, density, rng, dt_s, stride, offset)
+        self.config = config
+        self.limit_m_s2 = config.range_g * STANDARD_GRAVITY
+        self.bias_m_s2 = np.zeros(3)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the filter state and draw this run's random bias."""
+        self._reset_filter()
+        self.bias_m_s2 = np.asarray(self.config.bias_m_s2, dtype=float).copy()
+        if self.config.bias_std_m_s2 > 0 and not (self.config.ideal or self.config.gaussian_only):
+            self.bias_m_s2 += self.config.bias_std_m_s2 * self.rng.standard_normal(3)
+
+    def measure(self, specific_force: np.ndarray) -> np.ndarray:
+        """Samples (m/s²) of a block of true body specific force, shape (n, 3) → (n_samples, 3).
+
+        The returned array is a buffer reused by the next call.
+        """
+        analog, out = self._buffers(specific_force.shape[0])
+        if self.config.ideal or self.config.gaussian_only:
+            self._simple_path(specific_force, out, noisy=self.config.gaussian_only)
+            return out
+        self._analog_path(specific_force, analog)
+        _accelerometer_adc(analog, self.bias_m_s2, self.config.lsb_m_s2, self.limit_m_s2, self.stride, self.offset, out)
+        return out
+
+
+class Gyro(_FilteredSensor):
+    """IDG300 (p and q): rate → 140 Hz low-pass → + noise → ±500 °/s → square-law counts → ω̂ = k·n·|n| (rad/s).
+
+    The zero-count error δn₀ is added before rounding; near zero rate it reads as a bias of about k·(2|n|·δn₀),
+    the drift that pure gyro integration accumulates (paper-model §3.2). Args as for ``Accelerometer``.
+    """
+
+    def __init__(
+        self, config: GyroConfig, rng: np.random.Generator, dt_s: float, stride: int = 1, offset: int = 0
+    ) -> None:
+        density = np.full(2, config.noise_density_dps_per_rthz * DEG)
+        super().__init__(2, config.cutoff_hz, density, rng, dt_s, stride, offset)
+        self.config = config
+        self.k_rad_s = config.square_law_constant_dps * DEG
+        self.limit_rad_s = config.range_dps * DEG
+        self.n_max = float(math.floor(math.sqrt(config.range_dps / config.square_law_constant_dps)))
+        self.rate_bias_rad_s = np.asarray(config.rate_bias_dps, dtype=float) * DEG
+        self.zero_count_error = np.zeros(2)
+        self._count_noise = np.zeros((0, 2))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the filter state and draw this run's random zero-count error."""
+        self._reset_filter()
+        self.zero_count_error = np.asarray(self.config.zero_count_error, dtype=float).copy()
+        if self.config.zero_count_error_std > 0 and not (self.config.ideal or self.config.gaussian_only):
+            self.zero_count_error += self.config.zero_count_error_std * self.rng.standard_normal(2)
+
+    def counts_to_rate(self, counts: np.ndarray) -> np.ndarray:
+        """The on-board conversion ω̂ = k·n·|n| (rad/s)."""
+        counts = np.asarray(counts, dtype=float)
+        return self.k_rad_s * counts * np.abs(counts)
+
+    def measure(self, rate: np.ndarray) -> np.ndarray:
+        """Samples (rad/s) of a block of true body rates [p, q], shape (n, 2) → (n_samples, 2); a reused buffer."""
+        analog, out = self._buffers(rate.shape[0])
+        if self.config.ideal or self.config.gaussian_only:
+            self._simple_path(rate, out, noisy=self.config.gaussian_only)
+            return out
+        self._analog_path(rate, analog)
+        if self.config.count_noise_std > 0:
+            count_noise = self.config.count_noise_std * self.rng.standard_normal(out.shape)
+        else:
+            if self._count_noise.shape != out.shape:
+                self._count_noise = np.zeros(out.shape)
+            count_noise = self._count_noise
+        _gyro_adc(
+            analog,
+            self.rate_bias_rad_s,
+            self.zero_count_error,
+            count_noise,
+            self.k_rad_s,
+            self.limit_rad_s,
+            self.n_max,
+            self.stride,
+            self.offset,
+            out,
+        )
+        return out
+
+
+@jit
+def _depth_adc(
+    depth: np.ndarray,
+    noise: np.ndarray,
+    bias: float,
+    lsb: float,
+    zero: float,
+    max_count: float,
+    stride: int,
+    offset: int,
+    out: np.ndarray,
+) -> None:
+    """Quantise: counts = clip(round(zero + (d + noise + bias)/lsb), 0, max); depth = lsb·(counts − zero)."""
+    j = 0
+    for k in range(offset, depth.shape[0], stride):
+        counts = math.floor(zero + (depth[k] + noise[j] + bias) / lsb + 0.5)
+        out[j] = lsb * (min(max_count, max(0.0, counts)) - zero)
+        j += 1
+
+
+class DepthSensor:
+    """Pressure sensor: depth → + noise → + bias → 8-bit counts (offset 10.2) → 0.044 m per count (no filter).
+
+    Args:
+        config: the depth sensor's configuration.
+        rng: this sensor's generator.
+        stride, offset: sampling of the input block, as for ``Accelerometer``.
+    """
+
+    def __init__(self, config: DepthSensorConfig, rng: np.random.Generator, stride: int = 1, offset: int = 0) -> None:
+        self.config = config
+        self.rng = rng
+        self.stride = stride
+        self.offset = offset
+        self.max_count = float(2**config.adc_bits - 1)
+        self._out = np.zeros(0)
+        self._noise = np.zeros(0)
+
+    def reset(self) -> None:
+        """Nothing is carried between runs."""
+
+    def measure(self, depth_m: np.ndarray) -> np.ndarray:
+        """Samples (m) of a block of true depth of the CG (NED z), shape (n,) → (n_samples,); a reused buffer."""
+        cfg = self.config
+        n_out = len(range(self.offset, depth_m.shape[0], self.stride))
+        if self._out.shape[0] != n_out:
+            self._out = np.zeros(n_out)
+            self._noise = np.zeros(n_out)
+        out = self._out
+        if cfg.ideal or cfg.gaussian_only:
+            out[:] = depth_m[_sample_slice(depth_m.shape[0], self.stride, self.offset)]
+            if cfg.gaussian_only and cfg.noise_std_m > 0:
+                out += cfg.noise_std_m * self.rng.standard_normal(n_out)
+            return out
+        noise = cfg.noise_std_m * self.rng.standard_normal(n_out) if cfg.noise_std_m > 0 else self._noise
+        _depth_adc(
+            depth_m, noise, cfg.bias_m, cfg.lsb_m, cfg.zero_offset_count, self.max_count, self.stride, self.offset, out
+        )
+        return out
+
+
+COMPASS_HARDWARE, COMPASS_GAUSSIAN, COMPASS_IDEAL = 0, 1, 2
+
+
+@jit
+def _compass_block(
+    psi: np.ndarray,
+    phi: np.ndarray,
+    theta: np.ndarray,
+    updates: np.ndarray,
+    hold: np.ndarray,
+    uniform: np.ndarray,
+    normal: np.ndarray,
+    bound: np.ndarray,
+    resolution: float,
+    gm_a: float,
+    gm_gain: float,
+    update_dt: float,
+    mode: int,
+    state: np.ndarray,
+    heading: np.ndarray,
+    out_heading: np.ndarray,
+    out_rate: np.ndarray,
+) -> float:
+    """One block of compass updates, held onto the samples; returns the block's yaw rate (rad/s).
+
+    ``bound`` = (accuracy, max accuracy, tilt threshold, tilt per 1° growth), all rad; ``state`` = (last heading,
+    1 if there is one, Gauss-Markov error, last update's rate). ``heading`` is scratch of length len(updates) + 1.
+    """
+    n_upd = updates.shape[0]
+    for i in range(n_upd):
+        k = updates[i]
+        value = psi[k]
+        if mode != COMPASS_IDEAL:
+            tilt = max(abs(phi[k]), abs(theta[k]))
+            e_max = min(bound[0] + max(0.0, tilt - bound[2]) / bound[3] * (math.pi / 180.0), bound[1])
+            if mode == COMPASS_GAUSSIAN:
+                value += e_max / math.sqrt(3.0) * normal[i]
+            else:
+                state[2] = gm_a * state[2] + gm_gain * normal[i]
+                value += e_max * (2.0 * uniform[i] - 1.0) + state[2]
+                if resolution > 0.0:
+                    value = math.floor(value / resolution + 0.5) * resolution
+        heading[i + 1] = (value + math.pi) % (2.0 * math.pi) - math.pi
+    first_block = state[1] == 0.0
+    heading[0] = heading[1] if first_block else state[0]
+    for j in range(hold.shape[0]):
+        i = hold[j]
+        out_heading[j] = heading[i]
+        if i == 0:
+            out_rate[j] = state[3]
+        else:
+            out_rate[j] = ((heading[i] - heading[i - 1] + math.pi) % (2.0 * math.pi) - math.pi) / update_dt
+    n_intervals = n_upd - 1 if first_block else n_upd
+    total = (heading[n_upd] - heading[0] + math.pi) % (2.0 * math.pi) - math.pi
+    state[3] = ((heading[n_upd] - heading[n_upd - 1] + math.pi) % (2.0 * math.pi) - math.pi) / update_dt
+    state[0] = heading[n_upd]
+    state[1] = 1.0
+    return total / (n_intervals * update_dt) if n_intervals > 0 else 0.0
+
+
+class Compass:
+    """Tilt-compensated compass: heading updated at 10 Hz, error uniform in ±e_max(tilt), 0.1° resolution, held.
+
+    The yaw rate the EKF needs is the derivative of this output: per update, wrap(ψ_m − ψ_m,prev)/Δt_update, held
+    between updates; per block, ``block_rate_rad_s`` = wrap(last update − last update of the previous block)/block
+    duration (paper-model §3.4). With ``ideal`` or ``gaussian_only`` the compass updates at every sample.
+
+    Args:
+        config: the compass configuration.
+        rng: this sensor's generator.
+        dt_s: spacing of the true input (s).
+        stride, offset: the samples taken from an input block.
+        update_stride: inputs between compass updates (the hardware chain only).
+    """
+
+    def __init__(
+        self,
+        config: CompassConfig,
+        rng: np.random.Generator,
+        dt_s: float,
+        stride: int = 1,
+        offset: int = 0,
+        update_stride: int = 1,
+    ) -> None:
+        self.config = config
+        self.rng = rng
+        self.dt_s = dt_s
+        self.stride = stride
+        self.offset = offset
+        held = not (config.ideal or config.gaussian_only)
+        self.mode = COMPASS_IDEAL if config.ideal else COMPASS_GAUSSIAN if config.gaussian_only else COMPASS_HARDWARE
+        self.update_stride = update_stride if held else stride
+        self.update_offset = update_stride // 2 if held else offset
+        self.update_dt_s = self.update_stride * dt_s
+        self._gm_a = math.exp(-self.update_dt_s / config.correlation_time_s)
+        self._gm_gain = config.correlated_std_deg * DEG * math.sqrt(1.0 - self._gm_a**2)
+        self._bound = np.radians(
+            [config.accuracy_deg, config.accuracy_max_deg, config.tilt_threshold_deg, config.tilt_ramp_deg]
+        )
+        self._resolution = config.resolution_deg * DEG
+        self._state = np.zeros(4)
+        self._blocks: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.block_rate_rad_s = 0.0
+
+    def reset(self) -> None:
+        """Forget the held heading and the slowly varying error."""
+        self._state[:] = 0.0
+        self.block_rate_rad_s = 0.0
+
+    def _block(self, n_in: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Update indices, hold map (per sample, index into [previous, updates...]) and buffers for ``n_in``."""
+        if n_in not in self._blocks:
+            updates = np.arange(self.update_offset, n_in, self.update_stride)
+            samples = np.arange(self.offset, n_in, self.stride)
+            hold = np.searchsorted(updates, samples, side="right")
+            n = len(samples)
+            self._blocks[n_in] = (updates, hold, np.zeros(len(updates) + 1), np.zeros(n), np.zeros(n))
+        return self._blocks[n_in]
+
+    def measure(self, psi: np.ndarray, phi: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Heading samples (rad, in [−π, π)) and yaw-rate samples (rad/s) of a block of true ZYX Euler angles.
+
+        Both are buffers reused by the next call; ``block_rate_rad_s`` is set to the block's yaw rate.
+        """
+        updates, hold, scratch, heading, rate = self._block(psi.shape[0])
+        shape = (updates.shape[0],)
+        uniform: np.ndarray = self.rng.random(shape) if self.mode == COMPASS_HARDWARE else np.zeros(shape)
+        draw_normal = self.mode == COMPASS_GAUSSIAN or (self.mode == COMPASS_HARDWARE and self._gm_gain > 0)
+        normal: np.ndarray = self.rng.standard_normal(shape) if draw_normal else np.zeros(shape)
+        self.block_rate_rad_s = _compass_block(
+            psi,
+            phi,
+            theta,
+            updates,
+            hold,
+            uniform,
+            normal,
+            self._bound,
+            self._resolution,
+            self._gm_a,
+            self._gm_gain,
+            self.update_dt_s,
+            self.mode,
+            self._state,
+            scratch,
+            heading,
+            rate,
+        )
+        return heading, rate
