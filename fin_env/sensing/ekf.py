@@ -137,6 +137,8 @@ class AttitudeEKF(ExtendedKalmanFilter):
         Φ = I + Δt·F(x, u) is evaluated at the prior state, then filterpy's ``predict`` runs ``predict_x`` and
         P⁻ = Φ P Φᵀ + Q.
         """
+        self._check_state()
+        _require_shape("u", u, (DIM_U,))
         _require_shape("Q", q, (DIM_X, DIM_X))
         self.dt_s = dt_s
         self.F = np.eye(DIM_X) + dt_s * process_jacobian(self.x, u)

@@ -50,7 +50,7 @@ class InsRun:
     Attributes:
         cycle_t_s: cycle end times (s), shape (C,).
         true_euler_rad: true (φ, θ, ψ) at the cycle ends, shape (C, 3).
-        ekf_rad: EKF (φ̂, θ̂), shape (C, 2); ``ekf_std_rad`` its 1σ, shape (C, 2).
+        ekf_rad: EKF (φ̂, θ̂), shape (C, 2); ``ekf_cov_rad2`` its covariance (C, 2, 2), ``ekf_std_rad`` its 1σ.
         gyro_rad: gyro-only integrated (φ, θ), shape (C, 2).
         true_position_m, dr_position_m, dr_fix_position_m: NED positions: truth, dead reckoning without and with
             position fixes (m), shape (C, 3).
@@ -65,6 +65,7 @@ class InsRun:
     cycle_t_s: np.ndarray
     true_euler_rad: np.ndarray
     ekf_rad: np.ndarray
+    ekf_cov_rad2: np.ndarray
     ekf_std_rad: np.ndarray
     gyro_rad: np.ndarray
     true_position_m: np.ndarray
@@ -217,6 +218,7 @@ def run_ins_experiment(
         cycle_t_s=t_end,
         true_euler_rad=rec["euler"],
         ekf_rad=ekf_x,
+        ekf_cov_rad2=ekf_p,
         ekf_std_rad=np.sqrt(np.stack([ekf_p[:, 0, 0], ekf_p[:, 1, 1]], axis=1)),
         gyro_rad=gyro_x,
         true_position_m=rec["pos"],

@@ -1,0 +1,215 @@
+"""The attitude EKF: Jacobians by finite differences, filterpy algebra, the shape trap, NEES consistency, Fig. 5."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter
+from filterpy.stats import NEES
+from scipy.stats import chi2
+
+from fin_env.config import (
+    AccelerometerConfig,
+    CompassConfig,
+    DepthSensorConfig,
+    EKFConfig,
+    GyroConfig,
+    InsConfig,
+    SensorsConfig,
+    VehicleConfig,
+)
+from fin_env.sensing.ekf import (
+    AttitudeEKF,
+    ShapeTrapError,
+    attitude_from_accel,
+    input_jacobian,
+    measurement_jacobian,
+    measurement_model,
+    process_jacobian,
+    process_model,
+)
+from fin_env.sensing.experiment import run_ins_experiment
+
+G = 9.81
+
+
+def central_difference(func: Callable[[np.ndarray], np.ndarray], x: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    cols = []
+    for i in range(len(x)):
+        step = np.zeros_like(x)
+        step[i] = h
+        cols.append((func(x + step) - func(x - step)) / (2 * h))
+    return np.column_stack(cols)
+
+
+@pytest.mark.parametrize("point", range(25))
+def test_jacobians_match_finite_differences(point: int) -> None:
+    rng = np.random.default_rng(point)
+    x = rng.uniform(np.radians([-60.0, -60.0]), np.radians([60.0, 60.0]))
+    u = rng.uniform(-1.0, 1.0, 3)
+    f_x = central_difference(lambda xx: process_model(xx, u), x)
+    f_u = central_difference(lambda uu: process_model(x, uu), u)
+    h_x = central_difference(lambda xx: measurement_model(xx, G), x)
+    assert np.abs(process_jacobian(x, u) - f_x).max() <= 1e-6
+    assert np.abs(input_jacobian(x) - f_u).max() <= 1e-6
+    assert np.abs(measurement_jacobian(x, G) - h_x).max() <= 1e-6
+
+
+def test_models_match_the_paper_and_invert() -> None:
+    x = np.radians([12.0, -7.0])
+    phi, theta = x
+    u = np.array([0.1, -0.2, 0.3])
+    expected_f = [
+        u[0] + u[1] * math.sin(phi) * math.tan(theta) + u[2] * math.cos(phi) * math.tan(theta),
+        u[1] * math.cos(phi) - u[2] * math.sin(phi),
+    ]
+    np.testing.assert_allclose(process_model(x, u), expected_f)
+    np.testing.assert_allclose(
+        measurement_model(x, G),
+        [G * math.sin(theta), -G * math.cos(theta) * math.sin(phi), -G * math.cos(theta) * math.cos(phi)],
+    )
+    np.testing.assert_allclose(attitude_from_accel(measurement_model(x, G)), x, atol=1e-12)
+
+
+def test_propagate_and_update_are_the_ekf_equations() -> None:
+    """Against hand-written EKF algebra: x⁻ = x + Δt f, P⁻ = ΦPΦᵀ + Q, Joseph-form update."""
+    ekf = AttitudeEKF(G)
+    x0, p0 = np.radians([3.0, -5.0]), np.diag([1e-3, 2e-3])
+    ekf.initialise(x0, p0)
+    u, dt, q = np.array([0.05, 0.1, -0.02]), 0.4, np.diag([1e-5, 2e-5])
+    ekf.propagate(u, dt, q)
+    phi = np.eye(2) + dt * process_jacobian(x0, u)
+    x_prior = x0 + dt * process_model(x0, u)
+    p_prior = phi @ p0 @ phi.T + q
+    np.testing.assert_allclose(ekf.x, x_prior)
+    np.testing.assert_allclose(ekf.P, p_prior)
+    z, r = np.array([-0.9, 0.5, -9.7]), np.diag([4e-4, 4e-4, 6e-4])
+    ekf.correct(z, r)
+    h = measurement_jacobian(x_prior, G)
+    k = p_prior @ h.T @ np.linalg.inv(h @ p_prior @ h.T + r)
+    x_post = x_prior + k @ (z - measurement_model(x_prior, G))
+    i_kh = np.eye(2) - k @ h
+    np.testing.assert_allclose(ekf.x, x_post, rtol=1e-10)
+    np.testing.assert_allclose(ekf.P, i_kh @ p_prior @ i_kh.T + k @ r @ k.T, rtol=1e-10)
+    assert ekf.x.shape == (2,) and ekf.P.shape == (2, 2)
+
+
+def test_filterpy_shape_trap_exists_and_is_guarded() -> None:
+    # the trap itself, in plain filterpy: column-vector x with a 1-D z silently turns x into a matrix
+    plain = ExtendedKalmanFilter(dim_x=2, dim_z=3)
+    plain.x = np.zeros((2, 1))
+    plain.P = np.eye(2) * 0.01
+    plain.R = np.eye(3) * 1e-3
+    plain.update(
+        np.array([0.1, 0.0, -9.8]),
+        lambda x: measurement_jacobian(x.ravel(), G),
+        lambda x: measurement_model(x.ravel(), G),
+    )
+    assert plain.x.shape != (2, 1)  # corrupted, no error raised
+    # our subclass refuses both halves of the mismatch
+    ekf = AttitudeEKF(G)
+    ekf.initialise(np.zeros(2), np.eye(2) * 0.01)
+    with pytest.raises(ShapeTrapError, match="z has shape"):
+        ekf.correct(np.array([[0.1], [0.0], [-9.8]]), np.eye(3) * 1e-3)
+    ekf.x = np.zeros((2, 1))
+    with pytest.raises(ShapeTrapError, match="x has shape"):
+        ekf.correct(np.array([0.1, 0.0, -9.8]), np.eye(3) * 1e-3)
+    with pytest.raises(ShapeTrapError):
+        ekf.propagate(np.zeros(3), 0.4, np.eye(2))
+    with pytest.raises(AssertionError):  # the guard is an assertion, but survives python -O
+        ekf.predict(u=np.zeros(3))
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# the paper's result: EKF tracks, gyro integration drifts (Fig. 5, paper-model §8 row 10)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_ekf_tracks_while_gyro_integration_drifts(two_fin: VehicleConfig, seed: int) -> None:
+    m = run_ins_experiment(two_fin, duration_s=30.0, seed=seed).metrics
+    assert 8.0 < m["true_pitch_peak_deg"] < 13.0  # the excitation really swings ±10° of pitch
+    assert m["true_roll_peak_deg"] > 3.0
+    assert m["ekf_pitch_rms_deg"] < 1.5
+    assert m["ekf_roll_rms_deg"] < 1.5
+    assert m["gyro_pitch_error_final_deg"] > 5.0
+    assert m["gyro_roll_error_final_deg"] > 5.0
+
+
+def test_drift_is_the_gyro_not_the_integrator(two_fin: VehicleConfig) -> None:
+    """With an ideal gyro and compass, pure integration stays within a fraction of a degree over 30 s."""
+    sensors = SensorsConfig(gyro=GyroConfig(ideal=True), compass=CompassConfig(ideal=True))
+    m = run_ins_experiment(two_fin, InsConfig(sensors=sensors), duration_s=30.0, seed=0).metrics
+    assert m["gyro_pitch_error_final_deg"] < 0.5
+    assert m["gyro_roll_error_final_deg"] < 0.5
+
+
+@pytest.mark.parametrize(
+    "ekf",
+    [EKFConfig(policy="honest"), EKFConfig(mode="sensor_rate"), EKFConfig(mode="sensor_rate", policy="honest")],
+    ids=["honest", "sensor_rate", "sensor_rate_honest"],
+)
+def test_other_policies_and_modes_also_track(two_fin: VehicleConfig, ekf: EKFConfig) -> None:
+    m = run_ins_experiment(two_fin, InsConfig(ekf=ekf), duration_s=30.0, seed=0).metrics
+    assert m["ekf_pitch_rms_deg"] < 1.5 and m["ekf_roll_rms_deg"] < 1.5
+
+
+def test_mid_cycle_alignment_removes_the_half_cycle_lag(two_fin: VehicleConfig) -> None:
+    """Updating the cycle-end state with a cycle average (centred half a cycle earlier) doubles the pitch error."""
+    aligned = run_ins_experiment(two_fin, duration_s=30.0, seed=0).metrics
+    naive = run_ins_experiment(two_fin, InsConfig(ekf=EKFConfig(alignment="cycle_end")), duration_s=30.0, seed=0)
+    assert naive.metrics["ekf_pitch_rms_deg"] > 1.5 * aligned["ekf_pitch_rms_deg"]
+
+
+def test_honest_policy_is_not_overconfident(two_fin: VehicleConfig) -> None:
+    """With the 8-bit hardware chain the 'paper' Q/R is far too confident; the 'honest' one covers its errors."""
+    paper = run_ins_experiment(two_fin, duration_s=30.0, seed=0).metrics["ekf_nees_mean"]
+    honest = run_ins_experiment(two_fin, InsConfig(ekf=EKFConfig(policy="honest")), duration_s=30.0, seed=0)
+    assert paper > 10.0
+    assert honest.metrics["ekf_nees_mean"] < 2.0
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# consistency with ideal-but-noisy sensors (NEES, filterpy.stats)
+
+# At the datasheet noise densities the cycle-averaged white noise (≈ 0.03°) is smaller than what the paper's h(x)
+# leaves out (ω × v and the cycle-mean ν̇, ≈ 0.02 m/s² ≈ 0.15°), so NEES would measure that model simplification.
+# The test raises the white noise until it dominates (20× the accelerometer density, 0.3 °/s/√Hz on the gyro); the
+# covariance bookkeeping under test (σ² = density² × equivalent bandwidth, /N for the cycle average, G Σ Gᵀ) is the
+# same at any level.
+NOISY = SensorsConfig(
+    accelerometer=AccelerometerConfig(gaussian_only=True, noise_density_ug_per_rthz=(5600.0, 5600.0, 7000.0)),
+    gyro=GyroConfig(gaussian_only=True, noise_density_dps_per_rthz=0.3),
+    compass=CompassConfig(gaussian_only=True),
+    depth=DepthSensorConfig(gaussian_only=True),
+)
+N_RUNS, WARM_UP = 50, 10
+
+
+def ensemble_nees(two_fin: VehicleConfig, ekf: EKFConfig) -> np.ndarray:
+    ins = InsConfig(sensors=NOISY, ekf=ekf)
+    runs = [run_ins_experiment(two_fin, ins, duration_s=30.0, seed=seed) for seed in range(N_RUNS)]
+    per_run = []
+    for run in runs:
+        nees = NEES(run.true_euler_rad[:, :2], run.ekf_rad, run.ekf_cov_rad2)
+        np.testing.assert_allclose(nees, run.nees)
+        per_run.append(nees)
+    return np.mean(per_run, axis=0)[WARM_UP:]
+
+
+def test_nees_inside_the_95_percent_chi_square_band(two_fin: VehicleConfig) -> None:
+    average = ensemble_nees(two_fin, EKFConfig(model_noise_deg=0.05))
+    low, high = chi2.ppf([0.025, 0.975], df=2 * N_RUNS) / N_RUNS  # [1.48, 2.59] for 50 runs of a 2-state filter
+    assert low < average.mean() < high
+    inside = np.mean((average > low) & (average < high))
+    assert inside > 0.8
+    assert np.mean(average > high) < 0.2
+
+
+def test_nees_detects_a_wrong_noise_bandwidth(two_fin: VehicleConfig) -> None:
+    """σ² from the cutoff instead of the equivalent bandwidth under-states Q and R by π/2: NEES leaves the band."""
+    average = ensemble_nees(two_fin, EKFConfig(model_noise_deg=0.05, noise_bandwidth="cutoff"))
+    high = chi2.ppf(0.975, df=2 * N_RUNS) / N_RUNS
+    assert average.mean() > high
