@@ -30,14 +30,15 @@ import math
 import numpy as np
 
 from fin_env.config import EKFConfig, SensorsConfig
-from fin_env.sensing.ekf import AttitudeEKF, GyroIntegrator, attitude_from_accel, input_jacobian, process_jacobian
-from fin_env.sensing.ekf import process_model as _f
+from fin_env.sensing.ekf import AttitudeEKF, GyroIntegrator, attitude_from_accel, process_jacobian, process_model
 from fin_env.sensing.sensors import DEG, STANDARD_GRAVITY
 from fin_env.sensing.suite import CycleSamples
 
 __all__ = ["AttitudeEstimator", "NoisePolicy"]
 
 R_FLOOR_M_S2 = 1e-4
+_I2 = np.eye(2)
+_I2.setflags(write=False)
 
 
 class NoisePolicy:
@@ -70,22 +71,32 @@ class NoisePolicy:
         """Variance of a compass-derivative yaw rate taken over ``interval_s`` (rad²/s²)."""
         return 2.0 * self.heading_var / interval_s**2
 
-    def rate_input_cov(self, rate: np.ndarray, n_avg: int, yaw_interval_s: float) -> np.ndarray:
-        """Σ_u = diag(σ_p², σ_q², σ_r²) of a rate input averaged over ``n_avg`` samples."""
-        var = np.array([self.rate_var / n_avg, self.rate_var / n_avg, self.yaw_rate_var(yaw_interval_s)])
+    def rate_input_var(self, rate: np.ndarray, n_avg: int, yaw_interval_s: float) -> tuple[float, float, float]:
+        """(σ_p², σ_q², σ_r²) of a rate input [p, q, r] whose p, q are averages of ``n_avg`` samples."""
+        var_p = var_q = self.rate_var / n_avg
+        var_r = self.yaw_rate_var(yaw_interval_s)
         if self.ekf.policy == "honest":
-            var += (self.ekf.honest_rate_floor_dps * DEG) ** 2
-            if self.hardware_gyro:
+            floor = (self.ekf.honest_rate_floor_dps * DEG) ** 2
+            var_p, var_q, var_r = var_p + floor, var_q + floor, var_r + floor
+            if self.hardware_gyro:  # square-law resolution k·(2|n| + 1) at the measured rate, uniform
                 k = self.k_rad_s
-                counts = np.sqrt(np.abs(rate[:2]) / k)
-                var[:2] += (k * (2.0 * counts + 1.0)) ** 2 / 12.0
-        return np.diag(var)
+                var_p += (k * (2.0 * math.sqrt(abs(rate[0]) / k) + 1.0)) ** 2 / 12.0
+                var_q += (k * (2.0 * math.sqrt(abs(rate[1]) / k) + 1.0)) ** 2 / 12.0
+        return var_p, var_q, var_r
+
+    def rate_input_cov(self, rate: np.ndarray, n_avg: int, yaw_interval_s: float) -> np.ndarray:
+        """Σ_u = diag(σ_p², σ_q², σ_r²) (see ``rate_input_var``)."""
+        return np.diag(self.rate_input_var(rate, n_avg, yaw_interval_s))
 
     def process_cov(self, x: np.ndarray, u: np.ndarray, dt_s: float, n_avg: int, yaw_interval_s: float) -> np.ndarray:
-        """Q_k = Δt²·G Σ_u Gᵀ + σ_m²·(Δt/T)·I."""
-        g = input_jacobian(x)
-        q = dt_s**2 * g @ self.rate_input_cov(u, n_avg, yaw_interval_s) @ g.T
-        return q + self.model_var * (dt_s / self.cycle_s) * np.eye(2)
+        """Q_k = Δt²·G Σ_u Gᵀ + σ_m²·(Δt/T)·I, written out for the diagonal Σ_u (G = ``input_jacobian``)."""
+        var_p, var_q, var_r = self.rate_input_var(u, n_avg, yaw_interval_s)
+        s, c, t = math.sin(x[0]), math.cos(x[0]), math.tan(x[1])
+        dt2, model = dt_s * dt_s, self.model_var * dt_s / self.cycle_s
+        q00 = dt2 * (var_p + t * t * (s * s * var_q + c * c * var_r)) + model
+        q01 = dt2 * s * c * t * (var_q - var_r)
+        q11 = dt2 * (c * c * var_q + s * s * var_r) + model
+        return np.array([[q00, q01], [q01, q11]])
 
     def measurement_cov(self, z: np.ndarray, n_avg: int, raw: bool) -> np.ndarray:
         """R_k of an accelerometer reading averaged over ``n_avg`` samples (``raw``: a single sample, flapping in)."""
@@ -149,9 +160,9 @@ class AttitudeEstimator:
         """Output = the filter state carried ``dt_s`` ahead on the gyro (not fed back), with its covariance."""
         x = self.filter.x
         u = np.array([rate[0], rate[1], r])
-        phi = np.eye(2) + dt_s * process_jacobian(x, u)
+        phi = _I2 + dt_s * process_jacobian(x, u)
         q = self.policy.process_cov(x, u, dt_s, n_avg, yaw_interval_s)
-        self.estimate = x + dt_s * _f(x, u)
+        self.estimate = x + dt_s * process_model(x, u)
         self.covariance = phi @ self.filter.P @ phi.T + q
 
     def step_cycle(self, s: CycleSamples) -> np.ndarray:

@@ -38,6 +38,8 @@ __all__ = [
 ]
 
 DIM_X, DIM_Z, DIM_U = 2, 3, 3
+_I2 = np.eye(DIM_X)
+_I2.setflags(write=False)
 
 
 class ShapeTrapError(AssertionError):
@@ -90,9 +92,10 @@ def attitude_from_accel(accel_m_s2: np.ndarray) -> np.ndarray:
 
 
 def _require_shape(name: str, value: Any, shape: tuple[int, ...]) -> None:
-    if np.shape(value) != shape:
+    actual = value.shape if isinstance(value, np.ndarray) else np.shape(value)
+    if actual != shape:
         raise ShapeTrapError(
-            f"{name} has shape {np.shape(value)}, expected {shape}: the attitude EKF keeps every vector 1-D "
+            f"{name} has shape {actual}, expected {shape}: the attitude EKF keeps every vector 1-D "
             "(a column vector next to a 1-D one would broadcast inside filterpy and corrupt x)"
         )
 
@@ -141,7 +144,7 @@ class AttitudeEKF(ExtendedKalmanFilter):
         _require_shape("u", u, (DIM_U,))
         _require_shape("Q", q, (DIM_X, DIM_X))
         self.dt_s = dt_s
-        self.F = np.eye(DIM_X) + dt_s * process_jacobian(self.x, u)
+        self.F = _I2 + dt_s * process_jacobian(self.x, u)
         self.Q = q
         self.predict(u=u)
         self._check_state()

@@ -21,6 +21,7 @@ from fin_env.config import (
     SensorsConfig,
     VehicleConfig,
 )
+from fin_env.sensing.attitude import NoisePolicy
 from fin_env.sensing.ekf import (
     AttitudeEKF,
     ShapeTrapError,
@@ -95,6 +96,23 @@ def test_propagate_and_update_are_the_ekf_equations() -> None:
     np.testing.assert_allclose(ekf.x, x_post, rtol=1e-10)
     np.testing.assert_allclose(ekf.P, i_kh @ p_prior @ i_kh.T + k @ r @ k.T, rtol=1e-10)
     assert ekf.x.shape == (2,) and ekf.P.shape == (2, 2)
+
+
+@pytest.mark.parametrize("policy", ["paper", "honest"])
+def test_process_noise_is_g_sigma_gt(policy: str) -> None:
+    """Q = Δt²·G Σ_u Gᵀ + σ_m²(Δt/T)·I; the closed form against the matrix product."""
+    noise = NoisePolicy(EKFConfig(policy=policy), SensorsConfig(), G, 0.4)
+    x, u = np.radians([20.0, -35.0]), np.array([0.3, -0.2, 0.1])
+    sigma_u = noise.rate_input_cov(u, 20, 0.4)
+    g = input_jacobian(x)
+    expected = 0.4**2 * g @ sigma_u @ g.T + noise.model_var * np.eye(2)
+    np.testing.assert_allclose(noise.process_cov(x, u, 0.4, 20, 0.4), expected, rtol=1e-12)
+    # paper: σ² = density² × (π/2)·f_c, averaged over 20 samples; r from ±1° compass differences over 0.4 s
+    if policy == "paper":
+        gyro_var = (math.radians(0.014)) ** 2 * math.pi / 2 * 140.0 / 20
+        np.testing.assert_allclose(np.diag(sigma_u), [gyro_var, gyro_var, 2 * math.radians(1.0) ** 2 / 3 / 0.16])
+        accel_var = (np.array([280.0, 280.0, 350.0]) * 1e-6 * 9.80665) ** 2 * math.pi / 2 * 50.0 / 20 + 1e-8
+        np.testing.assert_allclose(np.diag(noise.measurement_cov(np.array([0, 0, -G]), 20, raw=False)), accel_var)
 
 
 def test_filterpy_shape_trap_exists_and_is_guarded() -> None:
