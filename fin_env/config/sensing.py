@@ -280,7 +280,9 @@ class ExcitationConfig(StrictModel):
     """Scripted open-loop fin commands that excite pitch and roll (the Fig. 5 run, paper-model §8 row 10).
 
     Per fin: thrust membership μ_T ± differential (left +, right −); lift membership
-    μ_L = A_θ·sin(2πt/T_θ) ± A_φ·sin(2πt/T_φ) (left +, right −), latched once per fin cycle.
+    μ_L = a_θ·A_θ·sin(2πt/T_θ) ± a_φ·A_φ·sin(2πt/T_φ) (left +, right −), latched once per fin cycle. The arm factors
+    a_θ = reference pitch arm / Σ|x_i| and a_φ = reference roll arm / Σ|y_i| give every vehicle the pitching and
+    rolling moment the two-fin vehicle gets (its fins at x = 0.05 m, y = ±0.10 m).
     """
 
     thrust_membership: float = Field(default=0.5, ge=-1, le=1, description="Common thrust membership.")
@@ -296,3 +298,9 @@ class ExcitationConfig(StrictModel):
         default=0.06, ge=0, le=1, description="Differential lift membership amplitude A_φ."
     )
     roll_period_s: float = Field(default=6.0, gt=0, description="Period of the differential lift sinusoid T_φ (s).")
+    pitch_reference_arm_m: float = Field(
+        default=0.1, gt=0, description="Σ|x_i| of the fins at which A_θ applies unscaled (m): the two-fin vehicle's."
+    )
+    roll_reference_arm_m: float = Field(
+        default=0.2, gt=0, description="Σ|y_i| of the fins at which A_φ applies unscaled (m): the two-fin vehicle's."
+    )

@@ -31,13 +31,18 @@ def excitation_memberships(
     """Per-fin (thrust, lift) memberships of the scripted excitation at time ``t_s``, clipped to [−1, 1].
 
     Port fins (y < 0) get +differential, starboard fins −. The pitch lift acts with the sign of a fin's x when the
-    fins sit both fore and aft of the CG (four fins: fore/aft differential lift pitches), else on every fin.
+    fins sit both fore and aft of the CG (four fins: fore/aft differential lift pitches), else on every fin. Both
+    lift amplitudes are scaled by the reference moment arms (see ``ExcitationConfig``).
     """
     x, y = fin_positions_m[:, 0], fin_positions_m[:, 1]
     side = np.where(y < 0.0, 1.0, -1.0)
     pitch_sign = np.sign(x) if (x.min() < 0.0 < x.max()) else np.ones_like(x)
-    pitch = excitation.pitch_lift_amplitude * math.sin(2.0 * math.pi * t_s / excitation.pitch_period_s)
-    roll = excitation.roll_lift_amplitude * math.sin(2.0 * math.pi * t_s / excitation.roll_period_s)
+    pitch_arm = max(float(np.abs(x).sum()), 1e-9)
+    roll_arm = max(float(np.abs(y).sum()), 1e-9)
+    pitch = excitation.pitch_lift_amplitude * excitation.pitch_reference_arm_m / pitch_arm
+    pitch *= math.sin(2.0 * math.pi * t_s / excitation.pitch_period_s)
+    roll = excitation.roll_lift_amplitude * excitation.roll_reference_arm_m / roll_arm
+    roll *= math.sin(2.0 * math.pi * t_s / excitation.roll_period_s)
     thrust = np.clip(excitation.thrust_membership + side * excitation.thrust_differential, -1.0, 1.0)
     lift = np.clip(pitch * pitch_sign + side * roll, -1.0, 1.0)
     return thrust, lift

@@ -156,6 +156,14 @@ def test_ekf_tracks_while_gyro_integration_drifts(two_fin: VehicleConfig, seed: 
     assert m["gyro_roll_error_final_deg"] > 5.0
 
 
+def test_four_fin_vehicle_gets_the_same_excitation_and_result(four_fin: VehicleConfig) -> None:
+    """Fore/aft differential lift on four fins, scaled by the moment arms, swings the same ±10° (paper-model §7)."""
+    m = run_ins_experiment(four_fin, duration_s=30.0, seed=0).metrics
+    assert 8.0 < m["true_pitch_peak_deg"] < 13.0 and m["true_roll_peak_deg"] > 3.0
+    assert m["ekf_pitch_rms_deg"] < 1.5 and m["ekf_roll_rms_deg"] < 1.5
+    assert m["gyro_pitch_error_final_deg"] > 5.0 and m["gyro_roll_error_final_deg"] > 5.0
+
+
 def test_drift_is_the_gyro_not_the_integrator(two_fin: VehicleConfig) -> None:
     """With an ideal gyro and compass, pure integration stays within a fraction of a degree over 30 s."""
     sensors = SensorsConfig(gyro=GyroConfig(ideal=True), compass=CompassConfig(ideal=True))
