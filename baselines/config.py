@@ -60,6 +60,14 @@ class MembershipGains(StrictModel):
 
     cruise: CruiseGains
     hover: HoverGains
+    yaw_rate_filter_s: float = Field(
+        ge=0, description="Time constant of a first-order low-pass on the compass-derivative yaw rate (s); 0 = off."
+    )
+    rate_bias_time_s: float = Field(
+        ge=0,
+        description="Time constant (s) of the gyro-bias observer: the slow mean of gyro rate minus the EKF attitude "
+        "rate is taken off the rates the loops damp with; 0 = off.",
+    )
     delay_compensation: bool = Field(
         description="Extrapolate the cycle-mean rates to the cycle end and lead the attitude by half a cycle."
     )

@@ -102,8 +102,16 @@ class MembershipController:
             "yaw": _Loop(h.yaw, dt),
         }
         self._heading_error = np.zeros(0)
-        self._prev_rates = np.zeros((0, 3))
+        self._prev_rates = np.zeros((0, 2))
+        self._yaw_rate = np.zeros(0)
+        self._prev_attitude = np.zeros((0, 2))
+        self._rate_bias = np.zeros((0, 2))
+        self.cycle_s = dt
+        tau_b = self.gains.rate_bias_time_s
+        self.rate_bias_alpha = 0.0 if tau_b == 0 else 1.0 - math.exp(-dt / tau_b)
         self.lead_s = 0.5 * dt if self.gains.delay_compensation else 0.0
+        tau = self.gains.yaw_rate_filter_s
+        self.yaw_rate_alpha = 1.0 if tau == 0 else 1.0 - math.exp(-dt / tau)
         self.last_memberships: dict[str, np.ndarray] = {}
 
     def reset(self, n_envs: int = 1, mask: np.ndarray | None = None) -> None:
@@ -112,10 +120,16 @@ class MembershipController:
             loop.reset(n_envs, mask)
         if self._heading_error.shape != (n_envs,):
             self._heading_error = np.full(n_envs, np.nan)
-            self._prev_rates = np.full((n_envs, 3), np.nan)
+            self._prev_rates = np.full((n_envs, 2), np.nan)
+            self._yaw_rate = np.full(n_envs, np.nan)
+            self._prev_attitude = np.full((n_envs, 2), np.nan)
+            self._rate_bias = np.zeros((n_envs, 2))
         elif mask is not None:
+            self._prev_attitude[mask] = np.nan
+            self._rate_bias[mask] = 0.0
             self._heading_error[mask] = np.nan
             self._prev_rates[mask] = np.nan
+            self._yaw_rate[mask] = np.nan
 
     def _unwrapped_heading_error(self, sin_e: np.ndarray, cos_e: np.ndarray) -> np.ndarray:
         measured = np.arctan2(sin_e, cos_e)
@@ -160,19 +174,34 @@ class MembershipController:
         return (actions[0] if single else actions), state
 
     def _compensate_delay(self, obs: np.ndarray) -> np.ndarray:
-        """Predict rates and attitude half a cycle ahead (the command acts over the coming cycle).
+        """Filter the compass yaw rate; predict roll/pitch rates and attitude half a cycle ahead.
+
+        The compass-derivative yaw rate is noisy (about 2 °/s per cycle from the ±1° compass); a first-order
+        low-pass (``yaw_rate_filter_s``) keeps that noise out of the thrust differential.
 
         The observed rates are cycle means, centred half a cycle in the past; extrapolating them linearly to the
         cycle end (1.5·ω̄_k − 0.5·ω̄_{k−1}) and leading the attitude by ω·T/2 removes most of the sample-and-hold
         lag that otherwise drives the lightly damped roll mode into a limit cycle.
         """
+        out = obs.copy()
+        raw_r = obs[:, Obs.YAW_RATE]
+        prev_r = np.where(np.isnan(self._yaw_rate), raw_r, self._yaw_rate)
+        self._yaw_rate = prev_r + self.yaw_rate_alpha * (raw_r - prev_r)
+        out[:, Obs.YAW_RATE] = self._yaw_rate
         if self.lead_s == 0.0:
-            return obs
-        slots = [Obs.ROLL_RATE, Obs.PITCH_RATE, Obs.YAW_RATE]
-        rates = obs[:, slots]
+            return out
+        slots = [Obs.ROLL_RATE, Obs.PITCH_RATE]
+        rates = out[:, slots]
+        if self.rate_bias_alpha > 0.0:
+            attitude = obs[:, [Obs.ROLL, Obs.PITCH]]
+            known = ~np.isnan(self._prev_attitude[:, 0])
+            attitude_rate = (attitude - np.nan_to_num(self._prev_attitude)) / self.cycle_s
+            innovation = np.where(known[:, None], rates - attitude_rate - self._rate_bias, 0.0)
+            self._rate_bias = self._rate_bias + self.rate_bias_alpha * innovation
+            self._prev_attitude = attitude.copy()
+            rates = rates - self._rate_bias
         prev = np.where(np.isnan(self._prev_rates), rates, self._prev_rates)
         self._prev_rates = rates.copy()
-        out = obs.copy()
         out[:, slots] = 1.5 * rates - 0.5 * prev
         out[:, Obs.ROLL] += self.lead_s * out[:, Obs.ROLL_RATE]
         out[:, Obs.PITCH] += self.lead_s * out[:, Obs.PITCH_RATE]

@@ -192,6 +192,60 @@ def cmd_ekf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_maneuver(args: argparse.Namespace) -> int:
+    """A paper maneuver closed loop with sensors and the EKF, flown by the membership controller."""
+    from agents.maneuvers import MANEUVERS, run_maneuver
+    from fin_env.degradation import parse_fin_efficiency_shorthand
+
+    spec = MANEUVERS[args.name]
+    vehicle = load_vehicle(args.vehicle or spec.vehicle)
+    items = parse_fin_efficiency_shorthand(args.degrade or [], vehicle.fin_model.fin_names)
+    result_run = run_maneuver(
+        args.name,
+        vehicle=vehicle,
+        degradation=[item.model_dump() for item in items],
+        drag_scale=args.drag_scale,
+        seed=args.seed,
+        obs_mode="truth" if args.truth else "ekf",
+        duration_s=args.duration,
+    )
+    result: dict[str, Any] = dict(result_run.metrics)
+    result.update(maneuver=args.name, vehicle=vehicle.name, seed=args.seed)
+    if args.out:
+        from fin_env.rendering import plot_trajectory
+
+        out = Path(args.out)
+        result_run.trajectory.to_csv(out / f"{args.name}.csv")
+        plot_trajectory(result_run.trajectory, out / f"{args.name}.png", f"{args.name} ({vehicle.name})")
+        result["csv"], result["figure"] = str(out / f"{args.name}.csv"), str(out / f"{args.name}.png")
+    _emit(args, result, f"maneuver {args.name} ({vehicle.name}): {spec.description}")
+    return 0
+
+
+def cmd_paper(args: argparse.Namespace) -> int:
+    """Every acceptance target of the paper (paper-model §8), closed loop, with bands and verdicts."""
+    from agents.paper import paper_table, write_report
+
+    progress = None if args.json else (lambda key: print(f"  running {key} ...", file=sys.stderr))
+    rows, runs = paper_table(seed=args.seed, progress=progress)
+    result: dict[str, Any] = {
+        "targets": [r.as_dict() for r in rows],
+        "passed": sum(r.passed for r in rows),
+        "total": len(rows),
+    }
+    if args.out:
+        result["report"] = str(write_report(rows, runs, Path(args.out)))
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    for r in rows:
+        print(f"  {r.id:>2}  {'PASS' if r.passed else 'FAIL'}  {r.name:<44} {r.value:8.3f}   band {r.band}")
+    print(
+        f"{result['passed']} of {result['total']} targets pass" + (f"; report: {result['report']}" if args.out else "")
+    )
+    return 0
+
+
 # --------------------------------------------------------------------------------------------------------------------
 # parser
 
@@ -213,6 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
         "thrust-drag": (cmd_thrust_drag, "fin thrust vs hull drag and their crossing speed (Fig. 8)"),
         "open-loop": (cmd_open_loop, "fixed fin memberships from hover: speed metrics"),
         "bench": (cmd_bench, "speed of the simulator"),
+        "maneuver": (cmd_maneuver, "a paper maneuver closed loop (straight, yaw, climb, hover)"),
+        "paper": (cmd_paper, "the paper's acceptance table (§8), every target with its band"),
         "demo": (cmd_demo, "the main job: paper checks written to a report folder"),
         "ekf": (cmd_ekf, "INS run: attitude EKF vs gyro integration (Fig. 5) and dead reckoning"),
     }
@@ -236,6 +292,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plant", action="store_true", help="time the plant alone (one fin cycle of RK4 substeps)")
     p.add_argument("--cycles", type=int, default=2000, help="fin cycles per timed run (default 2000)")
     p.add_argument("--repeats", type=int, default=5, help="timed runs; the median is reported (default 5)")
+    p = parsers["maneuver"]
+    p.add_argument("name", choices=["straight", "yaw", "climb", "hover"], help="the maneuver")
+    p.add_argument("--vehicle", default=None, help="vehicle (default: the maneuver's own; two_fin, four_fin or a YAML)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--out", metavar="DIR", help="write the trajectory CSV and the figure PNG here")
+    p.add_argument("--degrade", action="append", metavar="FIN=EFFICIENCY", help="thrust efficiency of a fin, in [0, 1]")
+    p.add_argument("--drag-scale", type=_positive_float, default=1.0, help="multiply hull drag (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    p.add_argument("--duration", type=_positive_float, default=None, help="override the maneuver's duration (s)")
+    p.add_argument("--truth", action="store_true", help="let the controller read the true state instead of the INS")
+    p = parsers["paper"]
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--out", metavar="DIR", help="write a Markdown report with every figure here")
+    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     p = parsers["demo"]
     p.add_argument("--out", default="fin-env-report", metavar="DIR", help="report folder (default fin-env-report)")
     p = parsers["ekf"]

@@ -213,7 +213,11 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self.true_estimate = self._truth.update(self.plant)
         failure = self._physical_failure()
         if failure is None:
-            self.estimate = self.true_estimate if self.obs_mode == "truth" else self._ins.update(self.plant)
+            self.estimate = (
+                self.true_estimate
+                if self.obs_mode == "truth"
+                else self._ins.update(self.plant, command[:, 0], command[:, 1], command[:, 2] * self.bias_limit_rad)
+            )
         self._prev_action = applied
         terms = self._reward_terms(applied) if failure is None else {k: 0.0 for k in self.default_reward_weights()}
         success, stop_on_success = self._task_status() if failure is None else (False, False)

@@ -1,0 +1,152 @@
+"""The onboard INS as the environment uses it: sensors → cycle averages → attitude EKF, compass, depth, dead reckoning.
+
+``InertialNavigation`` turns each fin cycle of the plant's substep record into the ``Estimate`` the observation is
+built from, using only what the vehicle can know: sensor samples, its own fin commands (for the fin-model speed
+estimate, which assumes healthy fins) and its launch point. At ``reset`` the vehicle is sampled for one cycle held
+at its initial state (a pre-launch calibration cycle) so the EKF starts from the accelerometer like the paper's.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from pydantic import ValidationError
+
+from fin_env.config import ConfigError, InsConfig, VehicleConfig, format_validation_error
+from fin_env.dynamics.packing import I_NU
+from fin_env.dynamics.plant import Plant
+from fin_env.envs.estimation import Estimate
+from fin_env.sensing.attitude import AttitudeEstimator
+from fin_env.sensing.ekf import attitude_from_accel
+from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed
+from fin_env.sensing.suite import CycleSamples, SensorSuite
+
+__all__ = ["InertialNavigation", "parse_ins_config", "scale_sensor_noise"]
+
+
+def parse_ins_config(overrides: dict[str, Any] | InsConfig | None) -> InsConfig:
+    """Validate the env's ``sensors=`` argument (keys ``sensors``, ``ekf``, ``dead_reckoning``)."""
+    if isinstance(overrides, InsConfig):
+        return overrides
+    try:
+        return InsConfig.model_validate(overrides or {})
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error("sensors", exc)) from None
+
+
+def scale_sensor_noise(config: InsConfig, scale: float) -> InsConfig:
+    """The same INS with every white-noise level and compass error bound multiplied by ``scale``."""
+    if scale == 1.0:
+        return config
+    s = config.sensors
+    sensors = s.model_copy(
+        update={
+            "accelerometer": s.accelerometer.model_copy(
+                update={
+                    "noise_density_ug_per_rthz": tuple(v * scale for v in s.accelerometer.noise_density_ug_per_rthz)
+                }
+            ),
+            "gyro": s.gyro.model_copy(
+                update={
+                    "noise_density_dps_per_rthz": s.gyro.noise_density_dps_per_rthz * scale,
+                    "count_noise_std": s.gyro.count_noise_std * scale,
+                }
+            ),
+            "depth": s.depth.model_copy(update={"noise_std_m": s.depth.noise_std_m * scale}),
+            "compass": s.compass.model_copy(
+                update={
+                    "accuracy_deg": s.compass.accuracy_deg * scale,
+                    "accuracy_max_deg": s.compass.accuracy_max_deg * scale,
+                    "correlated_std_deg": s.compass.correlated_std_deg * scale,
+                }
+            ),
+        }
+    )
+    return config.model_copy(update={"sensors": sensors})
+
+
+class InertialNavigation:
+    """Sensors, attitude EKF, compass heading, depth and dead reckoning, stepped once per fin cycle.
+
+    Args:
+        vehicle: the vehicle (its nominal model is what the fin-model speed estimate assumes).
+        overrides: INS configuration overrides (``InsConfig`` fields).
+        raw_attitude: report the accelerometer tilt of the cycle mean instead of the EKF (the ``raw_sensors``
+            observation ablation).
+    """
+
+    def __init__(
+        self, vehicle: VehicleConfig, overrides: dict[str, Any] | InsConfig | None = None, raw_attitude: bool = False
+    ) -> None:
+        self.vehicle = vehicle
+        self.config = parse_ins_config(overrides)
+        self.raw_attitude = raw_attitude
+        self.speed_model = FinModelSpeed(vehicle)
+        self.suite: SensorSuite | None = None
+        self.attitude: AttitudeEstimator | None = None
+        self.navigation: DeadReckoning | None = None
+        self._depth_prev = 0.0
+        self.last_samples: CycleSamples | None = None
+
+    def reset(self, plant: Plant, rng: np.random.Generator, noise_scale: float = 1.0) -> Estimate:
+        """Start an episode: new sensor streams from ``rng``, a pre-launch cycle at the initial state."""
+        config = scale_sensor_noise(self.config, noise_scale)
+        sensor_rng, fix_rng = rng.spawn(2)
+        self.suite = SensorSuite(config.sensors, self.vehicle, sensor_rng)
+        g = self.vehicle.water.gravity_m_s2
+        self.attitude = AttitudeEstimator(
+            config.ekf, config.sensors, g, plant.cycle_s, self.suite.sample_dt_s, self.suite.compass.update_dt_s
+        )
+        self.navigation = DeadReckoning(config.dead_reckoning, fix_rng)
+        self.navigation.reset(plant.position_ned_m)
+        self.speed_model.reset(float(plant.state[I_NU]))
+        held = np.repeat(plant.state[None, :], plant.n_sub, axis=0)
+        samples = self.suite.measure_cycle(held, np.zeros_like(held), -plant.cycle_s)
+        self.attitude.step_cycle(samples)
+        self._depth_prev = float(samples.depth_mean_m)
+        return self._estimate(samples, float(plant.state[I_NU]), 0.0)
+
+    def update(self, plant: Plant, thrust: np.ndarray, lift: np.ndarray, bias_rad: np.ndarray) -> Estimate:
+        """After ``plant.step_cycle`` with the command the vehicle issued (it does not know its degradation)."""
+        assert self.suite is not None and self.attitude is not None and self.navigation is not None, "reset first"
+        samples = self.suite.measure_cycle(plant.record_x, plant.record_xdot, plant.time_s - plant.cycle_s)
+        self.attitude.step_cycle(samples)
+        speed = self.speed_model.step_cycle(thrust, lift, bias_rad)
+        pitch = float(self._attitude(samples)[1])
+        self.navigation.step_cycle(
+            speed,
+            samples.heading_mean_rad,
+            pitch,
+            float(samples.depth_m[-1]),
+            plant.cycle_s,
+            samples.t_end_s,
+            plant.position_ned_m,
+        )
+        depth_rate = (float(samples.depth_mean_m) - self._depth_prev) / plant.cycle_s
+        self._depth_prev = float(samples.depth_mean_m)
+        return self._estimate(samples, speed, depth_rate)
+
+    def _attitude(self, samples: CycleSamples) -> np.ndarray:
+        assert self.attitude is not None
+        return attitude_from_accel(samples.accel_mean) if self.raw_attitude else self.attitude.estimate
+
+    def _estimate(self, samples: CycleSamples, speed: float, depth_rate: float) -> Estimate:
+        assert self.navigation is not None
+        self.last_samples = samples
+        roll, pitch = self._attitude(samples)
+        heading = float(samples.heading_rad[-1])
+        return Estimate(
+            roll=float(roll),
+            pitch=float(pitch),
+            heading=math.atan2(math.sin(heading), math.cos(heading)),
+            roll_rate=float(samples.rate_mean[0]),
+            pitch_rate=float(samples.rate_mean[1]),
+            yaw_rate=float(samples.yaw_rate_cycle),
+            depth=float(samples.depth_m[-1]),
+            depth_rate=depth_rate,
+            speed=speed,
+            position_ned=self.navigation.position_ned_m.copy(),
+            accel=samples.accel_mean.copy(),
+        )
