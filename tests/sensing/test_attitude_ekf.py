@@ -225,8 +225,9 @@ def ensemble_nees(two_fin: VehicleConfig, ekf: EKFConfig) -> np.ndarray:
     return np.mean(per_run, axis=0)[WARM_UP:]
 
 
-def test_nees_inside_the_95_percent_chi_square_band(two_fin: VehicleConfig) -> None:
-    average = ensemble_nees(two_fin, EKFConfig(model_noise_deg=0.05))
+@pytest.mark.parametrize("mode", ["cycle", "sensor_rate"])
+def test_nees_inside_the_95_percent_chi_square_band(two_fin: VehicleConfig, mode: str) -> None:
+    average = ensemble_nees(two_fin, EKFConfig(model_noise_deg=0.05, mode=mode))  # type: ignore[arg-type]
     low, high = chi2.ppf([0.025, 0.975], df=2 * N_RUNS) / N_RUNS  # [1.48, 2.59] for 50 runs of a 2-state filter
     assert low < average.mean() < high
     inside = np.mean((average > low) & (average < high))
@@ -239,3 +240,9 @@ def test_nees_detects_a_wrong_noise_bandwidth(two_fin: VehicleConfig) -> None:
     average = ensemble_nees(two_fin, EKFConfig(model_noise_deg=0.05, noise_bandwidth="cutoff"))
     high = chi2.ppf(0.975, df=2 * N_RUNS) / N_RUNS
     assert average.mean() > high
+
+
+def test_nees_detects_the_half_cycle_lag(two_fin: VehicleConfig) -> None:
+    """Updating the cycle-end state with a mid-cycle-centred average is a model error the covariance cannot see."""
+    average = ensemble_nees(two_fin, EKFConfig(model_noise_deg=0.05, alignment="cycle_end"))
+    assert average.mean() > 2.0 * chi2.ppf(0.975, df=2 * N_RUNS) / N_RUNS
