@@ -47,6 +47,8 @@ def plot_ins_run(run: InsRun, path: Path, title: str = "") -> Path:
     )
     ax.set_xlabel("t (s)")
     ax.set_ylabel("EKF error (deg)")
+    limit = max(2.0, 1.3 * float(np.abs(err[1:]).max(initial=0.0)))  # the first cycle carries P₀ = (5°)²
+    ax.set_ylim(-limit, limit)
     ax.set_title("EKF error at the cycle ends")
     ax.legend(fontsize=8)
     ax = axes[1, 1]
