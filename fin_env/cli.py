@@ -16,6 +16,7 @@ from typing import Any
 
 from fin_env import __version__
 from fin_env.config import ConfigError, VehicleConfig, builtin_vehicles, load_vehicle
+from fin_env.envs import ENV_IDS
 
 __all__ = ["main"]
 
@@ -246,6 +247,43 @@ def cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Seeded episodes of a policy on one environment through SB3's evaluate_policy."""
+    import gymnasium as gym
+
+    from agents.evaluation import evaluate
+    from fin_env.degradation import parse_fin_efficiency_shorthand
+
+    if args.env not in gym.registry:
+        raise ConfigError(f"unknown environment {args.env!r}: use one of {list(ENV_IDS)}")
+    degradation = None
+    if args.degrade:
+        vehicle = load_vehicle(args.vehicle or _env_vehicle(args.env))
+        degradation = [
+            i.model_dump() for i in parse_fin_efficiency_shorthand(args.degrade, vehicle.fin_model.fin_names)
+        ]
+    env_kwargs = {"vehicle": args.vehicle} if args.vehicle else {}
+    result = evaluate(
+        args.policy, args.env, episodes=args.episodes, seed=args.seed, degradation=degradation, env_kwargs=env_kwargs
+    )
+    result.update(policy=args.policy, env=args.env, seed=args.seed)
+    if not args.json:
+        result = {k: v for k, v in result.items() if not isinstance(v, list)}
+    _emit(args, result, f"{args.policy} on {args.env}, {args.episodes} episodes from seed {args.seed}")
+    return 0
+
+
+def _env_vehicle(env_id: str) -> str:
+    """The default vehicle of a registered FinUUV environment."""
+    import gymnasium as gym
+
+    from fin_env.envs.base import FinUUVEnv
+
+    entry_point = gym.spec(env_id).entry_point
+    cls = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+    return str(cls.default_vehicle) if isinstance(cls, type) and issubclass(cls, FinUUVEnv) else "two_fin"
+
+
 # --------------------------------------------------------------------------------------------------------------------
 # parser
 
@@ -269,6 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
         "bench": (cmd_bench, "speed of the simulator"),
         "maneuver": (cmd_maneuver, "a paper maneuver closed loop (straight, yaw, climb, hover)"),
         "paper": (cmd_paper, "the paper's acceptance table (§8), every target with its band"),
+        "evaluate": (cmd_evaluate, "evaluate a policy (membership, random, a trained model) on an environment"),
         "demo": (cmd_demo, "the main job: paper checks written to a report folder"),
         "ekf": (cmd_ekf, "INS run: attitude EKF vs gyro integration (Fig. 5) and dead reckoning"),
     }
@@ -306,6 +345,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--out", metavar="DIR", help="write a Markdown report with every figure here")
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    p = parsers["evaluate"]
+    p.add_argument("--policy", default="membership", help="membership, random, a bundled policy or a model .zip")
+    p.add_argument("--env", default="FinUUV-Straight-v0", help=f"environment ID {list(ENV_IDS)}")
+    p.add_argument("--episodes", type=int, default=20, help="seeded episodes (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
+    p.add_argument("--vehicle", default=None, help="override the environment's vehicle")
+    p.add_argument("--degrade", action="append", metavar="FIN=EFFICIENCY", help="thrust efficiency of a fin, in [0, 1]")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["demo"]
     p.add_argument("--out", default="fin-env-report", metavar="DIR", help="report folder (default fin-env-report)")
     p = parsers["ekf"]

@@ -152,7 +152,7 @@ class EpisodeRenderer:
         fins.legend(fontsize=6, loc="lower left", ncol=2)
         self.fig.tight_layout()
         self.fig.canvas.draw()
-        frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+        frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()  # type: ignore[attr-defined]
         if self.human:
             plt.pause(0.001)
         return frame

@@ -16,7 +16,7 @@ from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT
 from fin_env.dynamics.plant import Plant
 from fin_env.dynamics.rigid_body import euler_from_quaternion
 
-__all__ = ["Trajectory", "TrajectoryRecorder", "atomic_write_text"]
+__all__ = ["Trajectory", "TrajectoryRecorder", "atomic_write_text", "write_csv_columns"]
 
 
 @dataclass
@@ -92,13 +92,9 @@ class Trajectory:
             cols[name] = values[which] if len(values) else np.full(len(self.t_s), math.nan)
         return cols
 
-    def to_csv(self, path: Path) -> None:
-        """Write the substep columns as CSV (atomically)."""
-        cols = self.columns()
-        names = list(cols)
-        rows = np.column_stack([cols[n] for n in names])
-        lines = [",".join(names)] + [",".join(f"{v:.9g}" for v in row) for row in rows]
-        atomic_write_text(path, "\n".join(lines) + "\n")
+    def to_csv(self, path: Path) -> Path:
+        """Write the substep columns as CSV (atomically); returns the path."""
+        return write_csv_columns(path, self.columns())
 
 
 class TrajectoryRecorder:
@@ -123,6 +119,15 @@ class TrajectoryRecorder:
         t = np.arange(len(states)) * self.plant.dt_s
         channels = {k: np.asarray(v) for k, v in self._channels.items()}
         return Trajectory(t, states, np.asarray(self._cycle_t), channels)
+
+
+def write_csv_columns(path: Path, columns: dict[str, np.ndarray]) -> Path:
+    """Write equal-length named columns as a CSV with a header row (atomically); returns the path."""
+    names = list(columns)
+    rows = np.column_stack([columns[n] for n in names])
+    lines = [",".join(names)] + [",".join(f"{v:.9g}" for v in row) for row in rows]
+    atomic_write_text(Path(path), "\n".join(lines) + "\n")
+    return Path(path)
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -6,6 +6,8 @@ import.
 
 from __future__ import annotations
 
+import multiprocessing
+
 import gymnasium as gym
 
 __all__ = ["ENV_IDS", "register_envs"]
@@ -22,7 +24,18 @@ ENV_IDS = tuple(_ENVS)
 
 
 def register_envs() -> None:
-    """Register every FinUUV ID with Gymnasium; calling it again is a no-op."""
+    """Register every FinUUV ID with Gymnasium; calling it again is a no-op.
+
+    Also asks the multiprocessing forkserver (the default start method of SB3's ``SubprocVecEnv`` on Linux) to
+    import ``fin_env`` in its workers, so ``make_vec_env("FinUUV-Straight-v0", vec_env_cls=SubprocVecEnv)`` finds
+    the IDs there too, as it does in the parent process.
+    """
     for env_id, (entry_point, steps) in _ENVS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry_point, max_episode_steps=steps)
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        from multiprocessing import forkserver
+
+        preload = list(getattr(forkserver._forkserver, "_preload_modules", ["__main__"]))
+        if "fin_env" not in preload:
+            multiprocessing.set_forkserver_preload([*preload, "fin_env"])

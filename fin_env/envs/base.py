@@ -22,6 +22,7 @@ from fin_env.degradation import ActiveDegradation, parse_degradation, sample_deg
 from fin_env.dynamics.plant import Plant
 from fin_env.envs.estimation import Estimate, TruthEstimator
 from fin_env.envs.spaces import (
+    OBS_BOUND,
     Obs,
     action_space,
     decode_action,
@@ -57,7 +58,7 @@ def wrap_angle(angle: float) -> float:
 class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     """Base of the FinUUV tasks. See the task classes for the Gymnasium documentation sections."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 2.5}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 2.5}  # noqa: RUF012
     default_vehicle: ClassVar[str] = "two_fin"
     max_attitude_rad: ClassVar[float] = math.radians(60.0)
     max_depth_m: ClassVar[float] = 10.0
@@ -249,7 +250,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
 
     def _observation(self) -> np.ndarray:
         e, c = self.estimate, self.commands
-        obs = np.zeros(self.observation_space.shape, dtype=np.float64)
+        obs = np.zeros(len(Obs) + 3 * self.n_fins, dtype=np.float64)
         heading_error = c.heading - e.heading
         obs[Obs.ROLL], obs[Obs.PITCH] = e.roll, e.pitch
         obs[Obs.SIN_HEADING_ERROR], obs[Obs.COS_HEADING_ERROR] = math.sin(heading_error), math.cos(heading_error)
@@ -265,8 +266,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         obs[len(Obs) :] = self._prev_action
         if not np.all(np.isfinite(obs)):
             obs = np.zeros_like(obs)
-        bound = self.observation_space.high[0]
-        return np.clip(obs, -bound, bound).astype(np.float32)
+        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
 
     @staticmethod
     def _ned_to_body(vector: np.ndarray, e: Estimate) -> np.ndarray:

@@ -7,41 +7,14 @@ rewards and metrics) and the onboard INS (sensors, attitude EKF, compass, depth,
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT
 from fin_env.dynamics.plant import Plant
 from fin_env.dynamics.rigid_body import euler_from_quaternion
+from fin_env.sensing.estimate import Estimate
 
 __all__ = ["Estimate", "TruthEstimator", "specific_force"]
-
-
-@dataclass
-class Estimate:
-    """Navigation quantities at a cycle boundary (SI units, radians).
-
-    Attributes:
-        roll, pitch, heading: φ, θ, ψ (rad); heading in (−π, π].
-        roll_rate, pitch_rate, yaw_rate: p, q, r over the last cycle (rad/s).
-        depth: d = z (m, down positive); depth_rate: ḋ over the last cycle (m/s).
-        speed: forward speed u (m/s).
-        position_ned: (3,) position (m).
-        accel: (3,) cycle-averaged body specific force (m/s²).
-    """
-
-    roll: float = 0.0
-    pitch: float = 0.0
-    heading: float = 0.0
-    roll_rate: float = 0.0
-    pitch_rate: float = 0.0
-    yaw_rate: float = 0.0
-    depth: float = 0.0
-    depth_rate: float = 0.0
-    speed: float = 0.0
-    position_ned: np.ndarray | None = None
-    accel: np.ndarray | None = None
 
 
 def specific_force(record_x: np.ndarray, record_xdot: np.ndarray, gravity: float) -> np.ndarray:

@@ -20,7 +20,7 @@ from fin_env.dynamics.plant import Plant
 from fin_env.sensing.attitude import AttitudeEstimator
 from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed
 from fin_env.sensing.suite import T_PHI, T_PSI, SensorSuite
-from fin_env.trajectory import atomic_write_text
+from fin_env.trajectory import write_csv_columns
 
 __all__ = ["InsRun", "excitation_memberships", "plot_ins_run", "run_ins_experiment"]
 
@@ -107,12 +107,7 @@ class InsRun:
 
     def to_csv(self, path: Path) -> Path:
         """Write the per-cycle series as CSV (atomically); returns the path."""
-        cols = self.columns()
-        names = list(cols)
-        rows = np.column_stack([cols[n] for n in names])
-        lines = [",".join(names)] + [",".join(f"{v:.9g}" for v in row) for row in rows]
-        atomic_write_text(Path(path), "\n".join(lines) + "\n")
-        return Path(path)
+        return write_csv_columns(Path(path), self.columns())
 
 
 def _rms_deg(error_rad: np.ndarray) -> float:

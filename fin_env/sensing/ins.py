@@ -17,9 +17,9 @@ from pydantic import ValidationError
 from fin_env.config import ConfigError, InsConfig, VehicleConfig, format_validation_error
 from fin_env.dynamics.packing import I_NU
 from fin_env.dynamics.plant import Plant
-from fin_env.envs.estimation import Estimate
 from fin_env.sensing.attitude import AttitudeEstimator
 from fin_env.sensing.ekf import attitude_from_accel
+from fin_env.sensing.estimate import Estimate
 from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed
 from fin_env.sensing.suite import CycleSamples, SensorSuite
 

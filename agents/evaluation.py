@@ -1,0 +1,117 @@
+"""Evaluate any policy (the membership controller, a random policy, a trained SB3 model) on a FinUUV environment.
+
+One harness for every policy: SB3's ``evaluate_policy`` over seeded episodes, with a callback collecting the
+tracking metrics from ``info`` (success, heading and speed error, attitude, energy).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from fin_env.config import ConfigError
+
+__all__ = ["RandomPolicy", "evaluate", "load_policy"]
+
+
+class RandomPolicy:
+    """Uniformly random actions (a ``PolicyPredictor``), the floor every controller must clear."""
+
+    def __init__(self, action_space: gym.Space[Any], seed: int = 0) -> None:
+        self.action_space = action_space
+        self.action_space.seed(seed)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:
+        """One random action per observation."""
+        n = 1 if np.ndim(observation) == 1 else len(observation)
+        actions = np.stack([self.action_space.sample() for _ in range(n)])
+        return (actions[0] if np.ndim(observation) == 1 else actions), state
+
+
+def load_policy(name: str, env: gym.Env[Any, Any], seed: int = 0) -> Any:
+    """A policy by name: ``membership``, ``random``, a bundled trained policy (``ppo-straight``) or a model .zip."""
+    from fin_env.envs.base import FinUUVEnv
+
+    base: FinUUVEnv = env.unwrapped  # type: ignore[assignment]
+    if name == "membership":
+        from baselines.membership import MembershipController
+
+        return MembershipController(base.vehicle)
+    if name == "random":
+        return RandomPolicy(base.action_space, seed)
+    from agents.policies import load_trained_policy
+
+    return load_trained_policy(name)
+
+
+def evaluate(
+    policy: str | Any,
+    env_id: str,
+    episodes: int = 20,
+    seed: int = 0,
+    degradation: Any = None,
+    env_kwargs: dict[str, Any] | None = None,
+    deterministic: bool = True,
+) -> dict[str, Any]:
+    """Run ``episodes`` seeded episodes (seeds ``seed``, ``seed + 1``, ...) through SB3's ``evaluate_policy``.
+
+    Returns:
+        ``mean_reward, std_reward, success_rate, mean_heading_error_deg, mean_speed_error_mps,
+        max_attitude_deg, mean_episode_length, episodes`` and the per-episode lists.
+    """
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    if episodes < 1:
+        raise ConfigError(f"episodes = {episodes}: must be ≥ 1")
+    kwargs = dict(env_kwargs or {})
+    if degradation is not None:
+        kwargs["degradation"] = degradation
+    vec = make_vec_env(env_id, n_envs=1, seed=seed, env_kwargs=kwargs)
+    model = load_policy(policy, vec.envs[0], seed) if isinstance(policy, str) else policy  # type: ignore[attr-defined]
+    normalizer = getattr(model, "vec_normalize", None)
+    if normalizer is not None:
+        normalizer.set_venv(vec)
+        vec = normalizer
+    per_episode: dict[str, list[float]] = {k: [] for k in ("success", "heading", "speed", "attitude", "length")}
+    running = {"heading": [], "speed": [], "attitude": []}  # type: dict[str, list[float]]
+
+    def collect(local: dict[str, Any], _: dict[str, Any]) -> None:
+        info = local["info"]
+        running["heading"].append(abs(info["heading_error_deg"]))
+        running["speed"].append(abs(info["speed_error_mps"]))
+        running["attitude"].append(max(abs(info["true_roll_deg"]), abs(info["true_pitch_deg"])))
+        if local["done"]:
+            per_episode["success"].append(float(info.get("is_success", False)))
+            per_episode["heading"].append(float(np.mean(running["heading"])))
+            per_episode["speed"].append(float(np.mean(running["speed"])))
+            per_episode["attitude"].append(float(np.max(running["attitude"])))
+            per_episode["length"].append(float(len(running["heading"])))
+            for values in running.values():
+                values.clear()
+
+    rewards, lengths = evaluate_policy(
+        model, vec, n_eval_episodes=episodes, deterministic=deterministic, return_episode_rewards=True, callback=collect
+    )
+    vec.close()
+    rewards_arr = np.asarray(rewards, dtype=float)
+    return {
+        "mean_reward": float(rewards_arr.mean()),
+        "std_reward": float(rewards_arr.std()),
+        "success_rate": float(np.mean(per_episode["success"])),
+        "mean_heading_error_deg": float(np.mean(per_episode["heading"])),
+        "mean_speed_error_mps": float(np.mean(per_episode["speed"])),
+        "max_attitude_deg": float(np.max(per_episode["attitude"])),
+        "mean_episode_length": float(np.mean(lengths)),
+        "episodes": episodes,
+        "episode_rewards": rewards_arr.tolist(),
+        "episode_success": per_episode["success"],
+    }

@@ -1,0 +1,56 @@
+"""Trained policies: the ones bundled as package data, loaded by name, and any SB3 model .zip by path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from fin_env.config import ConfigError
+
+__all__ = ["bundled_policies", "load_trained_policy"]
+
+TRAINED_DIR = Path(__file__).resolve().parent / "trained"
+
+
+def bundled_policies() -> list[str]:
+    """Names of the bundled trained policies (``ppo-straight`` is ``trained/ppo-straight.zip``)."""
+    return sorted(p.stem for p in TRAINED_DIR.glob("*.zip"))
+
+
+def load_trained_policy(name: str) -> Any:
+    """Load a bundled policy by name, or an SB3 model from a path (``.zip``; a ``vecnormalize.pkl`` beside it is used).
+
+    The algorithm is read from the name (``ppo-…``, ``sac-…``) or, for a path, tried as PPO then SAC.
+    """
+    from stable_baselines3 import PPO, SAC
+
+    path = Path(name)
+    if path.suffix != ".zip":
+        path = TRAINED_DIR / f"{name}.zip"
+    if not path.is_file():
+        raise ConfigError(
+            f"unknown policy {name!r}: use 'membership', 'random', a bundled policy {bundled_policies()} "
+            "or a path to an SB3 model .zip"
+        )
+    algos: list[Any] = [SAC, PPO] if path.stem.startswith("sac") else [PPO, SAC]
+    errors = []
+    for algo in algos:
+        try:
+            model = algo.load(path, device="cpu")
+            break
+        except (ValueError, KeyError, TypeError) as exc:
+            errors.append(f"{algo.__name__}: {exc}")
+    else:
+        raise ConfigError(f"{path}: not a PPO or SAC model ({'; '.join(errors)})")
+    stats = path.with_name(f"{path.stem}_vecnormalize.pkl")
+    if not stats.is_file():
+        stats = path.with_name("vecnormalize.pkl")
+    if stats.is_file():
+        import pickle
+
+        with stats.open("rb") as handle:
+            normalizer = pickle.load(handle)
+        normalizer.training = False
+        normalizer.norm_reward = False
+        model.vec_normalize = normalizer
+    return model

@@ -1,0 +1,207 @@
+"""Every registered FinUUV environment against Gymnasium's and SB3's conventions."""
+
+from __future__ import annotations
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import fin_env
+from fin_env.config import ConfigError
+from fin_env.envs import register_envs
+
+ENV_IDS = fin_env.ENV_IDS
+# Warnings the checkers may raise that we accept, with the reason. Empty: every env passes without warnings.
+ALLOWED_WARNINGS: tuple[str, ...] = ()
+
+
+def rollout(env: gym.Env, seed: int, steps: int, action_seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(action_seed)
+    obs, _ = env.reset(seed=seed)
+    observations, rewards = [obs], []
+    for _ in range(steps):
+        action = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        observations.append(obs)
+        rewards.append(reward)
+        if terminated or truncated:
+            obs, _ = env.reset()
+            observations.append(obs)
+    return np.array(observations), np.array(rewards)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_checkers_pass_without_unexpected_warnings(env_id: str) -> None:
+    env = gym.make(env_id)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+        sb3_check_env(env)
+    unexpected = [str(w.message) for w in caught if not any(a in str(w.message) for a in ALLOWED_WARNINGS)]
+    assert unexpected == []
+    assert env.observation_space.dtype == np.float32 and np.all(np.isfinite(env.observation_space.high))
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_pickle_round_trip_steps_identically(env_id: str) -> None:
+    env = gym.make(env_id)
+    clone = pickle.loads(pickle.dumps(env))
+    a = rollout(env, seed=3, steps=10)
+    b = rollout(clone, seed=3, steps=10)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_bytes_different_seed_differs(env_id: str) -> None:
+    randomised = [
+        {"kind": "fin_efficiency", "fin": "random", "efficiency": {"uniform": [0.3, 1.0]}},
+        {"kind": "sensor_noise", "scale": {"uniform": [0.5, 2.0]}},
+    ]
+    env = gym.make(env_id, degradation=randomised)
+    obs1, rew1 = rollout(env, seed=11, steps=30)
+    obs2, rew2 = rollout(env, seed=11, steps=30)
+    obs3, _ = rollout(env, seed=12, steps=30)
+    assert obs1.tobytes() == obs2.tobytes() and rew1.tobytes() == rew2.tobytes()
+    assert not np.array_equal(obs1[:5], obs3[:5])
+
+
+def test_registration_is_idempotent_and_module_prefix_works() -> None:
+    before = {k: v for k, v in gym.registry.items() if k.startswith("FinUUV")}
+    register_envs()
+    register_envs()
+    assert {k: v for k, v in gym.registry.items() if k.startswith("FinUUV")} == before
+    env = gym.make("fin_env:FinUUV-Straight-v0")
+    assert env.spec is not None and env.spec.max_episode_steps == env.unwrapped.max_episode_steps
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_registered_step_limit_matches_the_task(env_id: str) -> None:
+    env = gym.make(env_id)
+    assert env.spec.max_episode_steps == type(env.unwrapped).max_episode_steps
+    doc = type(env.unwrapped).__doc__
+    for section in (
+        "## Description",
+        "## Action Space",
+        "## Observation Space",
+        "## Rewards",
+        "## Starting State",
+        "## Episode End",
+        "## Arguments",
+        "## Version History",
+    ):
+        assert section in doc
+
+
+def test_reward_terms_sum_to_the_reward_and_info_reports_state() -> None:
+    env = gym.make("FinUUV-Straight-v0")
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(env.action_space.sample())
+    terms = {k: v for k, v in info.items() if k.startswith("reward_")}
+    assert set(terms) == {"reward_heading", "reward_speed", "reward_attitude", "reward_effort"}
+    assert reward == pytest.approx(sum(terms.values()))
+    for key in ("is_success", "true_roll_deg", "est_roll_deg", "true_pitch_deg", "est_pitch_deg", "degradation"):
+        assert key in info
+    assert info["degradation"]["efficiency_left"] == 1.0
+
+
+def test_bad_actions_raise_and_out_of_range_is_clipped() -> None:
+    env = gym.make("FinUUV-Straight-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action\[3\] \(thrust of fin 1\) is nan"):
+        env.step(np.array([0, 0, 0, np.nan, 0, 0]))
+    with pytest.raises(ValueError, match=r"shape \(6,\)"):
+        env.step(np.zeros(4))
+    big = rollout_with(env, np.array([5.0, 0, 0, 5.0, 0, 0]))
+    one = rollout_with(env, np.array([1.0, 0, 0, 1.0, 0, 0]))
+    assert np.array_equal(big, one)
+
+
+def rollout_with(env: gym.Env, action: np.ndarray) -> np.ndarray:
+    env.reset(seed=5)
+    return np.array([env.step(action)[0] for _ in range(3)])
+
+
+def test_degradation_errors_name_the_problem() -> None:
+    with pytest.raises(ConfigError, match=r"unknown fin 'middle'.*\['left', 'right'\]"):
+        gym.make("FinUUV-Straight-v0", degradation=[{"kind": "dead_fin", "fin": "middle"}])
+    with pytest.raises(ConfigError, match=r"fin_efficiency\.colour: unknown field"):
+        gym.make(
+            "FinUUV-Straight-v0",
+            degradation=[{"kind": "fin_efficiency", "fin": "left", "efficiency": 1, "colour": "red"}],
+        )
+    env = gym.make("FinUUV-Straight-v0")
+    with pytest.raises(ConfigError, match="kind"):
+        env.reset(options={"degradation": [{"kind": "gremlins"}]})
+
+
+def test_degradation_per_episode_persistent_and_reported() -> None:
+    env = gym.make("FinUUV-Straight-v0")
+    _, info = env.reset(seed=0, options={"degradation": [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.5}]})
+    assert info["degradation"]["efficiency_left"] == 0.5
+    _, info = env.reset(seed=0)
+    assert info["degradation"]["efficiency_left"] == 1.0  # options act for one episode only
+    env.unwrapped.set_degradation([{"kind": "drag_scale", "scale": 1.85}, {"kind": "actuator_delay"}])
+    _, info = env.reset(seed=0)
+    assert info["degradation"]["drag_scale"] == 1.85 and info["degradation"]["delay_cycles"] == 1
+
+
+def test_stuck_and_dead_fins_change_the_motion() -> None:
+    def heading_after(degradation: list) -> float:
+        env = gym.make("FinUUV-Straight-v0", obs_mode="truth")
+        env.reset(seed=0, options={"heading_deg": 0.0, "heading_command_deg": 0.0, "degradation": degradation})
+        for _ in range(10):
+            *_, info = env.step(np.array([1, 0, 0, 1, 0, 0], dtype=np.float32))
+        return info["true_heading_deg"]
+
+    assert abs(heading_after([])) < 0.5
+    assert heading_after([{"kind": "dead_fin", "fin": "right"}]) > 20  # only the left fin pushes: nose to starboard
+    assert heading_after([{"kind": "stuck_fin", "fin": "left", "thrust": 0.0}]) < -20  # only the right one: to port
+
+
+def test_physical_failure_terminates_with_a_reason() -> None:
+    env = gym.make("FinUUV-Straight-v0", obs_mode="truth")
+    env.reset(seed=0, options={"degradation": [{"kind": "mass_error", "buoyancy_offset_n": 1.0}]})
+    for _ in range(75):
+        _, reward, terminated, truncated, info = env.step(np.zeros(6, dtype=np.float32))
+        if terminated:
+            break
+    assert terminated and info["termination_reason"] == "surfaced" and reward < -5
+
+
+def test_rgb_array_render() -> None:
+    env = gym.make("FinUUV-Hover-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 5
+    env.close()
+
+
+def test_discrete_action_mode() -> None:
+    env = gym.make("FinUUV-Straight-v0", action_mode="discrete", obs_mode="truth")
+    assert isinstance(env.action_space, gym.spaces.MultiDiscrete) and list(env.action_space.nvec) == [5, 5, 5, 5]
+    env.reset(seed=0, options={"heading_deg": 0.0})
+    for _ in range(10):
+        *_, info = env.step(np.array([0, 2, 0, 2]))  # max-thrust set, zero bias, both fins
+    assert info["speed_mps"] > 0.15
+    with pytest.raises(ValueError, match="discrete action"):
+        env.step(np.array([7, 0, 0, 0]))
+
+
+def test_observation_modes_differ_only_by_the_estimate() -> None:
+    obs = {}
+    for mode in ("ekf", "truth", "raw_sensors"):
+        env = gym.make("FinUUV-Climb-v0", obs_mode=mode)
+        env.reset(seed=0, options={"pitch_command_deg": 15.0})
+        for _ in range(8):
+            o, *_ = env.step(np.array([1, 0.8, 0, 1, 0.8, 0], dtype=np.float32))
+        obs[mode] = o
+    assert not np.allclose(obs["ekf"], obs["truth"])  # sensors are noisy
+    assert abs(obs["ekf"][1] - obs["truth"][1]) < np.radians(2.0)  # but the EKF pitch is close to the truth
+    assert not np.allclose(obs["ekf"][:2], obs["raw_sensors"][:2])
+    assert np.array_equal(obs["ekf"][14], obs["truth"][14])  # same task command
