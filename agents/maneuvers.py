@@ -160,6 +160,12 @@ def _after(traj: Trajectory, series: np.ndarray, t0: float) -> np.ndarray:
     return series[traj.t_s >= t0]
 
 
+def _max_abs_after(traj: Trajectory, series: np.ndarray, t0: float) -> float:
+    """Max |series| from t0 on; NaN when the run ended before t0."""
+    tail = _after(traj, series, t0)
+    return float(np.abs(tail).max()) if tail.size else math.nan
+
+
 def _steady(traj: Trajectory, name: str, window_s: float = 5.0) -> float:
     values = traj.channels[name]
     return float(values[traj.cycle_t_s >= traj.cycle_t_s[-1] - window_s + 1e-9].mean())
@@ -180,11 +186,11 @@ def straight_metrics(traj: Trajectory, fins: tuple[str, ...]) -> dict[str, float
     from fin_env.characterisation import straight_speed_metrics
 
     euler = np.degrees(traj.euler_rad)
-    metrics = straight_speed_metrics(traj) if traj.t_s[-1] >= 15.0 - 1e-9 else {}
+    metrics = straight_speed_metrics(traj)
     metrics.update(
-        max_abs_roll_deg_after_5s=float(np.abs(_after(traj, euler[:, 0], 5.0)).max()),
-        max_abs_pitch_deg_after_5s=float(np.abs(_after(traj, euler[:, 1], 5.0)).max()),
-        max_abs_heading_error_deg_after_10s=float(np.abs(_after(traj, euler[:, 2], 10.0)).max()),
+        max_abs_roll_deg_after_5s=_max_abs_after(traj, euler[:, 0], 5.0),
+        max_abs_pitch_deg_after_5s=_max_abs_after(traj, euler[:, 1], 5.0),
+        max_abs_heading_error_deg_after_10s=_max_abs_after(traj, euler[:, 2], 10.0),
     )
     for fin in fins:
         metrics[f"thrust_membership_{fin}_mean"] = _steady(traj, f"thrust_membership_{fin}")
@@ -232,8 +238,8 @@ def hover_metrics(traj: Trajectory, fins: tuple[str, ...]) -> dict[str, float]:
     return {
         "position_drift_m": float(drift.max()),
         "final_drift_m": float(drift[-1]),
-        "max_abs_roll_deg": float(np.abs(_after(traj, euler[:, 0], 2.0)).max()),
-        "max_abs_pitch_deg": float(np.abs(_after(traj, euler[:, 1], 2.0)).max()),
+        "max_abs_roll_deg": _max_abs_after(traj, euler[:, 0], 2.0),
+        "max_abs_pitch_deg": _max_abs_after(traj, euler[:, 1], 2.0),
         "duration_s": float(traj.t_s[-1]),
     }
 

@@ -5,6 +5,7 @@ These are the plant checks of paper-model §8 rows 1, 3 and 4 that need no senso
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,12 +107,13 @@ def straight_speed_metrics(traj: Trajectory) -> dict[str, float]:
     """The straight-line speed metrics of paper-model §8 rows 1 and 3 (m/s).
 
     ``speed_at_5s`` is the speed at t = 5 s; ``top_speed`` the largest fin-cycle mean speed (the intra-cycle ripple
-    averaged out); ``mean_speed_10s`` and ``mean_speed_15s`` time averages from t = 0.
+    averaged out); ``mean_speed_10s`` and ``mean_speed_15s`` time averages from t = 0. A metric whose window the run
+    does not cover is NaN.
     """
-    speed = traj.speed_mps
+    speed, end = traj.speed_mps, float(traj.t_s[-1]) + 1e-9
     return {
-        "speed_at_5s": traj.value_at(speed, 5.0),
+        "speed_at_5s": traj.value_at(speed, 5.0) if end >= 5.0 else math.nan,
         "top_speed": float(traj.cycle_means(speed).max()),
-        "mean_speed_10s": traj.mean_over(speed, 0.0, 10.0),
-        "mean_speed_15s": traj.mean_over(speed, 0.0, 15.0),
+        "mean_speed_10s": traj.mean_over(speed, 0.0, 10.0) if end >= 10.0 else math.nan,
+        "mean_speed_15s": traj.mean_over(speed, 0.0, 15.0) if end >= 15.0 else math.nan,
     }

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -21,9 +22,20 @@ from fin_env.envs import ENV_IDS
 __all__ = ["main"]
 
 
+def _json_safe(value: Any) -> Any:
+    """NaN/inf (a metric the run could not measure) become null, so the output is strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
 def _emit(args: argparse.Namespace, result: dict[str, Any], title: str) -> None:
     if args.json:
-        print(json.dumps(result))
+        print(json.dumps(_json_safe(result)))
         return
     print(title)
     width = max(len(k) for k in result) if result else 0
@@ -94,13 +106,7 @@ def cmd_open_loop(args: argparse.Namespace) -> int:
 
     vehicle = _vehicle(args)
     traj = open_loop_run(vehicle, _fin_memberships(args, vehicle), args.duration, drag_scale=args.drag_scale)
-    result: dict[str, Any] = straight_speed_metrics(traj) if args.duration >= 15.0 else {}
-    if not result:
-        speed = traj.speed_mps
-        result = {
-            "top_speed": float(traj.cycle_means(speed).max()),
-            "mean_speed": traj.mean_over(speed, 0, args.duration),
-        }
+    result: dict[str, Any] = straight_speed_metrics(traj)
     if args.out:
         from fin_env.rendering import plot_trajectory
 
@@ -124,51 +130,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The main job: the paper's plant checks, written to a report folder."""
-    from fin_env.characterisation import open_loop_run, straight_speed_metrics, thrust_drag_curve
-    from fin_env.rendering import plot_thrust_drag, plot_trajectory
-    from fin_env.trajectory import atomic_write_text
+    """The main job: the paper's acceptance table, closed loop, written to a report folder with every figure."""
+    from agents.paper import paper_table, write_report
+    from fin_env.characterisation import thrust_drag_curve
+    from fin_env.rendering import plot_thrust_drag
 
     out = Path(args.out)
-    vehicle = load_vehicle("two_fin")
-    curve = thrust_drag_curve(vehicle)
-    plot_thrust_drag(curve, out / "thrust_drag.png")
-    rows = [("thrust = drag crossing (m/s)", curve.crossing_speed_mps, "0.35 ± 0.01")]
-    for scale, label in ((1.0, "nominal"), (1.85, "drag × 1.85")):
-        traj = open_loop_run(vehicle, {"left": 1.0, "right": 1.0}, 15.0, drag_scale=scale)
-        metrics = straight_speed_metrics(traj)
-        plot_trajectory(traj, out / f"open_loop_drag_{scale:g}.png", f"open loop, {label}")
-        if scale == 1.0:
-            rows += [
-                ("speed at 5 s (m/s)", metrics["speed_at_5s"], "≥ 0.31"),
-                ("top speed (m/s)", metrics["top_speed"], "0.35 ± 0.02"),
-                ("mean speed 0–10 s (m/s)", metrics["mean_speed_10s"], "0.28 ± 0.015"),
-                ("mean speed 0–15 s (m/s)", metrics["mean_speed_15s"], "0.30 ± 0.02"),
-            ]
-        else:
-            rows.append(("mean speed 0–10 s, drag × 1.85 (m/s)", metrics["mean_speed_10s"], "0.24 ± 0.015"))
-    lines = [
-        "# fin-env demo report",
-        "",
-        "Open-loop plant checks of the two-fin vehicle (paper-model §8 rows 1, 3, 4).",
-        "",
-        "| metric | value | band |",
-        "|---|---|---|",
-    ]
-    lines += [f"| {name} | {value:.3f} | {band} |" for name, value, band in rows]
-    lines += [
-        "",
-        "![thrust vs drag](thrust_drag.png)",
-        "",
-        "![open loop](open_loop_drag_1.png)",
-        "",
-        "![open loop, extra drag](open_loop_drag_1.85.png)",
-        "",
-    ]
-    atomic_write_text(out / "report.md", "\n".join(lines))
-    for name, value, band in rows:
-        print(f"  {name:<40} {value:7.3f}   band {band}")
-    print(f"report written to {out.resolve() / 'report.md'}")
+    print("fin-env demo: the paper's acceptance table (paper-model §8), sensors and EKF in the loop", file=sys.stderr)
+    rows, runs = paper_table(seed=0, progress=lambda key: print(f"  running {key} ...", file=sys.stderr))
+    report = write_report(rows, runs, out)
+    plot_thrust_drag(thrust_drag_curve(load_vehicle("two_fin")), out / "thrust_drag.png")
+    for r in rows:
+        print(f"  {r.id:>2}  {'PASS' if r.passed else 'FAIL'}  {r.name:<44} {r.value:8.3f}   band {r.band}")
+    print(f"{sum(r.passed for r in rows)} of {len(rows)} targets pass; report written to {report.resolve()}")
     return 0
 
 
@@ -237,7 +211,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
     if args.out:
         result["report"] = str(write_report(rows, runs, Path(args.out)))
     if args.json:
-        print(json.dumps(result))
+        print(json.dumps(_json_safe(result)))
         return 0
     for r in rows:
         print(f"  {r.id:>2}  {'PASS' if r.passed else 'FAIL'}  {r.name:<44} {r.value:8.3f}   band {r.band}")

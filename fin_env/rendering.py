@@ -54,7 +54,8 @@ def plot_trajectory(traj: Trajectory, path: Path, title: str = "") -> Path:
     """Speed, attitude, path (top and side view) and per-cycle channels (memberships) against time."""
     euler = np.degrees(traj.euler_rad)
     pos = traj.position_ned_m
-    has_channels = bool(traj.channels)
+    commands = {k: v for k, v in traj.channels.items() if not k.startswith("est_")}
+    has_channels = bool(commands)
     fig, axes = plt.subplots(2, 3 if has_channels else 2, figsize=(13 if has_channels else 9, 6.5))
     ax = axes[0, 0]
     ax.plot(traj.t_s, traj.speed_mps)
@@ -64,6 +65,11 @@ def plot_trajectory(traj: Trajectory, path: Path, title: str = "") -> Path:
     ax = axes[0, 1]
     for i, name in enumerate(("φ roll", "θ pitch")):
         ax.plot(traj.t_s, euler[:, i], label=name)
+    for i, key in enumerate(("est_roll_deg", "est_pitch_deg")):
+        if key in traj.channels:
+            ax.step(
+                traj.cycle_t_s + 0.4, traj.channels[key], where="pre", ls="--", color=f"C{i}", label=f"{key[4:8]} EKF"
+            )
     ax.set_xlabel("t (s)")
     ax.set_ylabel("angle (deg)")
     ax.set_title("attitude")
@@ -78,16 +84,20 @@ def plot_trajectory(traj: Trajectory, path: Path, title: str = "") -> Path:
     ax.legend()
     ax = axes[1, 1]
     ax.plot(traj.t_s, euler[:, 2], label="ψ heading (deg)")
-    ax.plot(traj.t_s, -pos[:, 2] * 100.0, label="height −z (cm)")
     ax.set_xlabel("t (s)")
-    ax.set_title("heading and height")
-    ax.legend()
+    ax.set_ylabel("heading (deg)")
+    ax.set_title("heading and depth change")
+    twin = ax.twinx()
+    twin.plot(traj.t_s, (pos[:, 2] - pos[0, 2]) * 100.0, color="C1", label="depth change (cm)")
+    twin.set_ylabel("depth change (cm, down +)")
+    ax.legend(loc="upper left")
+    twin.legend(loc="lower right")
     if has_channels:
         gs = axes[0, 2].get_gridspec()
         for a in axes[:, 2]:
             a.remove()
         ax = fig.add_subplot(gs[:, 2])
-        for name, values in traj.channels.items():
+        for name, values in commands.items():
             ax.step(traj.cycle_t_s, values, where="post", label=name)
         ax.set_xlabel("t (s)")
         ax.set_title("per-cycle commands")
