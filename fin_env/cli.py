@@ -258,6 +258,40 @@ def _env_vehicle(env_id: str) -> str:
     return str(cls.default_vehicle) if isinstance(cls, type) and issubclass(cls, FinUUVEnv) else "two_fin"
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train PPO or SAC with rl-zoo3's flags, config format and log layout."""
+    from agents.train import train
+
+    result = train(
+        args.algo,
+        args.env,
+        n_timesteps=args.n_timesteps,
+        seed=args.seed,
+        log_folder=args.log_folder,
+        tensorboard_log=args.tensorboard_log,
+        progress=args.progress,
+        resume=args.resume,
+        conf_file=args.conf_file,
+        eval_freq=args.eval_freq,
+        save_freq=args.save_freq,
+        verbose=args.verbose,
+    )
+    _emit(args, result.model_dump(), f"trained {args.algo} on {args.env}")
+    return 0
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    """Policies against degradations × severities × tasks, seeded episodes per cell: CSV, report with CIs, plots."""
+    from agents.robustness import load_robustness_config, run_robustness
+
+    policies = [p.strip() for p in args.policies.split(",") if p.strip()] if args.policies else None
+    config = load_robustness_config(args.config, policies=policies, episodes=args.episodes)
+    result = run_robustness(config, Path(args.out), jobs=args.jobs, progress=not args.json)
+    title = f"robustness: {result['rows']} episodes in {result['cells']} cells, {result['wall_time_s']:.1f} s"
+    _emit(args, result, title)
+    return 0
+
+
 # --------------------------------------------------------------------------------------------------------------------
 # parser
 
@@ -282,6 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
         "maneuver": (cmd_maneuver, "a paper maneuver closed loop (straight, yaw, climb, hover)"),
         "paper": (cmd_paper, "the paper's acceptance table (§8), every target with its band"),
         "evaluate": (cmd_evaluate, "evaluate a policy (membership, random, a trained model) on an environment"),
+        "train": (cmd_train, "train PPO or SAC (rl-zoo3 flags, configs/<algo>.yml, logs/<algo>/<env>_<n>/)"),
+        "robustness": (cmd_robustness, "benchmark policies over degradations × severities × tasks (CSV, report)"),
         "demo": (cmd_demo, "the main job: paper checks written to a report folder"),
         "ekf": (cmd_ekf, "INS run: attitude EKF vs gyro integration (Fig. 5) and dead reckoning"),
     }
@@ -326,6 +362,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
     p.add_argument("--vehicle", default=None, help="override the environment's vehicle")
     p.add_argument("--degrade", action="append", metavar="FIN=EFFICIENCY", help="thrust efficiency of a fin, in [0, 1]")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p = parsers["train"]
+    p.add_argument("--algo", required=True, choices=["ppo", "sac"], help="RL algorithm")
+    p.add_argument("--env", required=True, help=f"environment ID {list(ENV_IDS)}")
+    p.add_argument("-n", "--n-timesteps", type=int, default=None, help="override the config's n_timesteps")
+    p.add_argument("--seed", type=int, default=0, help="training seed, in [0, 1 000 000) (default 0)")
+    p.add_argument("-f", "--log-folder", default="logs", help="log folder (default logs)")
+    p.add_argument("-tb", "--tensorboard-log", default=None, help="TensorBoard log dir")
+    p.add_argument("-P", "--progress", action="store_true", help="show SB3's progress bar")
+    p.add_argument("--resume", action="store_true", help="continue the newest run from its last checkpoint")
+    p.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default configs/<algo>.yml)")
+    p.add_argument("--eval-freq", type=int, default=10_000, help="evaluate every N steps (default 10 000)")
+    p.add_argument("--save-freq", type=int, default=10_000, help="checkpoint every N steps (default 10 000)")
+    p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p = parsers["robustness"]
+    p.add_argument("--config", default=None, help="grid YAML (default: the shipped configs/robustness.yaml)")
+    p.add_argument("--policies", default=None, help="comma-separated: membership,random,ppo-straight,PATH.zip")
+    p.add_argument("--out", default="fin-env-robustness", metavar="DIR", help="output folder (fin-env-robustness)")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes over cells; 1 runs in-process (default 1)")
+    p.add_argument("--episodes", type=int, default=None, help="episodes per cell and policy (default: the config's)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["demo"]
     p.add_argument("--out", default="fin-env-report", metavar="DIR", help="report folder (default fin-env-report)")

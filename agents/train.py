@@ -1,0 +1,249 @@
+"""Train PPO or SAC on a FinUUV environment with rl-zoo3's config format, flags and log layout.
+
+``logs/<algo>/<env>_<n>/`` holds ``<env>.zip`` (final model), ``best_model.zip`` and ``evaluations.npz``
+(EvalCallback), ``checkpoints/`` (CheckpointCallback, with the VecNormalize statistics), ``vecnormalize.pkl``,
+``config.yml`` (the hyperparameters used) and ``args.yml``; TensorBoard runs go under ``-tb DIR``. ``--resume``
+continues the newest run of that algorithm and environment from its last checkpoint.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import Field, ValidationError
+
+from fin_env.config import ConfigError, StrictModel, format_validation_error
+
+__all__ = ["Hyperparams", "TrainResult", "load_hyperparams", "train"]
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+ALGOS = ("ppo", "sac")
+TRAIN_SEED_LIMIT = 1_000_000  # training seeds stay below this; evaluation seeds are drawn above it
+
+
+class Hyperparams(StrictModel):
+    """One environment's entry of an rl-zoo3 hyperparameter file (the keys fin-env reads; the rest go to the algo)."""
+
+    n_envs: int = Field(default=1, ge=1, le=64, description="Parallel environments.")
+    n_timesteps: float = Field(gt=0, description="Total training steps.")
+    policy: str = Field(default="MlpPolicy", description="SB3 policy class name.")
+    normalize: bool | dict[str, Any] = Field(default=False, description="VecNormalize (True or its kwargs).")
+    policy_kwargs: dict[str, Any] | str = Field(
+        default_factory=dict, description="Policy kwargs as a mapping (a zoo 'dict(...)' string is parsed safely)."
+    )
+    env_kwargs: dict[str, Any] = Field(default_factory=dict, description="gym.make kwargs (e.g. degradation).")
+    algo_kwargs: dict[str, Any] = Field(default_factory=dict, description="Everything else, passed to the algorithm.")
+
+
+_ZOO_ONLY = {
+    "env_wrapper",
+    "vec_env_wrapper",
+    "callback",
+    "frame_stack",
+    "monitor_kwargs",
+    "n_envs",
+    "n_timesteps",
+    "policy",
+    "normalize",
+    "policy_kwargs",
+    "env_kwargs",
+}
+
+
+def _parse_dict_call(text: str) -> dict[str, Any]:
+    """Parse rl-zoo's ``dict(net_arch=[64, 64], ...)`` strings without eval (literals and nested dict() only)."""
+    import ast
+
+    def convert(node: ast.AST) -> Any:
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+            return {kw.arg: convert(kw.value) for kw in node.keywords}
+        return ast.literal_eval(node)
+
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+        value = convert(tree.body)
+    except (SyntaxError, ValueError) as exc:
+        raise ConfigError(f"policy_kwargs {text!r}: only literals and dict(...) are accepted ({exc})") from None
+    if not isinstance(value, dict):
+        raise ConfigError(f"policy_kwargs {text!r}: must be a mapping")
+    return value
+
+
+def load_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None) -> Hyperparams:
+    """The entry for ``env_id`` (or ``default``) of ``configs/<algo>.yml`` or ``conf_file``, validated."""
+    path = Path(conf_file) if conf_file else CONFIG_DIR / f"{algo}.yml"
+    if not path.is_file():
+        raise ConfigError(f"hyperparameter file {str(path)!r} does not exist")
+    data = yaml.safe_load(path.read_text()) or {}
+    if env_id in data:
+        entry = data[env_id]
+    elif "default" in data:
+        entry = data["default"]
+    else:
+        raise ConfigError(f"{path}: no entry for {env_id!r} (and no 'default'); entries: {sorted(data)}")
+    if not isinstance(entry, dict):
+        raise ConfigError(f"{path}: the entry for {env_id!r} must be a mapping")
+    known = {k: v for k, v in entry.items() if k in _ZOO_ONLY}
+    unsupported = sorted({"env_wrapper", "vec_env_wrapper", "callback", "frame_stack"} & set(known))
+    if unsupported:
+        raise ConfigError(f"{path}: {env_id}: {unsupported} are not supported by fin-env train (use rl_zoo3.train)")
+    known.pop("monitor_kwargs", None)
+    known["algo_kwargs"] = {k: v for k, v in entry.items() if k not in _ZOO_ONLY}
+    try:
+        params = Hyperparams.model_validate(known)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(f"{path}: {env_id}", exc)) from None
+    if isinstance(params.policy_kwargs, str):
+        params = params.model_copy(update={"policy_kwargs": _parse_dict_call(params.policy_kwargs)})
+    return params
+
+
+def _next_run_dir(root: Path, env_id: str) -> Path:
+    runs = [
+        int(m.group(1)) for p in root.glob(f"{env_id}_*") if (m := re.fullmatch(rf"{re.escape(env_id)}_(\d+)", p.name))
+    ]
+    return root / f"{env_id}_{max(runs, default=0) + 1}"
+
+
+def _latest_run_dir(root: Path, env_id: str) -> Path | None:
+    runs = sorted(
+        (int(m.group(1)), p)
+        for p in root.glob(f"{env_id}_*")
+        if (m := re.fullmatch(rf"{re.escape(env_id)}_(\d+)", p.name))
+    )
+    return runs[-1][1] if runs else None
+
+
+class TrainResult(StrictModel):
+    """Where a training run wrote its files, and how long it took."""
+
+    run_dir: str
+    model_path: str
+    timesteps: int
+    wall_time_s: float
+    resumed_from: str | None = None
+
+
+def train(
+    algo: str,
+    env_id: str,
+    n_timesteps: int | None = None,
+    seed: int = 0,
+    log_folder: str | Path = "logs",
+    tensorboard_log: str | Path | None = None,
+    progress: bool = False,
+    resume: bool = False,
+    conf_file: str | Path | None = None,
+    eval_freq: int = 10_000,
+    eval_episodes: int = 10,
+    save_freq: int = 10_000,
+    verbose: int = 0,
+) -> TrainResult:
+    """Train and save in rl-zoo3's layout; see the module docstring."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.callbacks import RewardTermsCallback
+
+    if algo not in ALGOS:
+        raise ConfigError(f"--algo {algo!r}: use one of {list(ALGOS)}")
+    if env_id not in gym.registry:
+        raise ConfigError(f"unknown environment {env_id!r}")
+    if not 0 <= seed < TRAIN_SEED_LIMIT:
+        raise ConfigError(f"--seed {seed}: training seeds must lie in [0, {TRAIN_SEED_LIMIT}) (evaluation uses above)")
+    params = load_hyperparams(algo, env_id, conf_file)
+    total = int(n_timesteps if n_timesteps is not None else params.n_timesteps)
+    root = Path(log_folder) / algo
+    run_dir, checkpoint = None, None
+    if resume:
+        run_dir = _latest_run_dir(root, env_id)
+        if run_dir is None:
+            raise ConfigError(f"--resume: no earlier run under {root}/{env_id}_*")
+        ckpts = sorted((run_dir / "checkpoints").glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
+        checkpoint = ckpts[-1] if ckpts else None
+        if checkpoint is None:
+            raise ConfigError(f"--resume: {run_dir} has no checkpoint yet")
+    run_dir = run_dir or _next_run_dir(root, env_id)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yml").write_text(yaml.safe_dump({env_id: params.model_dump()}, sort_keys=True))
+    (run_dir / "args.yml").write_text(
+        yaml.safe_dump({"algo": algo, "env": env_id, "n_timesteps": total, "seed": seed, "resume": resume})
+    )
+    env = make_vec_env(
+        env_id, n_envs=params.n_envs, seed=seed, env_kwargs=params.env_kwargs, monitor_dir=str(run_dir / "monitor")
+    )
+    eval_env = make_vec_env(env_id, n_envs=1, seed=seed + TRAIN_SEED_LIMIT // 2, env_kwargs=params.env_kwargs)
+    norm_kwargs = params.normalize if isinstance(params.normalize, dict) else {}
+    if params.normalize:
+        if checkpoint is not None:
+            stats = checkpoint.with_name(
+                checkpoint.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
+            )
+            env = VecNormalize.load(str(stats), env)
+        else:
+            env = VecNormalize(env, **norm_kwargs)
+        eval_env = VecNormalize(eval_env, training=False, norm_reward=False, **norm_kwargs)
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    if checkpoint is not None:
+        model = cls.load(
+            checkpoint, env=env, device="cpu", tensorboard_log=str(tensorboard_log) if tensorboard_log else None
+        )
+    else:
+        model = cls(
+            params.policy,
+            env,
+            seed=seed,
+            verbose=verbose,
+            device="cpu",
+            policy_kwargs=params.policy_kwargs,
+            tensorboard_log=str(tensorboard_log) if tensorboard_log else None,
+            **params.algo_kwargs,
+        )
+    per_env = max(1, params.n_envs)
+    callbacks = [
+        RewardTermsCallback(),
+        CheckpointCallback(
+            save_freq=max(1, save_freq // per_env),
+            save_path=str(run_dir / "checkpoints"),
+            save_vecnormalize=bool(params.normalize),
+        ),
+        EvalCallback(
+            eval_env,
+            best_model_save_path=str(run_dir),
+            log_path=str(run_dir),
+            eval_freq=max(1, eval_freq // per_env),
+            n_eval_episodes=eval_episodes,
+            deterministic=True,
+            verbose=verbose,
+        ),
+    ]
+    start = time.perf_counter()
+    remaining = max(0, total - model.num_timesteps) if checkpoint is not None else total
+    model.learn(
+        total_timesteps=remaining,
+        callback=CallbackList(callbacks),
+        progress_bar=progress,
+        reset_num_timesteps=checkpoint is None,
+        tb_log_name=f"{env_id}_{algo}",
+    )
+    wall = time.perf_counter() - start
+    model_path = run_dir / f"{env_id}.zip"
+    model.save(model_path)
+    if params.normalize:
+        env.save(str(run_dir / "vecnormalize.pkl"))  # type: ignore[attr-defined]
+    env.close()
+    eval_env.close()
+    return TrainResult(
+        run_dir=str(run_dir),
+        model_path=str(model_path),
+        timesteps=int(model.num_timesteps),
+        wall_time_s=wall,
+        resumed_from=str(checkpoint) if checkpoint else None,
+    )

@@ -1,0 +1,170 @@
+"""Training with rl-zoo3's flags and layout, resuming after a kill, and the zoo itself."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from agents.policies import bundled_policies, load_trained_policy
+from agents.train import _parse_dict_call, load_hyperparams
+from fin_env.cli import main
+from fin_env.config import ConfigError
+
+FIN_ENV = [sys.executable, "-m", "fin_env.cli"]
+
+
+def test_train_2048_steps_writes_the_zoo_layout(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = [
+        "train",
+        "--algo",
+        "ppo",
+        "--env",
+        "FinUUV-Straight-v0",
+        "-n",
+        "2048",
+        "-f",
+        str(tmp_path / "logs"),
+        "-tb",
+        str(tmp_path / "tb"),
+        "--eval-freq",
+        "1024",
+        "--save-freq",
+        "1024",
+        "--json",
+    ]
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    run = Path(result["run_dir"])
+    assert run == tmp_path / "logs" / "ppo" / "FinUUV-Straight-v0_1" and result["timesteps"] >= 2048
+    for name in ("FinUUV-Straight-v0.zip", "best_model.zip", "evaluations.npz", "vecnormalize.pkl", "config.yml"):
+        assert (run / name).is_file(), name
+    evaluations = np.load(run / "evaluations.npz")
+    assert list(evaluations["timesteps"]) == [1024, 2048]
+    config = yaml.safe_load((run / "config.yml").read_text())
+    assert config["FinUUV-Straight-v0"]["env_kwargs"]["degradation"][0]["fin"] == "random"
+    assert list((tmp_path / "tb").glob("FinUUV-Straight-v0_ppo_*"))
+    # the trained model plugs into the same evaluation harness as the controller
+    assert main(["evaluate", "--policy", str(run / "FinUUV-Straight-v0.zip"), "--episodes", "2", "--json"]) == 0
+    assert "mean_reward" in json.loads(capsys.readouterr().out)
+    model = load_trained_policy(str(run / "FinUUV-Straight-v0.zip"))
+    assert model.vec_normalize is not None  # the VecNormalize statistics travel with the model
+
+
+def test_resume_after_a_killed_run(tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    argv = [
+        *FIN_ENV,
+        "train",
+        "--algo",
+        "ppo",
+        "--env",
+        "FinUUV-Straight-v0",
+        "-n",
+        "100000",
+        "-f",
+        str(logs),
+        "--save-freq",
+        "1024",
+        "--eval-freq",
+        "100000",
+    ]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    ckpts = logs / "ppo" / "FinUUV-Straight-v0_1" / "checkpoints"
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(ckpts.glob("rl_model_*_steps.zip")):
+        time.sleep(0.5)
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    saved = sorted(ckpts.glob("rl_model_*_steps.zip"))
+    assert saved, "the run was killed before its first checkpoint"
+    assert not (logs / "ppo" / "FinUUV-Straight-v0_1" / "FinUUV-Straight-v0.zip").exists()  # it really died
+    out = subprocess.run(
+        [
+            *argv[:8],
+            "-n",
+            "4096",
+            "-f",
+            str(logs),
+            "--resume",
+            "--save-freq",
+            "1024",
+            "--eval-freq",
+            "100000",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["run_dir"].endswith("FinUUV-Straight-v0_1")  # the same run, continued
+    assert result["resumed_from"] is not None and "rl_model_" in result["resumed_from"]
+    assert result["timesteps"] >= 4096
+    assert (logs / "ppo" / "FinUUV-Straight-v0_1" / "FinUUV-Straight-v0.zip").is_file()
+
+
+def test_resume_without_a_run_is_one_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["train", "--algo", "ppo", "--env", "FinUUV-Turn-v0", "-f", str(tmp_path), "--resume"]
+    assert main(argv) == 2
+    assert "no earlier run" in capsys.readouterr().err
+
+
+def test_hyperparams_are_validated_and_never_evaluated(tmp_path: Path) -> None:
+    params = load_hyperparams("ppo", "FinUUV-Straight-v0")
+    assert params.n_envs == 4 and params.normalize is True and params.algo_kwargs["gamma"] == 0.98
+    assert _parse_dict_call("dict(net_arch=dict(pi=[64], vf=[32]), log_std_init=-1)") == {
+        "net_arch": {"pi": [64], "vf": [32]},
+        "log_std_init": -1,
+    }
+    with pytest.raises(ConfigError, match="only literals"):
+        _parse_dict_call("dict(activation_fn=__import__('os').system('true'))")
+    bad = tmp_path / "ppo.yml"
+    bad.write_text("FinUUV-Straight-v0:\n  n_envs: -2\n  n_timesteps: 100\n")
+    with pytest.raises(ConfigError, match=r"n_envs.*greater than or equal to 1"):
+        load_hyperparams("ppo", "FinUUV-Straight-v0", bad)
+    bad.write_text("FinUUV-Straight-v0:\n  n_timesteps: 100\n  frame_stack: 4\n")
+    with pytest.raises(ConfigError, match="frame_stack"):
+        load_hyperparams("ppo", "FinUUV-Straight-v0", bad)
+
+
+@pytest.mark.parametrize("name", bundled_policies())
+def test_every_bundled_policy_loads_by_name(name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    model = load_trained_policy(name)
+    assert model.vec_normalize is not None
+    env_id = {"straight": "FinUUV-Straight-v0", "turn": "FinUUV-Turn-v0"}[name.split("-", 1)[1]]
+    assert main(["evaluate", "--policy", name, "--env", env_id, "--episodes", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 2
+
+
+@pytest.mark.slow
+def test_rl_zoo_trains_with_our_config(tmp_path: Path) -> None:
+    pytest.importorskip("rl_zoo3")
+    argv = [
+        sys.executable,
+        "-m",
+        "rl_zoo3.train",
+        "--algo",
+        "ppo",
+        "--env",
+        "FinUUV-Straight-v0",
+        "--gym-packages",
+        "fin_env",
+        "--conf-file",
+        str(Path(__file__).parents[2] / "configs" / "ppo.yml"),
+        "-n",
+        "2048",
+        "-f",
+        str(tmp_path),
+    ]
+    subprocess.run(argv, check=True, capture_output=True, cwd=tmp_path, timeout=600)
+    assert (tmp_path / "ppo" / "FinUUV-Straight-v0_1" / "FinUUV-Straight-v0.zip").is_file()
