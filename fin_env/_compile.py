@@ -3,27 +3,65 @@
 The hot loops are written once, as plain Python over flat float64 arrays, in the subset numba compiles. By default
 they are compiled with ``numba.njit(cache=True)``; set ``FIN_ENV_JIT=0`` (or numba's own ``NUMBA_DISABLE_JIT=1``)
 before importing ``fin_env`` to run the readable Python reference instead. Tests compare the two paths.
+
+Compiled functions follow NumPy's floating-point error model (a division by zero gives ±inf or nan, as it does for
+the NumPy scalars the Python reference computes with) rather than raising. Besides matching the reference, this
+keeps the hot loop free of exception branches, which would otherwise stop numba from pruning the reference counting
+of the array arguments of every call (about half the cost of a substep).
+
+``jit(inline=True)`` inlines a small helper into its callers at numba's IR level; ``jit(parallel=True)`` enables
+``prange`` loops over vehicles (``prange`` is ``range`` in the Python reference).
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast, overload
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 JIT_ENABLED = os.environ.get("FIN_ENV_JIT", "1") not in ("0", "false", "no")
 
+prange: Any  # numba.prange when compiling, the built-in range in the Python reference
 if JIT_ENABLED:
     import numba
 
-    def jit(func: F) -> F:
-        """Compile ``func`` in nopython mode with an on-disk cache."""
-        return numba.njit(cache=True, nogil=True)(func)  # type: ignore[return-value]
-
+    prange = numba.prange
 else:
+    prange = range
 
-    def jit(func: F) -> F:
-        """Leave ``func`` as the Python reference."""
+
+@overload
+def jit(func: F) -> F: ...
+
+
+@overload
+def jit(*, inline: bool = False, parallel: bool = False) -> Callable[[F], F]: ...
+
+
+def jit(func: F | None = None, *, inline: bool = False, parallel: bool = False) -> F | Callable[[F], F]:
+    """Compile ``func`` in nopython mode with an on-disk cache (or leave it as the Python reference).
+
+    Args:
+        func: the function, when used as a bare ``@jit``.
+        inline: inline into every caller at numba's IR level (for small helpers that take arrays).
+        parallel: compile ``prange`` loops as parallel loops.
+
+    Returns:
+        The compiled function, or a decorator when called with options only.
+    """
+    if func is None:
+        return lambda f: _compile(f, inline, parallel)
+    return _compile(func, inline, parallel)
+
+
+def _compile(func: F, inline: bool, parallel: bool) -> F:
+    if not JIT_ENABLED:
         return func
+    options: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"}
+    if inline:
+        options["inline"] = "always"
+    if parallel:
+        options["parallel"] = True
+    return cast(F, numba.njit(**options)(func))

@@ -1,6 +1,11 @@
 """Fixed-step RK4 over one fin cycle: the plant's hot loop.
 
-``integrate_cycle`` advances the 13-element state through the ``n_sub`` substeps of one fin cycle with the cycle's
+``state_derivative`` and ``integrate_cycle_reference`` are the readable reference: ẋ assembled from
+``rigid_body.hull_wrench`` and ``fins.add_fin_wrench``, and the RK4 loop over it. ``integrate_cycle`` gives the same
+numbers through the fast path of ``kernel`` (the tests compare the two to 1e-12); ``Plant`` calls that path directly
+with its phase basis and work buffers allocated once.
+
+Each integrator advances the 13-element state through the ``n_sub`` substeps of one fin cycle with the cycle's
 force table latched, and records the state and its derivative at the start of every substep (the RK4 first stage,
 so the record costs nothing extra). The sensor models sample from that record. The quaternion is renormalised after
 every substep. The fin phase restarts at 0 at each cycle (the controller latches at the cycle boundary).
@@ -14,10 +19,11 @@ import numpy as np
 
 from fin_env._compile import jit
 from fin_env.dynamics.fins import add_fin_wrench, harmonic_basis
+from fin_env.dynamics.kernel import WORK_ROWS, mass_matrices_are_diagonal, phase_basis_table, rk4_cycle
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, P_MINV, STATE_DIM
 from fin_env.dynamics.rigid_body import hull_wrench, quaternion_rate, relative_velocity, rotate_body_to_ned
 
-__all__ = ["integrate_cycle", "state_derivative"]
+__all__ = ["integrate_cycle", "integrate_cycle_reference", "state_derivative"]
 
 
 @jit
@@ -69,7 +75,36 @@ def integrate_cycle(
     record_x: np.ndarray,
     record_xdot: np.ndarray,
 ) -> None:
-    """Advance ``x`` in place through one fin cycle of ``n_sub`` RK4 substeps.
+    """Advance ``x`` in place through one fin cycle of ``n_sub`` RK4 substeps (``integrate_cycle_reference``'s result).
+
+    Tabulates the phase basis on every call; ``Plant`` keeps it and calls ``kernel.rk4_cycle`` directly.
+
+    Args:
+        x: state (13,), advanced in place.
+        params: packed parameters (``packing.pack_params``).
+        table: the cycle's fin force table (``fins.build_command_table``).
+        speed_grid: the kinematics library's inflow-speed grid.
+        n_sub: substeps per cycle; dt = cycle / n_sub.
+        record_x: (n_sub, 13) out: the state at the start of each substep.
+        record_xdot: (n_sub, 13) out: its derivative (ν̇ in the last six columns).
+    """
+    basis = np.empty((n_sub, 3, table.shape[3]))
+    phase_basis_table(params[P_CYCLE], n_sub, basis)
+    work = np.empty((WORK_ROWS, STATE_DIM))
+    rk4_cycle(x, params, table, speed_grid, basis, mass_matrices_are_diagonal(params), record_x, record_xdot, work)
+
+
+@jit
+def integrate_cycle_reference(
+    x: np.ndarray,
+    params: np.ndarray,
+    table: np.ndarray,
+    speed_grid: np.ndarray,
+    n_sub: int,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+) -> None:
+    """Advance ``x`` in place through one fin cycle of ``n_sub`` RK4 substeps (the reference loop).
 
     Args:
         x: state (13,), advanced in place.

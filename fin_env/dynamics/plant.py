@@ -1,7 +1,8 @@
 """The plant as one object: a vehicle's packed parameters, kinematics library, state and buffers.
 
-``Plant`` is the thin stateful shell around the pure hot loop. It packs everything once, allocates every buffer once,
-and each ``step_cycle`` call builds the cycle's fin force table and integrates one fin cycle. It holds no randomness.
+``Plant`` is the thin stateful shell around the pure hot loop. It packs everything once, allocates every buffer once
+(including the tabulated phase basis of the fast path, ``kernel``), and each ``step_cycle`` call builds the cycle's
+fin force table and integrates one fin cycle in a single compiled call. It holds no randomness.
 """
 
 from __future__ import annotations
@@ -9,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from fin_env.config import VehicleConfig
-from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table
-from fin_env.dynamics.integrate import integrate_cycle
-from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, STATE_DIM, PlantModifiers, pack_params
+from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary
+from fin_env.dynamics.kernel import WORK_ROWS, command_and_integrate, mass_matrices_are_diagonal, phase_basis_table
+from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, STATE_DIM, PlantModifiers, pack_params
 from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
 
 __all__ = ["Plant"]
@@ -25,6 +26,8 @@ class Plant:
         modifiers: physical changes (drag scale, mass error, current) applied when packing.
 
     Attributes:
+        params: the packed parameter vector; assigning it refreshes what the fast path derives from it.
+        table: the last cycle's fin force table (n_fins, n_U, 2, n_coef).
         state: the 13-element state ``[x, y, z, q0..q3, u, v, w, p, q, r]``.
         time_s: simulated time since ``reset``.
         record_x, record_xdot: state and derivative at the start of each substep of the last cycle.
@@ -39,13 +42,26 @@ class Plant:
         self.dt_s = self.cycle_s / self.n_sub
         self.library = KinematicsLibrary.from_config(vehicle.fin_model)
         self.composition = COMPOSITION_CODES[vehicle.fin_model.composition]
-        self.params = pack_params(vehicle, modifiers)
         self.table = np.zeros((self.n_fins, *self.library.tables.shape[1:]))
+        self.basis = np.zeros((self.n_sub, 3, self.table.shape[3]))
+        self.params = pack_params(vehicle, modifiers)
         self.state = np.zeros(STATE_DIM)
         self.record_x = np.zeros((self.n_sub, STATE_DIM))
         self.record_xdot = np.zeros((self.n_sub, STATE_DIM))
+        self._work = np.zeros((WORK_ROWS, STATE_DIM))
         self.time_s = 0.0
         self.reset()
+
+    @property
+    def params(self) -> np.ndarray:
+        """The packed parameter vector (``packing.pack_params``)."""
+        return self._params
+
+    @params.setter
+    def params(self, params: np.ndarray) -> None:
+        self._params = np.ascontiguousarray(params, dtype=np.float64)
+        self._diagonal = bool(mass_matrices_are_diagonal(self._params))
+        phase_basis_table(float(self._params[P_CYCLE]), self.n_sub, self.basis)
 
     def set_modifiers(self, modifiers: PlantModifiers | None) -> None:
         """Repack the physical parameters (e.g. a new drag scale for the next episode)."""
@@ -78,7 +94,7 @@ class Plant:
             bias_rad: per-fin rotation bias β (rad).
             efficiency: per-fin thrust efficiency η ≥ 0 multiplying all of that fin's forces.
         """
-        build_command_table(
+        command_and_integrate(
             self.library.tables,
             np.asarray(thrust_membership, dtype=np.float64),
             np.asarray(lift_membership, dtype=np.float64),
@@ -86,9 +102,14 @@ class Plant:
             np.asarray(efficiency, dtype=np.float64),
             self.composition,
             self.table,
-        )
-        integrate_cycle(
-            self.state, self.params, self.table, self.library.speed_grid, self.n_sub, self.record_x, self.record_xdot
+            self.state,
+            self._params,
+            self.library.speed_grid,
+            self.basis,
+            self._diagonal,
+            self.record_x,
+            self.record_xdot,
+            self._work,
         )
         self.time_s += self.cycle_s
 

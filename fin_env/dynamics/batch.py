@@ -1,0 +1,330 @@
+"""N vehicles of one design, stepped one fin cycle at a time in one compiled call, in parallel over vehicles.
+
+The batched kernels run, for each vehicle ``v`` in a ``prange`` loop, exactly the single-vehicle path of ``Plant``
+(``kernel.command_and_integrate`` on row ``v`` of every array), so vehicle ``v`` of a ``BatchPlant`` reproduces a
+``Plant`` given the same parameters and commands to the last bit. Vehicles share the design (fins, kinematics
+library, cycle and ``n_sub``) but each has its own packed parameters (drag scale, mass error, buoyancy offset,
+current), its own commands and its own state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from fin_env._compile import jit, prange
+from fin_env.config import VehicleConfig
+from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table
+from fin_env.dynamics.kernel import (
+    WORK_ROWS,
+    command_and_integrate,
+    mass_matrices_are_diagonal,
+    phase_basis_table,
+    rk4_cycle,
+)
+from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, STATE_DIM, PlantModifiers, pack_params
+from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
+
+__all__ = ["BatchPlant", "build_command_tables", "integrate_cycles_batch", "step_cycles_batch"]
+
+
+@jit(parallel=True)
+def build_command_tables(
+    library: np.ndarray,
+    thrust_membership: np.ndarray,
+    lift_membership: np.ndarray,
+    bias_rad: np.ndarray,
+    efficiency: np.ndarray,
+    composition: int,
+    out: np.ndarray,
+) -> None:
+    """``fins.build_command_table`` for every vehicle: commands (N, n_fins) into ``out`` (N, n_fins, n_U, 2, n_coef)."""
+    for v in prange(out.shape[0]):
+        build_command_table(
+            library, thrust_membership[v], lift_membership[v], bias_rad[v], efficiency[v], composition, out[v]
+        )
+
+
+@jit(parallel=True)
+def integrate_cycles_batch(
+    states: np.ndarray,
+    params: np.ndarray,
+    tables: np.ndarray,
+    speed_grid: np.ndarray,
+    n_sub: int,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+) -> None:
+    """``integrate.integrate_cycle`` for every vehicle, in parallel.
+
+    Args:
+        states: (N, 13), advanced in place.
+        params: (N, P) packed parameters, one row per vehicle; every row must have the same cycle duration.
+        tables: (N, n_fins, n_U, 2, n_coef) the vehicles' fin force tables (``build_command_tables``).
+        speed_grid: the shared kinematics library's inflow-speed grid.
+        n_sub: substeps per cycle.
+        record_x: (N, n_sub, 13) out: each vehicle's state at the start of each substep.
+        record_xdot: (N, n_sub, 13) out: its derivative.
+
+    Raises:
+        ValueError: if the vehicles' cycle durations differ or an array has the wrong number of vehicles.
+    """
+    n = states.shape[0]
+    if params.shape[0] != n or tables.shape[0] != n or record_x.shape[0] != n or record_xdot.shape[0] != n:
+        raise ValueError("integrate_cycles_batch: states, params, tables and records need the same number of rows")
+    if record_x.shape[1] < n_sub or record_xdot.shape[1] < n_sub:
+        raise ValueError("integrate_cycles_batch: the records need at least n_sub rows per vehicle")
+    for v in range(n):
+        if params[v, P_CYCLE] != params[0, P_CYCLE]:
+            raise ValueError("integrate_cycles_batch: every vehicle must have the same fin cycle duration")
+    basis = np.empty((n_sub, 3, tables.shape[4]))
+    phase_basis_table(params[0, P_CYCLE], n_sub, basis)
+    work = np.empty((n, WORK_ROWS, STATE_DIM))
+    for v in prange(n):
+        diagonal = mass_matrices_are_diagonal(params[v])
+        rk4_cycle(states[v], params[v], tables[v], speed_grid, basis, diagonal, record_x[v], record_xdot[v], work[v])
+
+
+@jit(parallel=True)
+def step_cycles_batch(
+    library: np.ndarray,
+    thrust_membership: np.ndarray,
+    lift_membership: np.ndarray,
+    bias_rad: np.ndarray,
+    efficiency: np.ndarray,
+    composition: int,
+    tables: np.ndarray,
+    states: np.ndarray,
+    params: np.ndarray,
+    speed_grid: np.ndarray,
+    basis: np.ndarray,
+    diagonal: np.ndarray,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """``kernel.command_and_integrate`` for every vehicle ``v`` on row ``v`` of every per-vehicle array, in parallel.
+
+    ``library``, ``composition``, ``speed_grid`` and ``basis`` are shared; ``diagonal`` is the (N,) boolean array of
+    ``kernel.mass_matrices_are_diagonal`` per vehicle and ``work`` is (N, ``kernel.WORK_ROWS``, 13) scratch.
+    """
+    for v in prange(states.shape[0]):
+        command_and_integrate(
+            library,
+            thrust_membership[v],
+            lift_membership[v],
+            bias_rad[v],
+            efficiency[v],
+            composition,
+            tables[v],
+            states[v],
+            params[v],
+            speed_grid,
+            basis,
+            diagonal[v],
+            record_x[v],
+            record_xdot[v],
+            work[v],
+        )
+
+
+class BatchPlant:
+    """N vehicles of one design, stepped together one fin cycle at a time (the batched counterpart of ``Plant``).
+
+    Args:
+        vehicle: the validated vehicle design shared by every vehicle.
+        n_vehicles: N.
+        modifiers: physical changes applied when packing: one for all vehicles, or a sequence of N (None = none).
+
+    Attributes:
+        params: (N, P) packed parameters; assigning it (or ``set_modifiers``) refreshes what the fast path derives.
+        tables: (N, n_fins, n_U, 2, n_coef) the last cycle's fin force tables.
+        states: (N, 13) the vehicles' states ``[x, y, z, q0..q3, u, v, w, p, q, r]``.
+        time_s: (N,) simulated time of each vehicle since its last reset.
+        record_x, record_xdot: (N, n_sub, 13) state and derivative at the start of each substep of the last cycle.
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleConfig,
+        n_vehicles: int,
+        modifiers: PlantModifiers | Sequence[PlantModifiers | None] | None = None,
+    ) -> None:
+        if n_vehicles < 1:
+            raise ValueError(f"n_vehicles must be ≥ 1, got {n_vehicles}")
+        self.vehicle = vehicle
+        self.n_vehicles = n_vehicles
+        self.fin_names = vehicle.fin_model.fin_names
+        self.n_fins = len(self.fin_names)
+        self.n_sub = vehicle.substeps_per_cycle
+        self.cycle_s = vehicle.fin_model.cycle_s
+        self.dt_s = self.cycle_s / self.n_sub
+        self.library = KinematicsLibrary.from_config(vehicle.fin_model)
+        self.composition = COMPOSITION_CODES[vehicle.fin_model.composition]
+        self.tables = np.zeros((n_vehicles, self.n_fins, *self.library.tables.shape[1:]))
+        self.basis = np.zeros((self.n_sub, 3, self.tables.shape[4]))
+        self.params = np.stack([pack_params(vehicle, m) for m in self._per_vehicle(modifiers)])
+        self.states = np.zeros((n_vehicles, STATE_DIM))
+        self.record_x = np.zeros((n_vehicles, self.n_sub, STATE_DIM))
+        self.record_xdot = np.zeros((n_vehicles, self.n_sub, STATE_DIM))
+        self._work = np.zeros((n_vehicles, WORK_ROWS, STATE_DIM))
+        self.time_s = np.zeros(n_vehicles)
+        self.reset()
+
+    def _per_vehicle(
+        self, modifiers: PlantModifiers | Sequence[PlantModifiers | None] | None
+    ) -> list[PlantModifiers | None]:
+        if modifiers is None or isinstance(modifiers, PlantModifiers):
+            return [modifiers] * self.n_vehicles
+        per_vehicle = list(modifiers)
+        if len(per_vehicle) != self.n_vehicles:
+            raise ValueError(f"modifiers: expected {self.n_vehicles} entries (one per vehicle), got {len(per_vehicle)}")
+        return per_vehicle
+
+    @property
+    def params(self) -> np.ndarray:
+        """The (N, P) packed parameters, one row per vehicle (``packing.pack_params``)."""
+        return self._params
+
+    @params.setter
+    def params(self, params: np.ndarray) -> None:
+        params = np.ascontiguousarray(params, dtype=np.float64)
+        if params.ndim != 2 or params.shape[0] != self.n_vehicles:
+            raise ValueError(f"params: expected shape ({self.n_vehicles}, P), got {params.shape}")
+        if np.any(params[:, P_CYCLE] != self.cycle_s):
+            raise ValueError(f"params: every vehicle's cycle must be the design's {self.cycle_s} s")
+        self._params = params
+        self._diagonal = np.array([mass_matrices_are_diagonal(row) for row in params], dtype=np.bool_)
+        phase_basis_table(self.cycle_s, self.n_sub, self.basis)
+
+    def set_modifiers(
+        self, modifiers: PlantModifiers | Sequence[PlantModifiers | None] | None, indices: Sequence[int] | None = None
+    ) -> None:
+        """Repack the physical parameters of the vehicles ``indices`` (default all) for their next episode.
+
+        Args:
+            modifiers: one for all the selected vehicles, or one per selected vehicle.
+            indices: which vehicles; default every vehicle.
+        """
+        chosen = list(range(self.n_vehicles)) if indices is None else [int(i) for i in indices]
+        if modifiers is None or isinstance(modifiers, PlantModifiers):
+            per_vehicle: list[PlantModifiers | None] = [modifiers] * len(chosen)
+        else:
+            per_vehicle = list(modifiers)
+            if len(per_vehicle) != len(chosen):
+                raise ValueError(f"modifiers: expected {len(chosen)} entries (one per index), got {len(per_vehicle)}")
+        params = self._params.copy()
+        for i, m in zip(chosen, per_vehicle, strict=True):
+            params[i] = pack_params(self.vehicle, m)
+        self.params = params
+
+    def reset(
+        self,
+        position_ned_m: np.ndarray | Sequence[float] = (0.0, 0.0, 0.0),
+        euler_rad: np.ndarray | Sequence[float] = (0.0, 0.0, 0.0),
+        nu: np.ndarray | Sequence[float] = (0.0,) * 6,
+        indices: Sequence[int] | np.ndarray | None = None,
+    ) -> None:
+        """Place the vehicles ``indices`` (default all): NED position, ZYX Euler attitude (φ, θ, ψ) and ν.
+
+        Each argument is one value for every selected vehicle, shape (3,) / (3,) / (6,), or one row per selected
+        vehicle, shape (k, 3) / (k, 3) / (k, 6).
+        """
+        rows = np.arange(self.n_vehicles) if indices is None else np.asarray(indices, dtype=np.intp).reshape(-1)
+        k = rows.shape[0]
+        position = np.broadcast_to(np.asarray(position_ned_m, dtype=np.float64), (k, 3))
+        euler = np.broadcast_to(np.asarray(euler_rad, dtype=np.float64), (k, 3))
+        velocity = np.broadcast_to(np.asarray(nu, dtype=np.float64), (k, 6))
+        for j, v in enumerate(rows):
+            self.states[v, I_POS : I_POS + 3] = position[j]
+            self.states[v, I_QUAT : I_QUAT + 4] = quaternion_from_euler(*(float(a) for a in euler[j]))
+            self.states[v, I_NU : I_NU + 6] = velocity[j]
+        self.time_s[rows] = 0.0
+
+    def step_cycle(
+        self,
+        thrust_membership: np.ndarray,
+        lift_membership: np.ndarray,
+        bias_rad: np.ndarray,
+        efficiency: np.ndarray,
+    ) -> None:
+        """Latch one cycle's command of every vehicle and integrate the cycle (all arguments (N, n_fins)).
+
+        Args:
+            thrust_membership: signed per-fin thrust membership in [−1, 1] (negative = reverse set).
+            lift_membership: signed per-fin lift membership in [−1, 1] (negative = down-lift set).
+            bias_rad: per-fin rotation bias β (rad).
+            efficiency: per-fin thrust efficiency η ≥ 0 multiplying all of that fin's forces.
+        """
+        thrust, lift, bias, eta = (
+            self._command(name, values)
+            for name, values in (
+                ("thrust_membership", thrust_membership),
+                ("lift_membership", lift_membership),
+                ("bias_rad", bias_rad),
+                ("efficiency", efficiency),
+            )
+        )
+        if self.n_vehicles == 1:  # the same per-vehicle kernel, without launching threads
+            command_and_integrate(
+                self.library.tables,
+                thrust[0],
+                lift[0],
+                bias[0],
+                eta[0],
+                self.composition,
+                self.tables[0],
+                self.states[0],
+                self._params[0],
+                self.library.speed_grid,
+                self.basis,
+                bool(self._diagonal[0]),
+                self.record_x[0],
+                self.record_xdot[0],
+                self._work[0],
+            )
+        else:
+            step_cycles_batch(
+                self.library.tables,
+                thrust,
+                lift,
+                bias,
+                eta,
+                self.composition,
+                self.tables,
+                self.states,
+                self._params,
+                self.library.speed_grid,
+                self.basis,
+                self._diagonal,
+                self.record_x,
+                self.record_xdot,
+                self._work,
+            )
+        self.time_s += self.cycle_s
+
+    def _command(self, name: str, values: np.ndarray) -> np.ndarray:
+        array = np.ascontiguousarray(values, dtype=np.float64)
+        if array.shape != (self.n_vehicles, self.n_fins):
+            raise ValueError(f"{name}: expected shape ({self.n_vehicles}, {self.n_fins}), got {array.shape}")
+        return array
+
+    @property
+    def positions_ned_m(self) -> np.ndarray:
+        """(N, 3) NED positions of the CGs (m)."""
+        return self.states[:, I_POS : I_POS + 3].copy()
+
+    @property
+    def nu(self) -> np.ndarray:
+        """(N, 6) body velocities ν = [u, v, w, p, q, r]."""
+        return self.states[:, I_NU : I_NU + 6].copy()
+
+    @property
+    def euler_rad(self) -> np.ndarray:
+        """(N, 3) ZYX Euler angles (φ, θ, ψ) (rad)."""
+        return np.array([euler_from_quaternion(*row[I_QUAT : I_QUAT + 4]) for row in self.states])
+
+    def is_finite(self) -> np.ndarray:
+        """(N,) False for each vehicle whose state has blown up."""
+        return np.all(np.isfinite(self.states), axis=1)

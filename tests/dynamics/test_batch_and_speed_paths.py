@@ -1,0 +1,312 @@
+"""The fast and batched plant paths against the readable reference loop, and the batch against single plants.
+
+Oracles: ``integrate_cycle_reference`` (the RK4 loop over ``state_derivative`` that the optimisation started from),
+N independent ``Plant`` objects, and kinetic-energy conservation in an ideal fluid for the non-diagonal mass-matrix
+path. Every comparison is held to 1e-12; the paths are written to agree bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from fin_env.config import VehicleConfig, load_vehicle
+from fin_env.dynamics.batch import BatchPlant, build_command_tables, integrate_cycles_batch
+from fin_env.dynamics.fins import build_command_table, harmonic_basis
+from fin_env.dynamics.integrate import integrate_cycle, integrate_cycle_reference
+from fin_env.dynamics.kernel import mass_matrices_are_diagonal, phase_basis_table
+from fin_env.dynamics.packing import (
+    I_NU,
+    I_QUAT,
+    P_CYCLE,
+    P_MA,
+    P_MINV,
+    P_MRB,
+    P_RB,
+    P_RG,
+    STATE_DIM,
+    PlantModifiers,
+    pack_params,
+    rigid_body_mass,
+)
+from fin_env.dynamics.plant import Plant
+from fin_env.dynamics.rigid_body import quaternion_from_euler
+
+TOL = 1e-12
+MODIFIERS = PlantModifiers(drag_scale=1.4, mass_scale=1.1, buoyancy_offset_n=0.02, current_ned_mps=(0.05, -0.03, 0.01))
+
+
+def random_commands(rng: np.random.Generator, shape: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+    """Thrust, lift (signed memberships), bias (rad) and efficiency, including saturated memberships."""
+    thrust = rng.uniform(-1.2, 1.2, shape)
+    lift = rng.uniform(-1.2, 1.2, shape)
+    return thrust, lift, rng.uniform(-0.5, 0.5, shape), rng.uniform(0.3, 1.0, shape)
+
+
+def start_state(euler: tuple[float, float, float], nu: tuple[float, ...]) -> np.ndarray:
+    x = np.zeros(STATE_DIM)
+    x[I_QUAT : I_QUAT + 4] = quaternion_from_euler(*euler)
+    x[I_NU:] = nu
+    return x
+
+
+# surging past the top of the speed grid, backing past its bottom, and tumbling
+STARTS = [
+    start_state((0.1, -0.2, 0.3), (0.8, 0.05, -0.02, 0.3, -0.2, 0.4)),
+    start_state((-0.4, 0.6, -1.0), (-0.7, -0.1, 0.05, -0.5, 0.3, -0.6)),
+    start_state((1.2, -1.4, 2.5), (0.2, 0.0, 0.1, 2.0, -1.5, 1.0)),
+]
+
+
+def csv_vehicle(tmp_path: Path) -> VehicleConfig:
+    """Two-fin vehicle whose max-thrust set is a 4-harmonic CSV table on five speeds (n_coef 9, finer grid)."""
+    rows = ["inflow_speed_mps,phase,fx_n,fz_n"]
+    for speed in (-0.6, -0.2, 0.0, 0.25, 0.6):
+        for tau in np.arange(32) / 32:
+            fx = 0.07 * max(0.0, 1 - speed / 0.6) * (1 - np.cos(4 * np.pi * tau)) + 0.004 * np.sin(8 * np.pi * tau)
+            fz = -0.12 * np.sin(2 * np.pi * tau) + 0.01 * np.cos(6 * np.pi * tau)
+            rows.append(f"{speed},{tau},{fx:.12f},{fz:.12f}")
+    (tmp_path / "thrust.csv").write_text("\n".join(rows) + "\n")
+    spec = {
+        "base": "two_fin",
+        "name": "csv_fin",
+        "fin_model": {
+            "composition": "normalize",
+            "kinematics_sets": {"max_thrust": {"path": "thrust.csv", "n_harmonics": 4}},
+        },
+    }
+    (tmp_path / "csv_fin.yaml").write_text(yaml.safe_dump(spec))
+    return load_vehicle(tmp_path / "csv_fin.yaml")
+
+
+def cg_offset_params(plant: Plant, r_g: tuple[float, float, float], cross_added_mass: float) -> np.ndarray:
+    """The plant's parameters with the CG moved to ``r_g`` and a coupled added mass: every mass matrix is dense."""
+    params = plant.params.copy()
+    vehicle = plant.vehicle
+    m_rb = rigid_body_mass(vehicle.hull.mass_kg, np.asarray(vehicle.hull.inertia_kg_m2), np.asarray(r_g))
+    m_a = params[P_MA : P_MA + 36].reshape(6, 6).copy()
+    m_a[1, 5] = m_a[5, 1] = cross_added_mass  # sway-yaw coupling keeps M_A symmetric
+    params[P_MRB : P_MRB + 36] = m_rb.ravel()
+    params[P_MA : P_MA + 36] = m_a.ravel()
+    params[P_MINV : P_MINV + 36] = np.linalg.inv(m_rb + m_a).ravel()
+    params[P_RG : P_RG + 3] = r_g
+    return params
+
+
+def assert_fast_matches_reference(plant: Plant, x0: np.ndarray, rng: np.random.Generator, n_cycles: int) -> None:
+    """Fast ``integrate_cycle`` and ``Plant.step_cycle`` against the reference loop, cycle by cycle."""
+    n_fins, n_sub = plant.n_fins, plant.n_sub
+    x_ref, x_fast = x0.copy(), x0.copy()
+    plant.state[:] = x0
+    rec = [np.zeros((n_sub, STATE_DIM)) for _ in range(4)]
+    table = np.zeros_like(plant.table)
+    for _ in range(n_cycles):
+        command = random_commands(rng, (n_fins,))
+        build_command_table(plant.library.tables, *command, plant.composition, table)
+        integrate_cycle_reference(x_ref, plant.params, table, plant.library.speed_grid, n_sub, rec[0], rec[1])
+        integrate_cycle(x_fast, plant.params, table, plant.library.speed_grid, n_sub, rec[2], rec[3])
+        plant.step_cycle(*command)
+        for got_x, got_rx, got_rd in ((x_fast, rec[2], rec[3]), (plant.state, plant.record_x, plant.record_xdot)):
+            assert np.max(np.abs(got_x - x_ref)) <= TOL
+            assert np.max(np.abs(got_rx - rec[0])) <= TOL
+            assert np.max(np.abs(got_rd - rec[1])) <= TOL
+        assert np.array_equal(plant.table, table)
+    assert np.all(np.isfinite(x_ref)) and np.ptp(rec[1][:, I_NU]) > 0.0
+
+
+@pytest.mark.parametrize("vehicle_name", ["two_fin", "four_fin"])
+@pytest.mark.parametrize("modifiers", [None, MODIFIERS], ids=["nominal", "modified"])
+def test_fast_cycle_matches_the_reference_loop(
+    vehicle_name: str, modifiers: PlantModifiers | None, rng: np.random.Generator
+) -> None:
+    plant = Plant(load_vehicle(vehicle_name), modifiers)
+    assert mass_matrices_are_diagonal(plant.params)
+    for x0 in STARTS:
+        assert_fast_matches_reference(plant, x0, rng, n_cycles=6)
+
+
+def test_fast_cycle_matches_the_reference_with_a_csv_set_and_normalising_composition(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
+    plant = Plant(csv_vehicle(tmp_path))
+    assert plant.table.shape[3] == 9 and plant.library.speed_grid.size == 5
+    for x0 in STARTS:
+        assert_fast_matches_reference(plant, x0, rng, n_cycles=4)
+
+
+def test_dense_mass_matrix_path_matches_the_reference(two_fin: VehicleConfig, rng: np.random.Generator) -> None:
+    plant = Plant(two_fin, MODIFIERS)
+    plant.params = cg_offset_params(plant, (0.01, -0.004, 0.006), cross_added_mass=-0.002)
+    assert not mass_matrices_are_diagonal(plant.params)
+    assert not plant._diagonal  # assigning params refreshed the fast path's flag
+    for x0 in STARTS:
+        assert_fast_matches_reference(plant, x0, rng, n_cycles=4)
+
+
+def test_dense_path_conserves_kinetic_energy_in_an_ideal_fluid() -> None:
+    """With the CG off the origin M_RB is dense; C_RB(ν) and the full C_A stay workless, so ½νᵀMν is conserved."""
+    no_damping = {k: 0.0 for k in "X_u Y_v Z_w K_p M_q N_r X_uu Y_vv Z_ww K_pp M_qq N_rr".split()}
+    vehicle = load_vehicle(
+        "two_fin",
+        damping=no_damping,
+        tails={"vertical": {"area_m2": 0.0}, "horizontal": {"area_m2": 0.0}},
+        munk_scale=1.0,
+    )
+    plant = Plant(vehicle)
+    r_g = (0.012, -0.005, 0.008)
+    params = cg_offset_params(plant, r_g, cross_added_mass=-0.003)
+    params[P_RB : P_RB + 3] = r_g  # weight and buoyancy (equal) act at one point: no restoring moment
+    plant.params = params
+    x = start_state((0.2, -0.3, 1.0), (0.2, -0.05, 0.04, 0.3, -0.2, 0.25))
+    table = np.zeros_like(plant.table)  # fins idle
+    m = params[P_MRB : P_MRB + 36].reshape(6, 6) + params[P_MA : P_MA + 36].reshape(6, 6)
+    rec_x, rec_d = np.zeros((plant.n_sub, STATE_DIM)), np.zeros((plant.n_sub, STATE_DIM))
+    energies = []
+    for _ in range(25):  # 10 s
+        integrate_cycle(x, params, table, plant.library.speed_grid, plant.n_sub, rec_x, rec_d)
+        energies += [0.5 * nu @ m @ nu for nu in rec_x[:, I_NU:]]
+    assert np.ptp(energies) / energies[0] < 1e-6
+    assert np.ptp(rec_x[:, I_NU + 3]) > 0.01  # it tumbled
+
+
+def test_phase_basis_table_is_the_basis_at_the_reference_stage_times(four_fin: VehicleConfig) -> None:
+    plant = Plant(four_fin)
+    cycle, n_sub = plant.params[P_CYCLE], plant.n_sub
+    table = np.empty((n_sub, 3, 5))
+    phase_basis_table(cycle, n_sub, table)
+    dt = cycle / n_sub
+    expected = np.empty(5)
+    for s in range(n_sub):
+        t = s * dt
+        for stage, time_in_cycle in enumerate((t, t + 0.5 * dt, t + dt)):
+            harmonic_basis(time_in_cycle / cycle, expected)
+            assert np.array_equal(table[s, stage], expected)
+    assert table[n_sub - 1, 2, 1] == pytest.approx(1.0, abs=1e-12)  # the cycle closes at phase 1
+
+
+def per_vehicle_setup(vehicle: VehicleConfig, n: int) -> tuple[list[PlantModifiers], np.ndarray]:
+    modifiers = [
+        PlantModifiers(drag_scale=1.0 + 0.2 * i, mass_scale=1.0 + 0.03 * i, current_ned_mps=(0.02 * i, -0.01, 0.0))
+        for i in range(n)
+    ]
+    return modifiers, np.stack([STARTS[i % len(STARTS)] for i in range(n)])
+
+
+@pytest.mark.parametrize(("vehicle_name", "n"), [("two_fin", 5), ("four_fin", 3), ("two_fin", 1)])
+def test_batch_plant_reproduces_independent_plants(vehicle_name: str, n: int, rng: np.random.Generator) -> None:
+    vehicle = load_vehicle(vehicle_name)
+    modifiers, starts = per_vehicle_setup(vehicle, n)
+    batch = BatchPlant(vehicle, n, modifiers)
+    singles = [Plant(vehicle, m) for m in modifiers]
+    batch.states[:] = starts
+    for plant, x0 in zip(singles, starts):
+        plant.state[:] = x0
+    for _ in range(6):
+        commands = random_commands(rng, (n, batch.n_fins))
+        batch.step_cycle(*commands)
+        for i, plant in enumerate(singles):
+            plant.step_cycle(*(c[i] for c in commands))
+            assert np.max(np.abs(batch.states[i] - plant.state)) <= TOL
+            assert np.max(np.abs(batch.record_x[i] - plant.record_x)) <= TOL
+            assert np.max(np.abs(batch.record_xdot[i] - plant.record_xdot)) <= TOL
+            assert np.array_equal(batch.tables[i], plant.table)
+    assert np.allclose(batch.time_s, singles[0].time_s)
+    assert np.allclose(batch.euler_rad, [p.euler_rad for p in singles], atol=TOL)
+    assert batch.is_finite().all()
+    if n > 1:  # the vehicles really differ
+        assert np.ptp(batch.states[:, I_NU]) > 0.1
+
+
+def test_batched_functions_match_single_calls(two_fin: VehicleConfig, rng: np.random.Generator) -> None:
+    n = 4
+    modifiers, starts = per_vehicle_setup(two_fin, n)
+    plant = Plant(two_fin)
+    params = np.stack([pack_params(two_fin, m) for m in modifiers])
+    params[2] = cg_offset_params(plant, (0.01, 0.0, 0.005), cross_added_mass=-0.001)  # one dense vehicle
+    commands = random_commands(rng, (n, plant.n_fins))
+    tables = np.zeros((n, *plant.table.shape))
+    build_command_tables(plant.library.tables, *commands, plant.composition, tables)
+    states = starts.copy()
+    rec_x, rec_d = np.zeros((n, plant.n_sub, STATE_DIM)), np.zeros((n, plant.n_sub, STATE_DIM))
+    integrate_cycles_batch(states, params, tables, plant.library.speed_grid, plant.n_sub, rec_x, rec_d)
+    for i in range(n):
+        table = np.zeros_like(plant.table)
+        build_command_table(plant.library.tables, *(c[i] for c in commands), plant.composition, table)
+        assert np.array_equal(tables[i], table)
+        x = starts[i].copy()
+        ref_x, ref_d = np.zeros((plant.n_sub, STATE_DIM)), np.zeros((plant.n_sub, STATE_DIM))
+        integrate_cycle_reference(x, params[i], table, plant.library.speed_grid, plant.n_sub, ref_x, ref_d)
+        assert np.max(np.abs(states[i] - x)) <= TOL
+        assert np.max(np.abs(rec_x[i] - ref_x)) <= TOL
+        assert np.max(np.abs(rec_d[i] - ref_d)) <= TOL
+
+
+def test_batch_reset_and_modifiers_touch_only_the_chosen_vehicles(two_fin: VehicleConfig) -> None:
+    batch = BatchPlant(two_fin, 4)
+    ones = np.ones((4, 2))
+    batch.step_cycle(ones, 0.3 * ones, 0 * ones, ones)
+    before = batch.states.copy()
+    batch.reset(position_ned_m=[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]], euler_rad=(0.0, 0.1, 0.0), indices=[1, 3])
+    assert np.array_equal(batch.states[[0, 2]], before[[0, 2]])
+    assert np.array_equal(batch.positions_ned_m[[1, 3]], [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    assert np.allclose(batch.euler_rad[[1, 3]], [[0.0, 0.1, 0.0]] * 2, atol=1e-12)
+    assert np.array_equal(batch.nu[[1, 3]], np.zeros((2, 6)))
+    assert list(batch.time_s) == [two_fin.fin_model.cycle_s, 0.0, two_fin.fin_model.cycle_s, 0.0]
+    heavy = PlantModifiers(drag_scale=1.85)
+    batch.set_modifiers(heavy, indices=[2])
+    assert np.array_equal(batch.params[2], pack_params(two_fin, heavy))
+    assert np.array_equal(batch.params[[0, 1, 3]], np.tile(pack_params(two_fin), (3, 1)))
+    # vehicle 2 now steps like a single plant with the extra drag
+    single = Plant(two_fin, heavy)
+    single.state[:] = batch.states[2]
+    batch.step_cycle(ones, 0 * ones, 0 * ones, ones)
+    single.step_cycle(np.ones(2), np.zeros(2), np.zeros(2), np.ones(2))
+    assert np.max(np.abs(batch.states[2] - single.state)) <= TOL
+
+
+def test_batch_rejects_wrong_shapes_and_mixed_cycles(two_fin: VehicleConfig) -> None:
+    batch = BatchPlant(two_fin, 3)
+    good = np.ones((3, 2))
+    with pytest.raises(ValueError, match=r"lift_membership: expected shape \(3, 2\), got \(2, 3\)"):
+        batch.step_cycle(good, np.ones((2, 3)), good, good)
+    with pytest.raises(ValueError, match="modifiers: expected 3 entries"):
+        BatchPlant(two_fin, 3, [None, None])
+    with pytest.raises(ValueError, match="n_vehicles must be"):
+        BatchPlant(two_fin, 0)
+    params = batch.params.copy()
+    params[1, P_CYCLE] *= 1.5
+    with pytest.raises(ValueError, match="cycle"):
+        batch.params = params
+    rec = np.zeros((3, batch.n_sub, STATE_DIM))
+    with pytest.raises(ValueError, match="same fin cycle duration"):
+        integrate_cycles_batch(batch.states, params, batch.tables, batch.library.speed_grid, batch.n_sub, rec, rec)
+
+
+def test_python_reference_batch_matches_the_compiled_batch(two_fin: VehicleConfig) -> None:
+    """Under FIN_ENV_JIT=0 the same batch code runs as plain Python (prange is range) and gives the same numbers."""
+    script = (
+        "import json, numpy as np; from fin_env.config import load_vehicle;"
+        "from fin_env.dynamics.batch import BatchPlant; from fin_env.dynamics.packing import PlantModifiers;"
+        "b = BatchPlant(load_vehicle('two_fin'), 2, [None, PlantModifiers(current_ned_mps=(0.05, 0.02, 0.0))]);"
+        "b.reset(nu=[[0.3, 0, 0, 0, 0, 0.2], [-0.1, 0.05, 0, 0.4, 0, 0]]);"
+        "c = np.array([[1.0, 0.4], [-0.5, 0.9]]);"
+        "[b.step_cycle(c, c[::-1], 0.1 * c, np.abs(c)) for _ in range(3)];"
+        "print(json.dumps(b.states.tolist()))"
+    )
+    env = {**os.environ, "FIN_ENV_JIT": "0"}
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    reference = np.array(json.loads(out.stdout))
+    batch = BatchPlant(two_fin, 2, [None, PlantModifiers(current_ned_mps=(0.05, 0.02, 0.0))])
+    batch.reset(nu=[[0.3, 0, 0, 0, 0, 0.2], [-0.1, 0.05, 0, 0.4, 0, 0]])
+    c = np.array([[1.0, 0.4], [-0.5, 0.9]])
+    for _ in range(3):
+        batch.step_cycle(c, c[::-1], 0.1 * c, np.abs(c))
+    assert np.max(np.abs(batch.states - reference)) <= 1e-12
+    assert np.linalg.norm(batch.states[:, :3], axis=1).min() > 0.05
