@@ -13,7 +13,7 @@ import numpy as np
 
 from fin_env.config import ConfigError
 
-__all__ = ["RandomPolicy", "evaluate", "load_policy"]
+__all__ = ["RandomPolicy", "evaluate", "frozen_normalizer", "load_policy"]
 
 
 class RandomPolicy:
@@ -52,6 +52,24 @@ def load_policy(name: str, env: gym.Env[Any, Any], seed: int = 0) -> Any:
     return load_trained_policy(name)
 
 
+def frozen_normalizer(stored: Any, venv: Any) -> Any:
+    """A fresh, non-updating ``VecNormalize`` around ``venv`` with a trained model's observation statistics."""
+    import copy
+
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    norm = VecNormalize(
+        venv,
+        training=False,
+        norm_obs=stored.norm_obs,
+        norm_reward=False,
+        clip_obs=stored.clip_obs,
+        epsilon=stored.epsilon,
+    )
+    norm.obs_rms = copy.deepcopy(stored.obs_rms)
+    return norm
+
+
 def evaluate(
     policy: str | Any,
     env_id: str,
@@ -77,10 +95,9 @@ def evaluate(
         kwargs["degradation"] = degradation
     vec = make_vec_env(env_id, n_envs=1, seed=seed, env_kwargs=kwargs)
     model = load_policy(policy, vec.envs[0], seed) if isinstance(policy, str) else policy  # type: ignore[attr-defined]
-    normalizer = getattr(model, "vec_normalize", None)
-    if normalizer is not None:
-        normalizer.set_venv(vec)
-        vec = normalizer
+    stored = getattr(model, "vec_normalize", None)
+    if stored is not None:
+        vec = frozen_normalizer(stored, vec)
     per_episode: dict[str, list[float]] = {k: [] for k in ("success", "heading", "speed", "attitude", "length")}
     running = {"heading": [], "speed": [], "attitude": []}  # type: dict[str, list[float]]
 
