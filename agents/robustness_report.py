@@ -32,22 +32,22 @@ class Metric:
     label: str
     unit: str
     fmt: str
-    lower_is_better: bool
 
 
 METRICS = (
-    Metric("success", "success rate", "", ".2f", False),
-    Metric("return", "return", "", ".1f", False),
-    Metric("heading_rms_deg", "heading RMS", "deg", ".2f", True),
-    Metric("speed_error_rms_mps", "speed error RMS", "m/s", ".4f", True),
-    Metric("max_attitude_deg", "max attitude", "deg", ".2f", True),
-    Metric("energy_per_cycle", "energy per cycle", "", ".3f", True),
+    Metric("success", "success rate", "", ".2f"),
+    Metric("return", "return", "", ".1f"),
+    Metric("heading_rms_deg", "heading RMS", "deg", ".2f"),
+    Metric("speed_error_rms_mps", "speed error RMS", "m/s", ".4f"),
+    Metric("max_attitude_deg", "max attitude", "deg", ".2f"),
+    Metric("energy_per_cycle", "energy per cycle", "", ".3f"),
+    Metric("duration_s", "episode length", "s", ".1f"),
 )
 PAIRED_METRICS = ("heading_rms_deg", "speed_error_rms_mps")
 PLOT_METRICS = ("heading_rms_deg", "speed_error_rms_mps", "success", "return")
 
 
-def bootstrap_ci(values: Sequence[float], config: BootstrapConfig) -> tuple[float, float, float]:
+def bootstrap_ci(values: Sequence[float] | np.ndarray, config: BootstrapConfig) -> tuple[float, float, float]:
     """Mean and BCa bootstrap confidence interval of the mean.
 
     A constant sample (or a single value) has the degenerate interval [mean, mean]; if BCa cannot be formed (a
@@ -174,7 +174,8 @@ def _markdown(
         f"resamples, seed {config.bootstrap.seed}). Metrics per episode: heading RMS and speed error RMS over the "
         "steps of the true errors; max attitude = max over steps of max(|roll|, |pitch|); energy per cycle = mean "
         "over cycles of Σ over fins of (thrust membership² + lift membership²); success = the task's `is_success` "
-        "at the last step; failures = episodes ended by a physical failure (attitude, surfaced, too deep).",
+        "at the last step; episode length = time to settle where the task ends on success (Turn), else the limit; "
+        "failures = episodes ended by a physical failure (attitude, surfaced, too deep).",
         "",
         "## Grid",
         "",

@@ -301,9 +301,14 @@ def test_a_model_zip_with_vecnormalize_is_evaluated_on_normalised_observations(t
     env = gym.make(env_id)
     actor = _Actor(str(tmp_path / "tiny.zip"), env)
     assert actor.normalizer is not None
-    calls = []
+    calls: list[tuple[int, ...]] = []
     original = actor.normalizer.normalize_obs
-    actor.normalizer.normalize_obs = lambda obs: calls.append(obs.shape) or original(obs)
+
+    def spy(obs: np.ndarray) -> np.ndarray:
+        calls.append(obs.shape)
+        return np.asarray(original(obs))
+
+    actor.normalizer.normalize_obs = spy
     obs, _ = env.reset(seed=10_000_000)
     actor.start(10_000_000)
     action = actor.act(obs)
