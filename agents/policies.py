@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from fin_env.config import ConfigError
+from fin_env.config import ConfigError, load_vehicle
 
 __all__ = ["bundled_policies", "load_trained_policy"]
 
@@ -42,6 +42,23 @@ def load_trained_policy(name: str) -> Any:
             errors.append(f"{algo.__name__}: {exc}")
     else:
         raise ConfigError(f"{path}: not a PPO or SAC model ({'; '.join(errors)})")
+    model = _attach_normalizer(model, path)
+    residual = path.with_name(f"{path.stem}_residual.yml")
+    if not residual.is_file():
+        residual = path.with_name("residual.yml")
+    if residual.is_file():
+        import yaml
+
+        from agents.residual import ResidualPolicy
+        from fin_env.envs import default_vehicle
+
+        meta = yaml.safe_load(residual.read_text())
+        return ResidualPolicy(model, load_vehicle(default_vehicle(meta["env"])), float(meta["scale"]))
+    return model
+
+
+def _attach_normalizer(model: Any, path: Path) -> Any:
+    """Attach the VecNormalize statistics saved beside a model (``<stem>_vecnormalize.pkl`` or ``vecnormalize.pkl``)."""
     stats = path.with_name(f"{path.stem}_vecnormalize.pkl")
     if not stats.is_file():
         stats = path.with_name("vecnormalize.pkl")

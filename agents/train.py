@@ -36,6 +36,9 @@ class Hyperparams(StrictModel):
         default_factory=dict, description="Policy kwargs as a mapping (a zoo 'dict(...)' string is parsed safely)."
     )
     env_kwargs: dict[str, Any] = Field(default_factory=dict, description="gym.make kwargs (e.g. degradation).")
+    env_wrapper: str | dict[str, dict[str, Any]] | None = Field(
+        default=None, description="One wrapper as a dotted class path, or {dotted path: kwargs} (rl-zoo3 form)."
+    )
     algo_kwargs: dict[str, Any] = Field(default_factory=dict, description="Everything else, passed to the algorithm.")
 
 
@@ -88,10 +91,14 @@ def load_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None
     if not isinstance(entry, dict):
         raise ConfigError(f"{path}: the entry for {env_id!r} must be a mapping")
     known = {k: v for k, v in entry.items() if k in _ZOO_ONLY}
-    unsupported = sorted({"env_wrapper", "vec_env_wrapper", "callback", "frame_stack"} & set(known))
+    unsupported = sorted({"vec_env_wrapper", "callback", "frame_stack"} & set(known))
     if unsupported:
         raise ConfigError(f"{path}: {env_id}: {unsupported} are not supported by fin-env train (use rl_zoo3.train)")
     known.pop("monitor_kwargs", None)
+    if isinstance(known.get("env_wrapper"), list):
+        if len(known["env_wrapper"]) != 1:
+            raise ConfigError(f"{path}: {env_id}: env_wrapper: fin-env train takes one wrapper")
+        known["env_wrapper"] = known["env_wrapper"][0]
     known["algo_kwargs"] = {k: v for k, v in entry.items() if k not in _ZOO_ONLY}
     try:
         params = Hyperparams.model_validate(known)
@@ -100,6 +107,20 @@ def load_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None
     if isinstance(params.policy_kwargs, str):
         params = params.model_copy(update={"policy_kwargs": _parse_dict_call(params.policy_kwargs)})
     return params
+
+
+def resolve_wrapper(spec: str | dict[str, dict[str, Any]] | None) -> tuple[Any, dict[str, Any]]:
+    """(wrapper class, kwargs) of an ``env_wrapper`` entry, imported by dotted path (never evaluated)."""
+    import importlib
+
+    if spec is None:
+        return None, {}
+    dotted, kwargs = (spec, {}) if isinstance(spec, str) else next(iter(spec.items()))
+    module_name, _, attr = dotted.rpartition(".")
+    try:
+        return getattr(importlib.import_module(module_name), attr), dict(kwargs or {})
+    except (ImportError, AttributeError, ValueError):
+        raise ConfigError(f"env_wrapper {dotted!r}: no such class") from None
 
 
 def _next_run_dir(root: Path, env_id: str) -> Path:
@@ -176,10 +197,16 @@ def train(
     (run_dir / "args.yml").write_text(
         yaml.safe_dump({"algo": algo, "env": env_id, "n_timesteps": total, "seed": seed, "resume": resume})
     )
-    env = make_vec_env(
-        env_id, n_envs=params.n_envs, seed=seed, env_kwargs=params.env_kwargs, monitor_dir=str(run_dir / "monitor")
-    )
-    eval_env = make_vec_env(env_id, n_envs=1, seed=seed + TRAIN_SEED_LIMIT // 2, env_kwargs=params.env_kwargs)
+    wrapper, wrapper_kwargs = resolve_wrapper(params.env_wrapper)
+    vec_kwargs: dict[str, Any] = {
+        "env_kwargs": params.env_kwargs,
+        "wrapper_class": wrapper,
+        "wrapper_kwargs": wrapper_kwargs,
+    }
+    env = make_vec_env(env_id, n_envs=params.n_envs, seed=seed, monitor_dir=str(run_dir / "monitor"), **vec_kwargs)
+    eval_env = make_vec_env(env_id, n_envs=1, seed=seed + TRAIN_SEED_LIMIT // 2, **vec_kwargs)
+    if wrapper is not None and wrapper.__name__ == "ResidualActionWrapper":
+        (run_dir / "residual.yml").write_text(yaml.safe_dump({"env": env_id, **wrapper_kwargs}))
     norm_kwargs = params.normalize if isinstance(params.normalize, dict) else {}
     if params.normalize:
         if checkpoint is not None:
@@ -190,7 +217,7 @@ def train(
         else:
             env = VecNormalize(env, **norm_kwargs)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False, **norm_kwargs)
-    cls = {"ppo": PPO, "sac": SAC}[algo]
+    cls: Any = {"ppo": PPO, "sac": SAC}[algo]
     if checkpoint is not None:
         model = cls.load(
             checkpoint, env=env, device="cpu", tensorboard_log=str(tensorboard_log) if tensorboard_log else None

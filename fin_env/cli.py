@@ -17,7 +17,7 @@ from typing import Any
 
 from fin_env import __version__
 from fin_env.config import ConfigError, VehicleConfig, builtin_vehicles, load_vehicle
-from fin_env.envs import ENV_IDS
+from fin_env.envs import ENV_IDS, default_vehicle
 
 __all__ = ["main"]
 
@@ -232,7 +232,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ConfigError(f"unknown environment {args.env!r}: use one of {list(ENV_IDS)}")
     degradation = None
     if args.degrade:
-        vehicle = load_vehicle(args.vehicle or _env_vehicle(args.env))
+        vehicle = load_vehicle(args.vehicle or default_vehicle(args.env))
         degradation = [
             i.model_dump() for i in parse_fin_efficiency_shorthand(args.degrade, vehicle.fin_model.fin_names)
         ]
@@ -245,17 +245,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         result = {k: v for k, v in result.items() if not isinstance(v, list)}
     _emit(args, result, f"{args.policy} on {args.env}, {args.episodes} episodes from seed {args.seed}")
     return 0
-
-
-def _env_vehicle(env_id: str) -> str:
-    """The default vehicle of a registered FinUUV environment."""
-    import gymnasium as gym
-
-    from fin_env.envs.base import FinUUVEnv
-
-    entry_point = gym.spec(env_id).entry_point
-    cls = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
-    return str(cls.default_vehicle) if isinstance(cls, type) and issubclass(cls, FinUUVEnv) else "two_fin"
 
 
 def cmd_train(args: argparse.Namespace) -> int:

@@ -10,7 +10,7 @@ import multiprocessing
 
 import gymnasium as gym
 
-__all__ = ["ENV_IDS", "register_envs"]
+__all__ = ["ENV_IDS", "default_vehicle", "register_envs"]
 
 # ID → (entry point, max_episode_steps); the step limits mirror each task class's ``max_episode_steps``.
 _ENVS = {
@@ -39,3 +39,12 @@ def register_envs() -> None:
         preload = list(getattr(forkserver._forkserver, "_preload_modules", ["__main__"]))
         if "fin_env" not in preload:
             multiprocessing.set_forkserver_preload([*preload, "fin_env"])
+
+
+def default_vehicle(env_id: str) -> str:
+    """The vehicle a registered FinUUV environment flies unless told otherwise (``two_fin`` for foreign IDs)."""
+    from fin_env.envs.base import FinUUVEnv
+
+    entry_point = gym.spec(env_id).entry_point
+    cls = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+    return str(cls.default_vehicle) if isinstance(cls, type) and issubclass(cls, FinUUVEnv) else "two_fin"

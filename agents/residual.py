@@ -1,0 +1,86 @@
+"""Residual policy learning on top of the membership controller.
+
+The learner's action is a correction added to the paper controller's action: ``a = clip(a_controller + scale·a_rl)``.
+Training wraps the environment with ``ResidualActionWrapper`` (the controller runs inside the wrapper on the same
+observation the policy sees); deployment uses ``ResidualPolicy``, a ``PolicyPredictor`` that combines the trained model
+with a fresh controller, so it plugs into ``evaluate_policy`` like any other policy. With ``a_rl = 0`` it *is* the
+controller, which gives the learner the controller's nominal performance to start from and leaves it free to learn
+what the controller lacks (e.g. compensating a weak fin the vehicle's speed estimate does not know about).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from baselines.membership import MembershipController
+
+__all__ = ["ResidualActionWrapper", "ResidualPolicy"]
+
+
+class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
+    """Turn a FinUUV env's action into a residual on the membership controller's action.
+
+    Args:
+        env: a FinUUV environment (continuous actions).
+        scale: the residual's authority; the learner's [-1, 1] action moves each command by at most ``scale``.
+    """
+
+    def __init__(self, env: gym.Env[np.ndarray, np.ndarray], scale: float = 0.3) -> None:
+        super().__init__(env)
+        if not 0.0 < scale <= 2.0:
+            raise ValueError(f"scale = {scale!r} must be in (0, 2]")
+        self.scale = scale
+        self.controller = MembershipController(env.unwrapped.vehicle)  # type: ignore[attr-defined]
+        self._obs = np.zeros(env.observation_space.shape or (0,), dtype=np.float32)
+        self._start = True
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the env and the controller's integrators."""
+        obs, info = self.env.reset(**kwargs)
+        self._obs, self._start = obs, True
+        return obs, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply controller action + scale·action (clipped to the env's range)."""
+        base, _ = self.controller.predict(self._obs[None], episode_start=np.array([self._start]))
+        self._start = False
+        combined = np.clip(base[0] + self.scale * np.asarray(action, dtype=np.float32), -1.0, 1.0)
+        obs, reward, terminated, truncated, info = self.env.step(combined)
+        self._obs = obs
+        return obs, float(reward), terminated, truncated, info
+
+
+class ResidualPolicy:
+    """Controller + trained residual, as one SB3 ``PolicyPredictor``.
+
+    Args:
+        model: the trained SB3 model (its ``vec_normalize`` statistics, if any, normalise its input).
+        vehicle: the vehicle the controller flies.
+        scale: the residual scale the model was trained with.
+    """
+
+    def __init__(self, model: Any, vehicle: Any, scale: float) -> None:
+        self.model = model
+        self.scale = scale
+        self.controller = MembershipController(vehicle)
+        self.vec_normalize = None  # normalisation is applied inside predict
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """controller(obs) + scale·model(normalised obs), clipped to [-1, 1]."""
+        obs = np.asarray(observation, dtype=np.float32)
+        batch = obs[None] if obs.ndim == 1 else obs
+        base, _ = self.controller.predict(batch, episode_start=episode_start)
+        stats = getattr(self.model, "vec_normalize", None)
+        model_obs = stats.normalize_obs(batch) if stats is not None else batch
+        residual, _ = self.model.predict(model_obs, deterministic=deterministic)
+        action = np.clip(base + self.scale * residual, -1.0, 1.0).astype(np.float32)
+        return (action[0] if obs.ndim == 1 else action), state
