@@ -130,19 +130,43 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The main job: the paper's acceptance table, closed loop, written to a report folder with every figure."""
+    """The main job: the paper's acceptance table, then the controller against the bundled PPO (fin thrust loss)."""
     from agents.paper import paper_table, write_report
+    from agents.policies import bundled_policies
+    from agents.robustness import load_robustness_config, run_robustness
     from fin_env.characterisation import thrust_drag_curve
     from fin_env.rendering import plot_thrust_drag
 
     out = Path(args.out)
-    print("fin-env demo: the paper's acceptance table (paper-model §8), sensors and EKF in the loop", file=sys.stderr)
-    rows, runs = paper_table(seed=0, progress=lambda key: print(f"  running {key} ...", file=sys.stderr))
+    say = print if not args.quiet else (lambda *a, **k: None)
+    say("fin-env demo 1/2: the paper's acceptance table (paper-model §8), sensors and EKF in the loop", file=sys.stderr)
+    rows, runs = paper_table(seed=0, progress=lambda key: say(f"  running {key} ...", file=sys.stderr))
     report = write_report(rows, runs, out)
     plot_thrust_drag(thrust_drag_curve(load_vehicle("two_fin")), out / "thrust_drag.png")
     for r in rows:
         print(f"  {r.id:>2}  {'PASS' if r.passed else 'FAIL'}  {r.name:<44} {r.value:8.3f}   band {r.band}")
-    print(f"{sum(r.passed for r in rows)} of {len(rows)} targets pass; report written to {report.resolve()}")
+    print(f"{sum(r.passed for r in rows)} of {len(rows)} targets pass; report: {report.resolve()}")
+    tasks = [
+        t
+        for t, name in (("FinUUV-Straight-v0", "ppo-straight"), ("FinUUV-Turn-v0", "ppo-turn"))
+        if name in bundled_policies()
+    ]
+    if not tasks:
+        print("no bundled PPO policy installed: skipping the controller-vs-RL sweep", file=sys.stderr)
+        return 0
+    say("fin-env demo 2/2: membership controller vs bundled PPO, left-fin thrust 1.0 → 0.2", file=sys.stderr)
+    config = load_robustness_config(
+        None,
+        policies=["membership", "ppo-{task}"],
+        tasks=tasks,
+        episodes=args.episodes,
+        degradations=[d.model_dump() for d in load_robustness_config(None).degradations[:1]],
+    )
+    result = run_robustness(config, out / "robustness", jobs=args.jobs, progress=not args.quiet)
+    print(
+        f"controller vs RL: {result['rows']} episodes in {result['wall_time_s']:.0f} s; report: "
+        f"{Path(result['report']).resolve()}"
+    )
     return 0
 
 
@@ -307,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluate": (cmd_evaluate, "evaluate a policy (membership, random, a trained model) on an environment"),
         "train": (cmd_train, "train PPO or SAC (rl-zoo3 flags, configs/<algo>.yml, logs/<algo>/<env>_<n>/)"),
         "robustness": (cmd_robustness, "benchmark policies over degradations × severities × tasks (CSV, report)"),
-        "demo": (cmd_demo, "the main job: paper checks written to a report folder"),
+        "demo": (cmd_demo, "the main job: the paper table, then controller vs bundled PPO over fin thrust loss"),
         "ekf": (cmd_ekf, "INS run: attitude EKF vs gyro integration (Fig. 5) and dead reckoning"),
     }
     parsers = {}
@@ -375,6 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["demo"]
     p.add_argument("--out", default="fin-env-report", metavar="DIR", help="report folder (default fin-env-report)")
+    p.add_argument("--episodes", type=int, default=20, help="episodes per cell of the controller-vs-RL sweep (20)")
+    p.add_argument("--jobs", type=int, default=2, help="processes for the sweep (default 2)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
     p = parsers["ekf"]
     _add_common(p)
     p.add_argument("--duration", type=_positive_float, default=30.0, help="simulated seconds (default 30)")
