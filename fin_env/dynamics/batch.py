@@ -26,7 +26,14 @@ from fin_env.dynamics.kernel import (
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, STATE_DIM, PlantModifiers, pack_params
 from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
 
-__all__ = ["BatchPlant", "build_command_tables", "integrate_cycles_batch", "step_cycles_batch"]
+__all__ = [
+    "BatchPlant",
+    "build_command_tables",
+    "euler_angles",
+    "integrate_cycles_batch",
+    "place_vehicles",
+    "step_cycles_batch",
+]
 
 
 @jit(parallel=True)
@@ -126,6 +133,30 @@ def step_cycles_batch(
             record_x[v],
             record_xdot[v],
             work[v],
+        )
+
+
+@jit
+def place_vehicles(
+    states: np.ndarray, rows: np.ndarray, position_ned_m: np.ndarray, euler_rad: np.ndarray, nu: np.ndarray
+) -> None:
+    """Write row j of the position (k, 3), ZYX Euler (k, 3) and ν (k, 6) arrays into ``states[rows[j]]``."""
+    for j in range(rows.shape[0]):
+        v = rows[j]
+        q0, q1, q2, q3 = quaternion_from_euler(euler_rad[j, 0], euler_rad[j, 1], euler_rad[j, 2])
+        states[v, I_QUAT], states[v, I_QUAT + 1], states[v, I_QUAT + 2], states[v, I_QUAT + 3] = q0, q1, q2, q3
+        for i in range(3):
+            states[v, I_POS + i] = position_ned_m[j, i]
+        for i in range(6):
+            states[v, I_NU + i] = nu[j, i]
+
+
+@jit
+def euler_angles(states: np.ndarray, out: np.ndarray) -> None:
+    """ZYX Euler angles (φ, θ, ψ) of every vehicle's quaternion, states (N, 13) into ``out`` (N, 3)."""
+    for v in range(states.shape[0]):
+        out[v, 0], out[v, 1], out[v, 2] = euler_from_quaternion(
+            states[v, I_QUAT], states[v, I_QUAT + 1], states[v, I_QUAT + 2], states[v, I_QUAT + 3]
         )
 
 
@@ -232,14 +263,16 @@ class BatchPlant:
         vehicle, shape (k, 3) / (k, 3) / (k, 6).
         """
         rows = np.arange(self.n_vehicles) if indices is None else np.asarray(indices, dtype=np.intp).reshape(-1)
+        if rows.size and (rows.min() < 0 or rows.max() >= self.n_vehicles):
+            raise ValueError(f"indices: every index must be in [0, {self.n_vehicles - 1}], got {rows.tolist()}")
         k = rows.shape[0]
-        position = np.broadcast_to(np.asarray(position_ned_m, dtype=np.float64), (k, 3))
-        euler = np.broadcast_to(np.asarray(euler_rad, dtype=np.float64), (k, 3))
-        velocity = np.broadcast_to(np.asarray(nu, dtype=np.float64), (k, 6))
-        for j, v in enumerate(rows):
-            self.states[v, I_POS : I_POS + 3] = position[j]
-            self.states[v, I_QUAT : I_QUAT + 4] = quaternion_from_euler(*(float(a) for a in euler[j]))
-            self.states[v, I_NU : I_NU + 6] = velocity[j]
+        place_vehicles(
+            self.states,
+            rows,
+            np.ascontiguousarray(np.broadcast_to(np.asarray(position_ned_m, dtype=np.float64), (k, 3))),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(euler_rad, dtype=np.float64), (k, 3))),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(nu, dtype=np.float64), (k, 6))),
+        )
         self.time_s[rows] = 0.0
 
     def step_cycle(
@@ -323,7 +356,9 @@ class BatchPlant:
     @property
     def euler_rad(self) -> np.ndarray:
         """(N, 3) ZYX Euler angles (φ, θ, ψ) (rad)."""
-        return np.array([euler_from_quaternion(*row[I_QUAT : I_QUAT + 4]) for row in self.states])
+        out = np.empty((self.n_vehicles, 3))
+        euler_angles(self.states, out)
+        return out
 
     def is_finite(self) -> np.ndarray:
         """(N,) False for each vehicle whose state has blown up."""

@@ -280,6 +280,8 @@ def test_batch_rejects_wrong_shapes_and_mixed_cycles(two_fin: VehicleConfig) -> 
         BatchPlant(two_fin, 3, [None, None])
     with pytest.raises(ValueError, match="n_vehicles must be"):
         BatchPlant(two_fin, 0)
+    with pytest.raises(ValueError, match=r"indices: every index must be in \[0, 2\], got \[1, 3\]"):
+        batch.reset(indices=[1, 3])
     params = batch.params.copy()
     params[1, P_CYCLE] *= 1.5
     with pytest.raises(ValueError, match="cycle"):
