@@ -8,8 +8,9 @@ below it, so the two never overlap.
 
 Episodes run in a plain loop through ``gym.make(task)`` (its ``TimeLimit`` applies): ``reset(seed=s,
 options={"degradation": items})``, then step until terminated or truncated. Cells run in worker processes
-(``jobs > 1``, a ``ProcessPoolExecutor``) or in-process (``jobs = 1``); rows are sorted into config order, so the CSV
-is byte-identical for any ``jobs``.
+(``jobs > 1``, a ``ProcessPoolExecutor``), in-process (``jobs = 1``) or as Ray tasks (``backend="ray"``,
+``agents.ray_backend``); every backend maps ``_run_cell`` over the same jobs and rows are sorted into config order,
+so the CSV is byte-identical for any ``jobs`` and backend.
 
 Outputs (``run_robustness``): ``episodes.csv`` (one tidy row per episode), ``summary.csv`` and ``report.md`` (means
 with 95 % bootstrap confidence intervals), ``trajectories.csv`` and PNG plots (``agents.robustness_report``), and
@@ -24,7 +25,7 @@ import math
 import multiprocessing
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,11 +39,14 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from fin_env.config import ConfigError, StrictModel, format_validation_error
 
 __all__ = [
+    "BACKENDS",
     "CSV_COLUMNS",
     "DEFAULT_CONFIG",
     "TRAINING_SEED_LIMIT",
     "BootstrapConfig",
     "Cell",
+    "CellMapper",
+    "CellResult",
     "GridResult",
     "RobustnessConfig",
     "Sweep",
@@ -54,12 +58,14 @@ __all__ = [
     "rows_to_csv",
     "run_grid",
     "run_robustness",
+    "split_cell_job",
 ]
 
 TRAINING_SEED_LIMIT = 1_000_000  # training seeds are < this (agents.train.TRAIN_SEED_LIMIT); evaluation seeds ≥ it
 DEFAULT_SEED_BASE = 10_000_000
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "robustness.yaml"
 BUILTIN_POLICIES = ("membership", "random")
+BACKENDS = ("local", "ray")  # how cells are run: worker processes on this machine, or Ray tasks
 FAILURE_REASONS = ("numerical", "attitude", "surfaced", "too_deep")
 # one row per episode; the order is the file's column order
 CSV_COLUMNS = (
@@ -452,12 +458,29 @@ def run_episode(
 class _CellJob:
     cell: Cell
     policies: tuple[str, ...]
-    seeds: tuple[int, ...]
+    seeds: tuple[int, ...]  # the seeds of episodes first_episode, first_episode + 1, ...
     representative_episode: int
+    first_episode: int = 0  # > 0 when the job is a later batch of the cell's episodes (split_cell_job)
+
+
+def split_cell_job(job: _CellJob, episodes_per_task: int) -> list[_CellJob]:
+    """A cell's job as consecutive batches of at most ``episodes_per_task`` episodes (same rows, merged later)."""
+    if episodes_per_task < 1:
+        raise ConfigError(f"episodes_per_task = {episodes_per_task}: must be ≥ 1")
+    return [
+        _CellJob(
+            job.cell,
+            job.policies,
+            job.seeds[i : i + episodes_per_task],
+            job.representative_episode,
+            job.first_episode + i,
+        )
+        for i in range(0, len(job.seeds), episodes_per_task)
+    ]
 
 
 def _run_cell(job: _CellJob) -> CellResult:
-    """Every policy over the cell's seeds (one environment, reused)."""
+    """Every policy over the job's seeds (one environment, reused): a whole cell or one batch of its episodes."""
     cell = job.cell
     env = gym.make(cell.task)
     result = CellResult(cell, [])
@@ -468,7 +491,7 @@ def _run_cell(job: _CellJob) -> CellResult:
         torch.set_num_threads(1)
     try:
         for p, (label, actor) in enumerate(actors):
-            for k, seed in enumerate(job.seeds):
+            for k, seed in enumerate(job.seeds, start=job.first_episode):
                 metrics, channels = run_episode(env, actor, seed, cell.items, trace=k == job.representative_episode)
                 row: dict[str, Any] = {
                     "policy": label,
@@ -507,21 +530,65 @@ def _pool_context() -> Any:
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
-def run_grid(config: RobustnessConfig, jobs: int = 1, progress: bool = False) -> GridResult:
+CellMapper = Callable[[Sequence[_CellJob]], Iterator[CellResult]]
+"""A backend: runs ``_run_cell`` over the jobs (in any order, any batching) and yields each result once."""
+
+
+def _map_local(job_list: Sequence[_CellJob], jobs: int) -> Iterator[CellResult]:
+    """The local backend: in this process (``jobs = 1``) or a pool of worker processes."""
+    if jobs == 1:
+        for job in job_list:
+            yield _run_cell(job)
+        return
+    with ProcessPoolExecutor(max_workers=min(jobs, len(job_list)), mp_context=_pool_context()) as pool:
+        futures = [pool.submit(_run_cell, job) for job in job_list]
+        for future in as_completed(futures):
+            yield future.result()
+
+
+def _cell_mapper(backend: str | CellMapper, jobs: int, address: str | None) -> CellMapper:
+    """The mapper of a backend name (``local`` or ``ray``), or ``backend`` itself when it is already one."""
+    if callable(backend):
+        return backend
+    if backend == "local":
+        if address is not None:
+            raise ConfigError(f"--address {address!r}: only used with --backend ray")
+        return lambda job_list: _map_local(job_list, jobs)
+    if backend == "ray":
+        from agents.ray_backend import RayBackend
+
+        return RayBackend(address=address, num_cpus=jobs if jobs > 1 else None)
+    raise ConfigError(f"--backend {backend!r}: use one of {list(BACKENDS)}")
+
+
+def run_grid(
+    config: RobustnessConfig,
+    jobs: int = 1,
+    progress: bool = False,
+    backend: str | CellMapper = "local",
+    address: str | None = None,
+) -> GridResult:
     """Run every cell of the grid for every policy.
 
     Args:
         config: the validated grid.
-        jobs: worker processes; 1 runs in this process. The result does not depend on it.
-        progress: show a progress bar over cells (tqdm, on stderr).
+        jobs: worker processes; 1 runs in this process. With ``backend="ray"`` and no ``address``, the CPUs of the
+            local Ray instance it starts (1: every core). The result does not depend on it.
+        progress: show a progress bar over episodes (tqdm, on stderr).
+        backend: ``local`` (processes on this machine), ``ray`` (Ray tasks, ``agents.ray_backend.RayBackend``), or
+            a ``CellMapper`` (e.g. a configured ``RayBackend``). The result does not depend on it.
+        address: the Ray cluster to join (``ray://host:10001``, ``host:6379``, ``auto``); ``None`` starts a local
+            Ray instance. Only with ``backend="ray"``.
 
     Raises:
-        ConfigError: ``jobs`` < 1, or a policy that cannot be loaded (checked before any episode runs).
+        ConfigError: ``jobs`` < 1, an unknown backend, Ray not installed, or a policy that cannot be loaded (checked
+            before any episode runs).
     """
     from tqdm import tqdm
 
     if jobs < 1:
         raise ConfigError(f"--jobs {jobs}: must be ≥ 1")
+    mapper = _cell_mapper(backend, jobs, address)
     check_policies(config.policies, config.tasks)
     seeds = tuple(evaluation_seeds(config))
     job_list = [
@@ -529,24 +596,20 @@ def run_grid(config: RobustnessConfig, jobs: int = 1, progress: bool = False) ->
     ]
     start = time.perf_counter()
     results: list[CellResult] = []
-    bar = tqdm(total=len(job_list), desc="robustness cells", unit="cell", disable=not progress, file=sys.stderr)
+    total = len(job_list) * len(config.policies) * len(seeds)
+    bar = tqdm(total=total, desc="robustness episodes", unit="episode", disable=not progress, file=sys.stderr)
     try:
-        if jobs == 1:
-            for job in job_list:
-                results.append(_run_cell(job))
-                bar.update()
-        else:
-            with ProcessPoolExecutor(max_workers=min(jobs, len(job_list)), mp_context=_pool_context()) as pool:
-                futures = [pool.submit(_run_cell, job) for job in job_list]
-                for future in as_completed(futures):
-                    results.append(future.result())
-                    bar.update()
+        for result in mapper(job_list):
+            results.append(result)
+            bar.update(len(result.rows))  # a cell, or a batch of its episodes
     finally:
         bar.close()
     rows = sorted((row for r in results for row in r.rows), key=lambda row: row["_order"])
     for row in rows:
         del row["_order"]
-    traces = {(r.cell.task, r.cell.degradation, r.cell.severity): r.traces for r in results}
+    traces: dict[tuple[str, str, float], dict[str, dict[str, np.ndarray]]] = {}
+    for r in results:  # a cell split into batches: only the batch with the representative episode has traces
+        traces.setdefault((r.cell.task, r.cell.degradation, r.cell.severity), {}).update(r.traces)
     return GridResult(config, rows, traces, time.perf_counter() - start)
 
 
@@ -597,18 +660,27 @@ def traces_to_csv(grid: GridResult) -> str:
     return rows_to_csv(rows, columns)
 
 
-def run_robustness(config: RobustnessConfig, out: str | Path, jobs: int = 1, progress: bool = False) -> dict[str, Any]:
+def run_robustness(
+    config: RobustnessConfig,
+    out: str | Path,
+    jobs: int = 1,
+    progress: bool = False,
+    backend: str | CellMapper = "local",
+    address: str | None = None,
+) -> dict[str, Any]:
     """Run the grid and write every output into ``out``; returns what was written and a few counts.
 
+    ``backend`` and ``address`` are ``run_grid``'s: the files do not depend on them.
+
     Returns:
-        ``rows, cells, policies, tasks, episodes_per_cell, seeds, jobs, wall_time_s`` and the paths
+        ``rows, cells, policies, tasks, episodes_per_cell, seeds, jobs, backend, wall_time_s`` and the paths
         ``csv, summary_csv, trajectories_csv, report, config, figures``.
     """
     from agents.robustness_report import write_report
     from fin_env.trajectory import atomic_write_text
 
     out = Path(out)
-    grid = run_grid(config, jobs=jobs, progress=progress)
+    grid = run_grid(config, jobs=jobs, progress=progress, backend=backend, address=address)
     atomic_write_text(out / "episodes.csv", rows_to_csv(grid.rows))
     atomic_write_text(out / "trajectories.csv", traces_to_csv(grid))
     atomic_write_text(out / "config.yaml", yaml.safe_dump(config.model_dump(), sort_keys=False))
@@ -622,6 +694,7 @@ def run_robustness(config: RobustnessConfig, out: str | Path, jobs: int = 1, pro
         "episodes_per_cell": config.episodes,
         "seeds": f"{seeds[0]}..{seeds[-1]}",
         "jobs": jobs,
+        "backend": backend if isinstance(backend, str) else type(backend).__name__,
         "wall_time_s": round(grid.wall_time_s, 2),
         "csv": str(out / "episodes.csv"),
         "summary_csv": str(written["summary_csv"]),

@@ -299,7 +299,9 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
     policies = [p.strip() for p in args.policies.split(",") if p.strip()] if args.policies else None
     config = load_robustness_config(args.config, policies=policies, episodes=args.episodes)
-    result = run_robustness(config, Path(args.out), jobs=args.jobs, progress=not args.json)
+    result = run_robustness(
+        config, Path(args.out), jobs=args.jobs, progress=not args.json, backend=args.backend, address=args.address
+    )
     title = f"robustness: {result['rows']} episodes in {result['cells']} cells, {result['wall_time_s']:.1f} s"
     _emit(args, result, title)
     return 0
@@ -396,6 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="fin-env-robustness", metavar="DIR", help="output folder (fin-env-robustness)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes over cells; 1 runs in-process (default 1)")
     p.add_argument("--episodes", type=int, default=None, help="episodes per cell and policy (default: the config's)")
+    p.add_argument(
+        "--backend", default="local", choices=["local", "ray"], help="local processes or Ray tasks (fin-env[ray])"
+    )
+    p.add_argument("--address", default=None, help="Ray cluster to join (auto, HOST:6379, ray://HOST:10001)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["demo"]
     p.add_argument("--out", default="fin-env-report", metavar="DIR", help="report folder (default fin-env-report)")
