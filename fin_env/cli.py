@@ -307,6 +307,29 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    """Hyperparameter search for PPO (Optuna, or Ray Tune with its Optuna searcher), early stopping of bad trials."""
+    from agents.tune import load_tune_settings, tune
+
+    settings = load_tune_settings(
+        algo=args.algo,
+        env_id=args.env,
+        trials=args.trials,
+        steps_per_trial=args.n_timesteps,
+        evaluations=args.evaluations,
+        eval_episodes=args.eval_episodes,
+        seed=args.seed,
+        backend=args.backend,
+        address=args.address,
+        cpus_per_trial=args.cpus_per_trial,
+        conf_file=args.conf_file,
+    )
+    result = tune(settings, Path(args.out))
+    title = f"tune {args.algo} on {args.env} ({args.backend}): best of {result['trials']} trials -> {result['config']}"
+    _emit(args, result, title)
+    return 0
+
+
 # --------------------------------------------------------------------------------------------------------------------
 # parser
 
@@ -333,6 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluate": (cmd_evaluate, "evaluate a policy (membership, random, a trained model) on an environment"),
         "train": (cmd_train, "train PPO or SAC (rl-zoo3 flags, configs/<algo>.yml, logs/<algo>/<env>_<n>/)"),
         "robustness": (cmd_robustness, "benchmark policies over degradations × severities × tasks (CSV, report)"),
+        "tune": (cmd_tune, "hyperparameter search for PPO (Optuna or Ray Tune); writes a train -conf YAML"),
         "demo": (cmd_demo, "the main job: the paper table, then controller vs bundled PPO over fin thrust loss"),
         "ekf": (cmd_ekf, "INS run: attitude EKF vs gyro integration (Fig. 5) and dead reckoning"),
     }
@@ -402,6 +426,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend", default="local", choices=["local", "ray"], help="local processes or Ray tasks (fin-env[ray])"
     )
     p.add_argument("--address", default=None, help="Ray cluster to join (auto, HOST:6379, ray://HOST:10001)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p = parsers["tune"]
+    p.add_argument("--algo", default="ppo", choices=["ppo"], help="RL algorithm (the search space is PPO's)")
+    p.add_argument("--env", required=True, help=f"environment ID {list(ENV_IDS)}")
+    p.add_argument("--trials", type=int, default=20, help="trials (default 20)")
+    p.add_argument("--backend", default="optuna", choices=["optuna", "ray"], help="Optuna locally, or Ray Tune")
+    p.add_argument("--address", default=None, help="Ray cluster to join (--backend ray; default: a local instance)")
+    p.add_argument("-n", "--n-timesteps", type=int, default=50_000, help="training steps per trial (default 50 000)")
+    p.add_argument("--evaluations", type=int, default=5, help="evaluations per trial, the pruning points (default 5)")
+    p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="training and sampler seed, in [0, 1 000 000) (default 0)")
+    p.add_argument("--cpus-per-trial", type=float, default=1.0, help="CPUs a Ray trial reserves (default 1)")
+    p.add_argument("-conf", "--conf-file", default=None, help="start from this file's entry (default configs/ppo.yml)")
+    p.add_argument("--out", default="fin-env-tune", metavar="DIR", help="output folder (default fin-env-tune)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["demo"]
     p.add_argument("--out", default="fin-env-report", metavar="DIR", help="report folder (default fin-env-report)")
