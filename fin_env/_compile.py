@@ -10,7 +10,8 @@ keeps the hot loop free of exception branches, which would otherwise stop numba 
 of the array arguments of every call (about half the cost of a substep).
 
 ``jit(inline=True)`` inlines a small helper into its callers at numba's IR level; ``jit(parallel=True)`` enables
-``prange`` loops over vehicles (``prange`` is ``range`` in the Python reference).
+``prange`` loops over vehicles (``prange`` is ``range`` in the Python reference); ``launch_parallel_threads`` starts
+their thread pool with sleeping rather than spinning idle workers.
 """
 
 from __future__ import annotations
@@ -65,3 +66,25 @@ def _compile(func: F, inline: bool, parallel: bool) -> F:
     if parallel:
         options["parallel"] = True
     return cast(F, numba.njit(**options)(func))
+
+
+def launch_parallel_threads() -> None:
+    """Start numba's thread pool now, with workers that sleep between parallel loops unless the user chose otherwise.
+
+    GNU OpenMP (numba's default threading layer) lets idle workers spin. When other processes or threads compete for
+    the cores (a training loop, a second env), the spinning takes the CPU from the threads that have work: a batch of
+    64 vehicles then ran 4–10× slower than on one thread. ``OMP_WAIT_POLICY`` is read once, when the OpenMP library
+    loads, so it is set to ``PASSIVE`` only around the launch and then removed again: an OpenMP runtime loaded later
+    (torch ships its own) sees the user's environment. Nothing changes if the pool already runs or the user has set
+    ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT``; in the Python reference this does nothing.
+    """
+    if not JIT_ENABLED:
+        return
+    if "OMP_WAIT_POLICY" in os.environ or "GOMP_SPINCOUNT" in os.environ:
+        numba.get_num_threads()
+        return
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    try:
+        numba.get_num_threads()  # launches the threading layer (and loads its OpenMP library) if not running yet
+    finally:
+        del os.environ["OMP_WAIT_POLICY"]

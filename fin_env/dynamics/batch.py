@@ -5,6 +5,10 @@ The batched kernels run, for each vehicle ``v`` in a ``prange`` loop, exactly th
 ``Plant`` given the same parameters and commands to the last bit. Vehicles share the design (fins, kinematics
 library, cycle and ``n_sub``) but each has its own packed parameters (drag scale, mass error, buoyancy offset,
 current), its own commands and its own state.
+
+Threads: numba's default (one per core). ``BatchPlant`` starts the pool with workers that sleep between cycles
+(``_compile.launch_parallel_threads``), which keeps it fast when a training loop competes for the cores; set
+``OMP_WAIT_POLICY=ACTIVE`` for spinning workers on an otherwise idle machine, ``NUMBA_NUM_THREADS`` for fewer threads.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fin_env._compile import jit, prange
+from fin_env._compile import jit, launch_parallel_threads, prange
 from fin_env.config import VehicleConfig
 from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table
 from fin_env.dynamics.kernel import (
@@ -184,6 +188,7 @@ class BatchPlant:
     ) -> None:
         if n_vehicles < 1:
             raise ValueError(f"n_vehicles must be ≥ 1, got {n_vehicles}")
+        launch_parallel_threads()
         self.vehicle = vehicle
         self.n_vehicles = n_vehicles
         self.fin_names = vehicle.fin_model.fin_names

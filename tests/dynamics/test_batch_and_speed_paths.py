@@ -312,3 +312,15 @@ def test_python_reference_batch_matches_the_compiled_batch(two_fin: VehicleConfi
         batch.step_cycle(c, c[::-1], 0.1 * c, np.abs(c))
     assert np.max(np.abs(batch.states - reference)) <= 1e-12
     assert np.linalg.norm(batch.states[:, :3], axis=1).min() > 0.05
+
+
+def test_batch_plant_leaves_the_openmp_environment_as_it_found_it(
+    two_fin: VehicleConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The passive wait policy is set only around the thread-pool launch (later OpenMP runtimes see the user's)."""
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    BatchPlant(two_fin, 2)
+    assert "OMP_WAIT_POLICY" not in os.environ
+    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
+    BatchPlant(two_fin, 2)
+    assert os.environ["OMP_WAIT_POLICY"] == "ACTIVE"
