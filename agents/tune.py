@@ -524,4 +524,4 @@ def load_tune_settings(**values: Any) -> TuneSettings:
     try:
         return TuneSettings.model_validate({k: v for k, v in values.items() if v is not None})
     except ValidationError as exc:
-        raise ConfigError(format_validation_error("fin-env tune", exc)) from None
+        raise ConfigError(format_validation_error("tune settings", exc)) from None

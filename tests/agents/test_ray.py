@@ -88,6 +88,16 @@ def ray_2cpu() -> Any:
         ray.shutdown()
 
 
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` is a live process (a zombie awaiting its parent's wait() is not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat")
+    return not (stat.is_file() and stat.read_text().rsplit(")", 1)[-1].split()[0] == "Z")
+
+
 def _keys(csv_text: str) -> list[tuple[str, ...]]:
     rows = list(csv.DictReader(io.StringIO(csv_text)))
     return [(r["policy"], r["task"], r["degradation"], r["severity"], r["episode"], r["seed"]) for r in rows]
@@ -262,8 +272,7 @@ def test_a_killed_worker_is_retried_and_no_row_is_lost_or_duplicated(
     cfg = load_robustness_config(grid_file)
     grid = run_grid(cfg, backend=RayBackend(max_retries=2, cell_fn=die_once))
     pid, task, severity = marker.read_text().split()
-    with pytest.raises(ProcessLookupError):
-        os.kill(int(pid), 0)  # the worker really is gone
+    assert not _alive(int(pid))  # the worker really is gone
     text = rows_to_csv(grid.rows)
     assert text == (local_run / "episodes.csv").read_text()  # same rows, same values, same order
     keys = _keys(text)
