@@ -7,8 +7,10 @@ library, cycle and ``n_sub``) but each has its own packed parameters (drag scale
 current), its own commands and its own state.
 
 Threads: numba's default (one per core). ``BatchPlant`` starts the pool with workers that sleep between cycles
-(``_compile.launch_parallel_threads``), which keeps it fast when a training loop competes for the cores; set
-``OMP_WAIT_POLICY=ACTIVE`` for spinning workers on an otherwise idle machine, ``NUMBA_NUM_THREADS`` for fewer threads.
+(``_compile.launch_parallel_threads``; call it first when using the kernels below directly), which keeps it fast
+when a training loop competes for the cores. Set ``OMP_WAIT_POLICY=ACTIVE`` for spinning workers on an otherwise idle
+machine, ``NUMBA_NUM_THREADS`` for fewer threads. GNU OpenMP is not fork-safe: start worker processes with
+``spawn`` or ``forkserver`` once a parallel batch has run.
 """
 
 from __future__ import annotations
@@ -188,7 +190,8 @@ class BatchPlant:
     ) -> None:
         if n_vehicles < 1:
             raise ValueError(f"n_vehicles must be ≥ 1, got {n_vehicles}")
-        launch_parallel_threads()
+        if n_vehicles > 1:  # one vehicle runs on the calling thread
+            launch_parallel_threads()
         self.vehicle = vehicle
         self.n_vehicles = n_vehicles
         self.fin_names = vehicle.fin_model.fin_names
