@@ -239,6 +239,7 @@ def run_trial(setup: TrialSetup, values: dict[str, Any]) -> Generator[Evaluation
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
 
     import fin_env  # noqa: F401  (registers the IDs in a fresh worker)
@@ -271,6 +272,7 @@ def run_trial(setup: TrialSetup, values: dict[str, Any]) -> Generator[Evaluation
             policy_kwargs=params["policy_kwargs"],
             **params["algo_kwargs"],
         )
+        model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<date> folder in /tmp per learn() call
         for step in range(1, setup.evaluations + 1):
             target = step * setup.steps_per_trial // setup.evaluations
             if target > model.num_timesteps:
