@@ -19,13 +19,14 @@ default: &default
     net_arch: [64, 64]
     log_std_init: -1.0
 
-FinUUV-Straight-v0:
+FinUUV-Straight-v0:                # the bundled ppo-straight: `fin-env train --algo ppo --env FinUUV-Straight-v0`
   <<: *default
+  n_timesteps: !!float 4e5
   env_kwargs:
     degradation:
-      - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.8}
+      - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.5}
 
-FinUUV-Turn-v0:
+FinUUV-Turn-v0:                    # the bundled ppo-turn: `fin-env train --algo ppo --env FinUUV-Turn-v0`
   <<: *default
   env_kwargs:
     degradation:
