@@ -104,6 +104,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         else:
             self.action_space = action_space(self.n_fins)
         self.active_degradation = ActiveDegradation.nominal(self.fin_names)
+        self._degradation_info = self.active_degradation.as_dict()
         self.commands = Commands()
         self.estimate = Estimate()
         self.true_estimate = Estimate()
@@ -167,6 +168,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         if "degradation" in options:
             spec = parse_degradation(options.pop("degradation"), self.fin_names)
         self.active_degradation = sample_degradation(spec, self.fin_names, degradation_rng)
+        self._degradation_info = self.active_degradation.as_dict()
         self.plant.set_modifiers(self.active_degradation.modifiers)
         initial = self._sample_task(task_rng, options)
         self.plant.reset(**initial)
@@ -211,7 +213,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         bias = np.clip(command[:, 2] * self.bias_limit_rad + deg.bias_offset_rad, -math.pi / 2, math.pi / 2)
         self.plant.step_cycle(command[:, 0], command[:, 1], bias, deg.efficiency)
         self._steps += 1
-        self.true_estimate = self._truth.update(self.plant)
+        self.true_estimate = self._truth.update(self.plant, with_accel=self.obs_mode == "truth")
         failure = self._physical_failure()
         if failure is None:
             self.estimate = (
@@ -293,7 +295,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
                 "speed_error_mps": self.commands.speed - t.speed,
                 "depth_m": t.depth,
                 "position_ned_m": t.position_ned.tolist() if t.position_ned is not None else None,
-                "degradation": self.active_degradation.as_dict(),
+                "degradation": dict(self._degradation_info),
             }
         )
         return info

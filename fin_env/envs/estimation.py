@@ -57,13 +57,16 @@ class TruthEstimator:
             accel,
         )
 
-    def update(self, plant: Plant) -> Estimate:
-        """After ``plant.step_cycle``."""
+    def update(self, plant: Plant, with_accel: bool = True) -> Estimate:
+        """After ``plant.step_cycle``.
+
+        ``with_accel=False`` skips the specific force (only the truth observation needs it): most of the cost here.
+        """
         x, rec = plant.state, plant.record_x
         phi, theta, psi = euler_from_quaternion(*x[I_QUAT : I_QUAT + 4])
         rates = rec[:, I_NU + 3 : I_NU + 6].mean(axis=0)
         depth_rate = (x[I_POS + 2] - rec[0, I_POS + 2]) / plant.cycle_s
-        accel = specific_force(rec, plant.record_xdot, self.gravity).mean(axis=0)
+        accel = specific_force(rec, plant.record_xdot, self.gravity).mean(axis=0) if with_accel else None
         return Estimate(
             phi,
             theta,
