@@ -62,6 +62,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     default_vehicle: ClassVar[str] = "two_fin"
     max_attitude_rad: ClassVar[float] = math.radians(60.0)
     max_depth_m: ClassVar[float] = 10.0
+    error_integral_time_s: ClassVar[float] = 10.0
 
     def __init__(
         self,
@@ -109,6 +110,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self.estimate = Estimate()
         self.true_estimate = Estimate()
         self._prev_action = np.zeros(3 * self.n_fins)
+        self._error_integrals = np.zeros(2)
         self._queue: deque[np.ndarray] = deque()
         self._steps = 0
         self._history: dict[str, list[Any]] = {}
@@ -178,6 +180,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         else:
             self.estimate = self._ins.reset(self.plant, sensor_rng, self.active_degradation.sensor_noise_scale)
         self._prev_action = np.zeros(3 * self.n_fins)
+        self._error_integrals = np.zeros(2)
         self._queue = deque(np.zeros(3 * self.n_fins) for _ in range(self.active_degradation.delay_cycles))
         self._steps = 0
         self._history = {k: [] for k in ("t", "position", "euler", "euler_est", "action")}
@@ -225,6 +228,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         terms = self._reward_terms(applied) if failure is None else {k: 0.0 for k in self.default_reward_weights()}
         success, stop_on_success = self._task_status() if failure is None else (False, False)
         self._update_commands()
+        self._integrate_errors()
         terminated = failure is not None or (success and stop_on_success)
         reason = failure if failure is not None else ("success" if terminated else None)
         reward = float(sum(terms.values())) - (10.0 if failure is not None else 0.0)
@@ -250,6 +254,13 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             return "too_deep"
         return None
 
+    def _integrate_errors(self) -> None:
+        """Leaky integrals of the observed heading and speed errors: what a memoryless policy needs for PI action."""
+        e, c = self.estimate, self.commands
+        decay = math.exp(-self.plant.cycle_s / self.error_integral_time_s)
+        errors = np.array([wrap_angle(c.heading - e.heading), c.speed - e.speed])
+        self._error_integrals = np.clip(decay * self._error_integrals + self.plant.cycle_s * errors, -10.0, 10.0)
+
     def _observation(self) -> np.ndarray:
         e, c = self.estimate, self.commands
         obs = np.zeros(len(Obs) + 3 * self.n_fins, dtype=np.float64)
@@ -265,6 +276,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         obs[Obs.PITCH_COMMAND] = c.pitch
         if c.target_ned is not None and e.position_ned is not None:
             obs[Obs.POSITION_ERROR_X : Obs.POSITION_ERROR_Z + 1] = self._ned_to_body(c.target_ned - e.position_ned, e)
+        obs[Obs.HEADING_ERROR_INTEGRAL], obs[Obs.SPEED_ERROR_INTEGRAL] = self._error_integrals
         obs[len(Obs) :] = self._prev_action
         if not np.all(np.isfinite(obs)):
             obs = np.zeros_like(obs)

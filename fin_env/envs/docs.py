@@ -22,7 +22,7 @@ down-lift, reverse, idle) at full membership and a bias bin (−30°, −15°, 0
 
 _OBSERVATION = """## Observation Space
 
-`Box(-1000, 1000, (18 + 3·n_fins,), float32)`, slots named by `fin_env.envs.spaces.Obs`:
+`Box(-1000, 1000, (20 + 3·n_fins,), float32)`, slots named by `fin_env.envs.spaces.Obs`:
 
 | Num   | Observation                                         | Unit   |
 |-------|-----------------------------------------------------|--------|
@@ -34,7 +34,8 @@ _OBSERVATION = """## Observation Space
 | 11–13 | cycle-averaged body specific force                   | m/s²   |
 | 14    | pitch command θ_d                                    | rad    |
 | 15–17 | position error in body axes (0 if not held)          | m      |
-| 18–   | previous (clipped) action                            | -      |
+| 18–19 | leaky (10 s) integrals of the heading and speed errors | rad·s, m |
+| 20–   | previous (clipped) action                            | -      |
 
 `obs_mode="truth"` fills the same slots from the true state; `"raw_sensors"` replaces the EKF attitude by the
 accelerometer tilt of the cycle-averaged specific force.

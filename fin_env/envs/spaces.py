@@ -59,6 +59,8 @@ class Obs(IntEnum):
     POSITION_ERROR_X = 15  # target minus position in body x (m), 0 when the task holds no position
     POSITION_ERROR_Y = 16  # body y (m)
     POSITION_ERROR_Z = 17  # body z (m)
+    HEADING_ERROR_INTEGRAL = 18  # leaky integral of the observed heading error (rad·s), time constant 10 s
+    SPEED_ERROR_INTEGRAL = 19  # leaky integral of the observed speed error (m), time constant 10 s
 
 
 OBSERVATION_NAMES = tuple(slot.name.lower() for slot in Obs)

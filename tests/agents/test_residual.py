@@ -8,6 +8,7 @@ import pytest
 
 from agents.residual import ResidualActionWrapper, ResidualPolicy
 from baselines.membership import MembershipController
+from fin_env.envs.spaces import Obs
 
 
 def test_zero_residual_is_the_controller() -> None:
@@ -31,7 +32,7 @@ def test_residual_is_added_to_the_controller_and_clipped() -> None:
     for k in range(8):
         base, _ = shadow.predict(obs[None], episode_start=np.array([k == 0]))
         obs, *_ = wrapped.step(residual)
-        applied = obs[18:]  # the env reports the previous (applied) action
+        applied = obs[len(Obs) :]  # the env reports the previous (applied) action
         assert np.allclose(applied, np.clip(base[0] + 0.2 * residual, -1, 1), atol=1e-6)
     with pytest.raises(ValueError, match="scale"):
         ResidualActionWrapper(gym.make("FinUUV-Straight-v0"), scale=0.0)
