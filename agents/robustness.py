@@ -164,7 +164,7 @@ class RobustnessConfig(StrictModel):
     """The benchmark grid (``configs/robustness.yaml``; the defaults here are that file's values)."""
 
     policies: list[str] = Field(
-        default_factory=lambda: list(BUILTIN_POLICIES),
+        default_factory=lambda: ["membership", "ppo-{task}"],
         min_length=1,
         description="Policy names: membership, random, a bundled policy, a model .zip; '{task}' expands per task.",
     )

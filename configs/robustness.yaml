@@ -10,7 +10,8 @@
 # seeds start at seed_base = 10 000 000 (the validator rejects anything below 1 000 000), so no evaluation episode
 # repeats a training episode's initial conditions or noise.
 
-policies: [membership, random]   # `--policies` overrides; a name may contain {task} (ppo-{task} -> ppo-straight)
+policies: [membership, 'ppo-{task}']   # the controller vs the bundled PPO; `--policies` overrides; {task} expands
+                                     # per task (ppo-{task} -> ppo-straight, ppo-turn); `random` is the floor
 tasks: [FinUUV-Straight-v0, FinUUV-Turn-v0]
 episodes: 20                     # per cell and policy (`--episodes` overrides)
 seed_base: 10000000              # evaluation seeds: seed_base .. seed_base + episodes - 1
