@@ -17,6 +17,7 @@ import numpy as np
 
 from fin_env.config import ConfigError, VehicleConfig
 from fin_env.envs.base import FinUUVEnv
+from fin_env.envs.spaces import Obs
 from fin_env.trajectory import Trajectory, TrajectoryRecorder
 
 __all__ = ["MANEUVERS", "ManeuverResult", "ManeuverSpec", "run_maneuver"]
@@ -125,8 +126,9 @@ def run_maneuver(
     for k in range(n_steps):
         action, _ = policy.predict(obs[None], episode_start=np.array([k == 0]), deterministic=True)
         obs, _, terminated, _, info = env.step(action[0])
+        applied = obs[len(Obs) :]  # the observation ends with the applied (clipped) action
         channels = {
-            f"{field}_{fin}": float(env._prev_action[3 * i + j])
+            f"{field}_{fin}": float(applied[3 * i + j])
             for i, fin in enumerate(env.fin_names)
             for j, field in enumerate(("thrust_membership", "lift_membership"))
         }
