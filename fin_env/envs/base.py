@@ -17,17 +17,41 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from fin_env._compile import jit
 from fin_env.config import ConfigError, VehicleConfig, load_vehicle
 from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
 from fin_env.dynamics.plant import Plant
-from fin_env.envs.estimation import Estimate, TruthEstimator
+from fin_env.envs.rows import (
+    CMD_DEPTH,
+    CMD_HEADING,
+    CMD_PITCH,
+    CMD_SPEED,
+    CMD_TARGET,
+    FAILURES,
+    N_CMD,
+    N_NAV,
+    NAV_DEPTH,
+    NAV_HEADING,
+    NAV_PITCH,
+    NAV_POS,
+    NAV_ROLL,
+    NAV_SPEED,
+    estimate_from_row,
+    fill_observation,
+    integrate_errors,
+    mean_specific_force,
+    physical_failure,
+    row_from_estimate,
+    truth_row,
+)
 from fin_env.envs.spaces import (
-    OBS_BOUND,
     Obs,
     action_space,
-    decode_action,
+    check_action_finite,
+    clip_action,
     observation_space,
 )
+from fin_env.sensing.estimate import Estimate
 
 __all__ = ["Commands", "FinUUVEnv"]
 
@@ -53,6 +77,23 @@ class Commands:
 def wrap_angle(angle: float) -> float:
     """Wrap to (−π, π]."""
     return math.atan2(math.sin(angle), math.cos(angle))
+
+
+@jit
+def split_command(
+    command: np.ndarray,
+    bias_limit_rad: float,
+    bias_offset_rad: np.ndarray,
+    thrust: np.ndarray,
+    lift: np.ndarray,
+    bias_rad: np.ndarray,
+) -> None:
+    """Per-fin memberships and applied bias clip(a·β_max + offset, ±π/2) of a (3·n_fins,) command."""
+    half_pi = 0.5 * math.pi
+    for f in range(thrust.shape[0]):
+        thrust[f] = command[3 * f]
+        lift[f] = command[3 * f + 1]
+        bias_rad[f] = min(half_pi, max(-half_pi, command[3 * f + 2] * bias_limit_rad + bias_offset_rad[f]))
 
 
 class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
@@ -95,7 +136,6 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._degradation_spec = parse_degradation(degradation, self.fin_names)
         self._sensor_overrides = sensors or {}
         self.plant = Plant(self.vehicle)
-        self._truth = TruthEstimator(self.vehicle.water.gravity_m_s2)
         self._ins = self._make_ins()
         self.observation_space = observation_space(self.n_fins)
         if action_mode == "discrete":
@@ -107,10 +147,19 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self.active_degradation = ActiveDegradation.nominal(self.fin_names)
         self._degradation_info = self.active_degradation.as_dict()
         self.commands = Commands()
-        self.estimate = Estimate()
-        self.true_estimate = Estimate()
+        self._truth_row = np.zeros(N_NAV)
+        self._est_row = np.zeros(N_NAV)
+        self._cmd_row = np.zeros(N_CMD)
+        self._term_names = tuple(self.default_reward_weights())
+        self._weights = np.array([self.reward_weights[k] for k in self._term_names], dtype=np.float64)
+        self._terms = np.zeros(len(self._term_names))
+        self._streak = 0
+        self._applied = np.zeros(3 * self.n_fins)
+        self._thrust, self._lift, self._bias = np.zeros(self.n_fins), np.zeros(self.n_fins), np.zeros(self.n_fins)
         self._prev_action = np.zeros(3 * self.n_fins)
         self._error_integrals = np.zeros(2)
+        self._error_decay = math.exp(-self.plant.cycle_s / self.error_integral_time_s)
+        self._syncs_commands = type(self)._update_commands is not FinUUVEnv._update_commands
         self._queue: deque[np.ndarray] = deque()
         self._steps = 0
         self._history: dict[str, list[Any]] = {}
@@ -128,13 +177,47 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         """Initial state (``position_ned_m``, ``euler_rad``, ``nu`` for ``Plant.reset``) and set ``self.commands``."""
         raise NotImplementedError
 
+    # A task whose reward and success condition are compiled kernels (``fin_env.envs.task_kernels``) names them here;
+    # a task with richer state overrides ``_reward_terms`` and ``_task_status`` instead.
+    reward_kernel: ClassVar[Any] = None
+    status_kernel: ClassVar[Any] = None
+    success_window: ClassVar[int] = 1
+    terminate_on_success: ClassVar[bool] = False
+
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
         """Named reward terms for this step (summed into the reward)."""
-        raise NotImplementedError
+        type(self).reward_kernel(self._truth_row, self._cmd_row, action, self._weights, self._terms)
+        return dict(zip(self._term_names, self._terms.tolist(), strict=True))
 
     def _task_status(self) -> tuple[bool, bool]:
         """(is_success, terminate_on_success) after this step."""
-        raise NotImplementedError
+        self._streak = int(type(self).status_kernel(self._truth_row, self._cmd_row, self._streak))
+        return self._streak >= self.success_window, self.terminate_on_success
+
+    # ---------------------------------------------------------------------------------------------------------------
+    # the flat rows behind the step (``fin_env.envs.rows``)
+
+    @property
+    def true_estimate(self) -> Estimate:
+        """The true navigation quantities at the end of the last cycle."""
+        return estimate_from_row(self._truth_row, with_accel=self.obs_mode == "truth")
+
+    @property
+    def estimate(self) -> Estimate:
+        """What the vehicle estimates (the INS, or the truth in ``truth`` mode) at the end of the last cycle."""
+        return estimate_from_row(self._est_row)
+
+    def _sync_commands(self) -> None:
+        c, row = self.commands, self._cmd_row
+        row[CMD_SPEED], row[CMD_HEADING], row[CMD_PITCH] = c.speed, c.heading, c.pitch
+        row[CMD_DEPTH] = math.nan if c.depth is None else c.depth
+        row[CMD_TARGET : CMD_TARGET + 3] = math.nan if c.target_ned is None else c.target_ned
+
+    def _update_truth(self, record_x: np.ndarray, record_xdot: np.ndarray) -> None:
+        truth_row(self.plant.state, record_x, self.plant.cycle_s, self._truth_row)
+        if self.obs_mode == "truth":
+            mean_specific_force(record_x, record_xdot, self.vehicle.water.gravity_m_s2, self._truth_row)
+            self._est_row[:] = self._truth_row
 
     def _update_commands(self) -> None:
         """Called after every step before the observation is built (e.g. waypoint switching)."""
@@ -172,15 +255,19 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self.active_degradation = sample_degradation(spec, self.fin_names, degradation_rng)
         self._degradation_info = self.active_degradation.as_dict()
         self.plant.set_modifiers(self.active_degradation.modifiers)
+        self._streak = 0
         initial = self._sample_task(task_rng, options)
+        self._sync_commands()
         self.plant.reset(**initial)
-        self.true_estimate = self._truth.reset(self.plant)
-        if self.obs_mode == "truth":
-            self.estimate = self.true_estimate
-        else:
-            self.estimate = self._ins.reset(self.plant, sensor_rng, self.active_degradation.sensor_noise_scale)
+        held = self.plant.state[None, :]
+        self._update_truth(held, np.zeros_like(held))
+        if self.obs_mode != "truth":
+            estimate = self._ins.reset(self.plant, sensor_rng, self.active_degradation.sensor_noise_scale)
+            row_from_estimate(estimate, self._est_row)
         self._prev_action = np.zeros(3 * self.n_fins)
         self._error_integrals = np.zeros(2)
+        deg = self.active_degradation
+        self._plain_actuators = not deg.stuck.any() and deg.delay_cycles == 0
         self._queue = deque(np.zeros(3 * self.n_fins) for _ in range(self.active_degradation.delay_cycles))
         self._steps = 0
         self._history = {k: [] for k in ("t", "position", "euler", "euler_est", "action")}
@@ -206,29 +293,38 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
 
         Out-of-range continuous actions are clipped to [−1, 1]; NaN/inf or a wrong shape raises ``ValueError``.
         """
-        applied, _, _, _ = decode_action(self._to_continuous(action), self.n_fins, self.bias_limit_rad)
+        applied = self._applied = np.empty(3 * self.n_fins)
+        a = self._to_continuous(action)
+        if a.shape != applied.shape:
+            raise ValueError(f"action must have shape {applied.shape} = 3 values per fin, got shape {a.shape}")
+        check_action_finite(a, clip_action(a, applied))
         deg = self.active_degradation
-        command = applied.reshape(self.n_fins, 3).copy()
-        command[deg.stuck] = deg.stuck_action[deg.stuck]
-        if deg.delay_cycles:
-            self._queue.append(command.ravel())
-            command = self._queue.popleft().reshape(self.n_fins, 3)
-        bias = np.clip(command[:, 2] * self.bias_limit_rad + deg.bias_offset_rad, -math.pi / 2, math.pi / 2)
-        self.plant.step_cycle(command[:, 0], command[:, 1], bias, deg.efficiency)
+        if self._plain_actuators:
+            command = applied
+        else:
+            command = applied.reshape(self.n_fins, 3).copy()
+            command[deg.stuck] = deg.stuck_action[deg.stuck]
+            if deg.delay_cycles:
+                self._queue.append(command.ravel())
+                command = self._queue.popleft()
+            command = command.ravel()
+        split_command(command, self.bias_limit_rad, deg.bias_offset_rad, self._thrust, self._lift, self._bias)
+        self.plant.step_cycle(self._thrust, self._lift, self._bias, deg.efficiency)
         self._steps += 1
-        self.true_estimate = self._truth.update(self.plant, with_accel=self.obs_mode == "truth")
-        failure = self._physical_failure()
-        if failure is None:
-            self.estimate = (
-                self.true_estimate
-                if self.obs_mode == "truth"
-                else self._ins.update(self.plant, command[:, 0], command[:, 1], command[:, 2] * self.bias_limit_rad)
-            )
+        self._update_truth(self.plant.record_x, self.plant.record_xdot)
+        code = physical_failure(self.plant.state, self._truth_row, self.max_attitude_rad, self.max_depth_m)
+        failure = FAILURES[code]
+        if failure is None and self.obs_mode != "truth":
+            issued_bias = command[2::3] * self.bias_limit_rad
+            estimate = self._ins.update(self.plant, self._thrust, self._lift, issued_bias)
+            row_from_estimate(estimate, self._est_row)
         self._prev_action = applied
-        terms = self._reward_terms(applied) if failure is None else {k: 0.0 for k in self.default_reward_weights()}
+        terms = self._reward_terms(applied) if failure is None else dict.fromkeys(self._term_names, 0.0)
         success, stop_on_success = self._task_status() if failure is None else (False, False)
         self._update_commands()
-        self._integrate_errors()
+        if self._syncs_commands:
+            self._sync_commands()
+        integrate_errors(self._est_row, self._cmd_row, self._error_decay, self.plant.cycle_s, self._error_integrals)
         terminated = failure is not None or (success and stop_on_success)
         reason = failure if failure is not None else ("success" if terminated else None)
         reward = float(sum(terms.values())) - (10.0 if failure is not None else 0.0)
@@ -242,82 +338,36 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
 
     # ---------------------------------------------------------------------------------------------------------------
 
-    def _physical_failure(self) -> str | None:
-        if not self.plant.is_finite():
-            return "numerical"
-        t = self.true_estimate
-        if abs(t.roll) > self.max_attitude_rad or abs(t.pitch) > self.max_attitude_rad:
-            return "attitude"
-        if t.depth < 0.0:
-            return "surfaced"
-        if t.depth > self.max_depth_m:
-            return "too_deep"
-        return None
-
-    def _integrate_errors(self) -> None:
-        """Leaky integrals of the observed heading and speed errors: what a memoryless policy needs for PI action."""
-        e, c = self.estimate, self.commands
-        decay = math.exp(-self.plant.cycle_s / self.error_integral_time_s)
-        errors = np.array([wrap_angle(c.heading - e.heading), c.speed - e.speed])
-        self._error_integrals = np.clip(decay * self._error_integrals + self.plant.cycle_s * errors, -10.0, 10.0)
-
     def _observation(self) -> np.ndarray:
-        e, c = self.estimate, self.commands
-        obs = np.zeros(len(Obs) + 3 * self.n_fins, dtype=np.float64)
-        heading_error = c.heading - e.heading
-        obs[Obs.ROLL], obs[Obs.PITCH] = e.roll, e.pitch
-        obs[Obs.SIN_HEADING_ERROR], obs[Obs.COS_HEADING_ERROR] = math.sin(heading_error), math.cos(heading_error)
-        obs[Obs.ROLL_RATE], obs[Obs.PITCH_RATE], obs[Obs.YAW_RATE] = e.roll_rate, e.pitch_rate, e.yaw_rate
-        obs[Obs.DEPTH_ERROR] = 0.0 if c.depth is None else c.depth - e.depth
-        obs[Obs.DEPTH_RATE] = e.depth_rate
-        obs[Obs.SPEED_ERROR], obs[Obs.SPEED] = c.speed - e.speed, e.speed
-        if e.accel is not None:
-            obs[Obs.ACCEL_X : Obs.ACCEL_Z + 1] = e.accel
-        obs[Obs.PITCH_COMMAND] = c.pitch
-        if c.target_ned is not None and e.position_ned is not None:
-            obs[Obs.POSITION_ERROR_X : Obs.POSITION_ERROR_Z + 1] = self._ned_to_body(c.target_ned - e.position_ned, e)
-        obs[Obs.HEADING_ERROR_INTEGRAL], obs[Obs.SPEED_ERROR_INTEGRAL] = self._error_integrals
-        obs[len(Obs) :] = self._prev_action
-        if not np.all(np.isfinite(obs)):
-            obs = np.zeros_like(obs)
-        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
-
-    @staticmethod
-    def _ned_to_body(vector: np.ndarray, e: Estimate) -> np.ndarray:
-        from fin_env.dynamics.rigid_body import quaternion_from_euler, rotate_ned_to_body
-
-        q = quaternion_from_euler(e.roll, e.pitch, e.heading)
-        return np.array(rotate_ned_to_body(*q, *vector))
+        obs = np.empty(len(Obs) + 3 * self.n_fins, dtype=np.float32)
+        fill_observation(self._est_row, self._cmd_row, self._error_integrals, self._prev_action, obs)
+        return obs
 
     def _info(self, terms: dict[str, float], success: bool) -> dict[str, Any]:
-        t, e = self.true_estimate, self.estimate
+        t, e = self._truth_row.tolist(), self._est_row.tolist()
         info: dict[str, Any] = {f"reward_{k}": v for k, v in terms.items()}
-        info.update(
-            {
-                "is_success": bool(success),
-                "time_s": self._steps * self.plant.cycle_s,
-                "true_roll_deg": math.degrees(t.roll),
-                "true_pitch_deg": math.degrees(t.pitch),
-                "true_heading_deg": math.degrees(t.heading),
-                "est_roll_deg": math.degrees(e.roll),
-                "est_pitch_deg": math.degrees(e.pitch),
-                "attitude_error_deg": math.degrees(math.hypot(e.roll - t.roll, e.pitch - t.pitch)),
-                "heading_error_deg": math.degrees(wrap_angle(self.commands.heading - t.heading)),
-                "speed_mps": t.speed,
-                "speed_error_mps": self.commands.speed - t.speed,
-                "depth_m": t.depth,
-                "position_ned_m": t.position_ned.tolist() if t.position_ned is not None else None,
-                "degradation": dict(self._degradation_info),
-            }
-        )
+        info["is_success"] = bool(success)
+        info["time_s"] = self._steps * self.plant.cycle_s
+        info["true_roll_deg"] = math.degrees(t[NAV_ROLL])
+        info["true_pitch_deg"] = math.degrees(t[NAV_PITCH])
+        info["true_heading_deg"] = math.degrees(t[NAV_HEADING])
+        info["est_roll_deg"] = math.degrees(e[NAV_ROLL])
+        info["est_pitch_deg"] = math.degrees(e[NAV_PITCH])
+        info["attitude_error_deg"] = math.degrees(math.hypot(e[NAV_ROLL] - t[NAV_ROLL], e[NAV_PITCH] - t[NAV_PITCH]))
+        info["heading_error_deg"] = math.degrees(wrap_angle(self.commands.heading - t[NAV_HEADING]))
+        info["speed_mps"] = t[NAV_SPEED]
+        info["speed_error_mps"] = self.commands.speed - t[NAV_SPEED]
+        info["depth_m"] = t[NAV_DEPTH]
+        info["position_ned_m"] = t[NAV_POS : NAV_POS + 3]
+        info["degradation"] = self._degradation_info.copy()
         return info
 
     def _record_history(self) -> None:
-        h, t = self._history, self.true_estimate
+        h, t, e = self._history, self._truth_row, self._est_row
         h["t"].append(self._steps * self.plant.cycle_s)
-        h["position"].append(None if t.position_ned is None else t.position_ned.copy())
-        h["euler"].append((t.roll, t.pitch, t.heading))
-        h["euler_est"].append((self.estimate.roll, self.estimate.pitch, self.estimate.heading))
+        h["position"].append(t[NAV_POS : NAV_POS + 3].copy())
+        h["euler"].append((float(t[NAV_ROLL]), float(t[NAV_PITCH]), float(t[NAV_HEADING])))
+        h["euler_est"].append((float(e[NAV_ROLL]), float(e[NAV_PITCH]), float(e[NAV_HEADING])))
         h["action"].append(self._prev_action.copy())
 
     def render(self) -> np.ndarray | None:

@@ -7,9 +7,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
+from fin_env.envs.base import Commands, FinUUVEnv
 from fin_env.envs.docs import task_docstring
-from fin_env.envs.rewards import bounded_square, effort
+from fin_env.envs.task_kernels import climb_reward, climb_status
 
 __all__ = ["ClimbEnv"]
 
@@ -37,20 +37,8 @@ class ClimbEnv(FinUUVEnv):
         self._streak = 0
         return {"position_ned_m": (0.0, 0.0, 3.0), "euler_rad": (0.0, 0.0, psi0), "nu": (u0, 0, 0, 0, 0, 0)}
 
-    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
-        t, w, c = self.true_estimate, self.reward_weights, self.commands
-        return {
-            "pitch": -w["pitch"] * bounded_square(c.pitch - t.pitch, math.radians(3.0)),
-            "roll": -w["roll"] * bounded_square(t.roll, math.radians(5.0)),
-            "heading": -w["heading"] * bounded_square(wrap_angle(c.heading - t.heading), math.radians(10.0)),
-            "effort": -w["effort"] * effort(action),
-        }
-
-    def _task_status(self) -> tuple[bool, bool]:
-        t = self.true_estimate
-        ok = abs(self.commands.pitch - t.pitch) < math.radians(2.0) and abs(t.roll) < math.radians(2.0)
-        self._streak = self._streak + 1 if ok else 0
-        return self._streak >= self.success_window, False
+    reward_kernel = staticmethod(climb_reward)
+    status_kernel = staticmethod(climb_status)
 
 
 ClimbEnv.__doc__ = task_docstring(

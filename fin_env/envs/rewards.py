@@ -1,17 +1,24 @@
-"""Small, bounded reward shapes shared by the tasks."""
+"""Small, bounded reward shapes shared by the tasks (compiled: the task kernels call them per row)."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from fin_env._compile import jit
+
 __all__ = ["bounded_square", "effort"]
 
 
+@jit
 def bounded_square(error: float, scale: float, cap: float = 4.0) -> float:
     """min((error/scale)², cap): quadratic near the target, bounded far from it."""
     return min((error / scale) ** 2, cap)
 
 
+@jit
 def effort(action: np.ndarray) -> float:
     """Mean squared action (a proxy for fin energy)."""
-    return float(np.mean(np.square(action)))
+    total = 0.0
+    for i in range(action.shape[0]):
+        total += action[i] * action[i]
+    return total / action.shape[0]

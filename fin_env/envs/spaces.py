@@ -23,12 +23,16 @@ from enum import IntEnum
 import numpy as np
 from gymnasium import spaces
 
+from fin_env._compile import jit
+
 __all__ = [
     "ACTION_FIELDS",
     "Obs",
     "OBSERVATION_NAMES",
     "action_names",
     "action_space",
+    "check_action_finite",
+    "clip_action",
     "decode_action",
     "encode_action",
     "observation_names",
@@ -102,13 +106,30 @@ def decode_action(
     a = np.asarray(action, dtype=np.float64)
     if a.shape != (3 * n_fins,):
         raise ValueError(f"action must have shape ({3 * n_fins},) = 3 values per fin, got shape {a.shape}")
-    bad = np.flatnonzero(~np.isfinite(a))
-    if bad.size:
-        i = int(bad[0])
-        raise ValueError(f"action[{i}] ({ACTION_FIELDS[i % 3]} of fin {i // 3}) is {a[i]}: actions must be finite")
-    a = np.clip(a, -1.0, 1.0)
-    per_fin = a.reshape(n_fins, 3)
-    return a, per_fin[:, 0].copy(), per_fin[:, 1].copy(), per_fin[:, 2] * bias_limit_rad
+    clipped = np.empty(3 * n_fins)
+    check_action_finite(a, clip_action(a, clipped))
+    per_fin = clipped.reshape(n_fins, 3)
+    return clipped, per_fin[:, 0].copy(), per_fin[:, 1].copy(), per_fin[:, 2] * bias_limit_rad
+
+
+@jit
+def clip_action(action: np.ndarray, out: np.ndarray) -> int:
+    """Clip ``action`` to [−1, 1] into ``out``; returns the index of the first non-finite entry, or −1."""
+    bad = -1
+    for i in range(action.shape[0]):
+        a = action[i]
+        if bad < 0 and not np.isfinite(a):
+            bad = i
+        out[i] = min(1.0, max(-1.0, a))
+    return bad
+
+
+def check_action_finite(action: np.ndarray, bad: int) -> None:
+    """Raise the ``ValueError`` naming entry ``bad`` (index, field and fin) unless ``bad`` is −1."""
+    if bad >= 0:
+        raise ValueError(
+            f"action[{bad}] ({ACTION_FIELDS[bad % 3]} of fin {bad // 3}) is {action[bad]}: actions must be finite"
+        )
 
 
 def encode_action(thrust: np.ndarray, lift: np.ndarray, bias_rad: np.ndarray, bias_limit_rad: float) -> np.ndarray:

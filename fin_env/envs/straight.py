@@ -9,7 +9,7 @@ import numpy as np
 
 from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
 from fin_env.envs.docs import task_docstring
-from fin_env.envs.rewards import bounded_square, effort
+from fin_env.envs.task_kernels import straight_reward, straight_status
 
 __all__ = ["StraightEnv"]
 
@@ -34,24 +34,8 @@ class StraightEnv(FinUUVEnv):
         self._streak = 0
         return {"position_ned_m": (0.0, 0.0, 2.0), "euler_rad": (0.0, 0.0, psi0)}
 
-    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
-        t, w, c = self.true_estimate, self.reward_weights, self.commands
-        return {
-            "heading": -w["heading"] * bounded_square(wrap_angle(c.heading - t.heading), math.radians(10.0)),
-            "speed": -w["speed"] * bounded_square(c.speed - t.speed, 0.05),
-            "attitude": -w["attitude"] * bounded_square(math.hypot(t.roll, t.pitch), math.radians(5.0)),
-            "effort": -w["effort"] * effort(action),
-        }
-
-    def _task_status(self) -> tuple[bool, bool]:
-        t, c = self.true_estimate, self.commands
-        ok = (
-            abs(wrap_angle(c.heading - t.heading)) < math.radians(5.0)
-            and abs(c.speed - t.speed) < 0.05
-            and max(abs(t.roll), abs(t.pitch)) < math.radians(2.0)
-        )
-        self._streak = self._streak + 1 if ok else 0
-        return self._streak >= self.success_window, False
+    reward_kernel = staticmethod(straight_reward)
+    status_kernel = staticmethod(straight_status)
 
 
 StraightEnv.__doc__ = task_docstring(

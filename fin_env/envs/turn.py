@@ -9,7 +9,7 @@ import numpy as np
 
 from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
 from fin_env.envs.docs import task_docstring
-from fin_env.envs.rewards import bounded_square, effort
+from fin_env.envs.task_kernels import turn_reward, turn_status
 
 __all__ = ["TurnEnv"]
 
@@ -19,6 +19,7 @@ class TurnEnv(FinUUVEnv):
 
     max_episode_steps: ClassVar[int] = 50
     settle_cycles: ClassVar[int] = 3
+    success_window: ClassVar[int] = settle_cycles
 
     @classmethod
     def default_reward_weights(cls) -> dict[str, float]:
@@ -35,23 +36,9 @@ class TurnEnv(FinUUVEnv):
         self._streak = 0
         return {"position_ned_m": (0.0, 0.0, 2.0), "euler_rad": (0.0, 0.0, psi0)}
 
-    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
-        t, w = self.true_estimate, self.reward_weights
-        error = wrap_angle(self.commands.heading - t.heading)
-        return {
-            "heading": -w["heading"] * bounded_square(error, math.radians(30.0)),
-            "attitude": -w["attitude"] * bounded_square(math.hypot(t.roll, t.pitch), math.radians(5.0)),
-            "drift": -w["drift"] * bounded_square(t.speed, 0.1),
-            "effort": -w["effort"] * effort(action),
-        }
-
-    def _task_status(self) -> tuple[bool, bool]:
-        t = self.true_estimate
-        ok = abs(wrap_angle(self.commands.heading - t.heading)) < math.radians(5.0) and abs(t.yaw_rate) < math.radians(
-            5.0
-        )
-        self._streak = self._streak + 1 if ok else 0
-        return self._streak >= self.settle_cycles, True
+    reward_kernel = staticmethod(turn_reward)
+    status_kernel = staticmethod(turn_status)
+    terminate_on_success: ClassVar[bool] = True
 
 
 TurnEnv.__doc__ = task_docstring(

@@ -56,6 +56,7 @@ class WaypointEnv(FinUUVEnv):
         """As the base reset, with the first heading command pointing at the first waypoint."""
         super().reset(seed=seed, options=options)
         self._guidance()
+        self._sync_commands()
         return self._observation(), self._info({}, False)
 
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:

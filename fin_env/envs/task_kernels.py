@@ -1,0 +1,138 @@
+"""The compiled reward terms and success conditions of the tracking tasks, one scalar kernel per task.
+
+Each task's reward terms (in the order of its ``default_reward_weights``) and its per-cycle success condition are
+written once here, over the flat rows of ``fin_env.envs.rows`` (true navigation row, command row, applied action).
+``FinUUVEnv`` calls a task's scalar kernels on its one row; ``FinUUVVectorEnv`` calls ``task_step_batch``, which
+dispatches on the task code and loops the same kernels over every vehicle. Tasks with state beyond a success streak
+(hover, waypoint) keep their Python hooks and have no native vector env.
+
+A status kernel returns the new success streak: ``streak + 1`` when the cycle meets the task's condition, else 0;
+the task succeeds once the streak reaches its window.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fin_env._compile import jit, prange
+from fin_env.envs.rewards import bounded_square, effort
+from fin_env.envs.rows import (
+    CMD_HEADING,
+    CMD_PITCH,
+    CMD_SPEED,
+    NAV_HEADING,
+    NAV_PITCH,
+    NAV_R,
+    NAV_ROLL,
+    NAV_SPEED,
+    wrap,
+)
+
+__all__ = [
+    "TASK_CLIMB",
+    "TASK_STRAIGHT",
+    "TASK_TURN",
+    "climb_reward",
+    "climb_status",
+    "straight_reward",
+    "straight_status",
+    "task_step_batch",
+    "turn_reward",
+    "turn_status",
+]
+
+TASK_STRAIGHT, TASK_TURN, TASK_CLIMB = 0, 1, 2
+DEG = math.pi / 180.0
+
+
+@jit
+def straight_reward(truth: np.ndarray, cmd: np.ndarray, action: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """heading, speed, attitude, effort (``StraightEnv``)."""
+    out[0] = -w[0] * bounded_square(wrap(cmd[CMD_HEADING] - truth[NAV_HEADING]), 10.0 * DEG)
+    out[1] = -w[1] * bounded_square(cmd[CMD_SPEED] - truth[NAV_SPEED], 0.05)
+    out[2] = -w[2] * bounded_square(math.hypot(truth[NAV_ROLL], truth[NAV_PITCH]), 5.0 * DEG)
+    out[3] = -w[3] * effort(action)
+
+
+@jit
+def straight_status(truth: np.ndarray, cmd: np.ndarray, streak: int) -> int:
+    """Within 5° of heading, 0.05 m/s of speed and 2° of attitude."""
+    ok = (
+        abs(wrap(cmd[CMD_HEADING] - truth[NAV_HEADING])) < 5.0 * DEG
+        and abs(cmd[CMD_SPEED] - truth[NAV_SPEED]) < 0.05
+        and max(abs(truth[NAV_ROLL]), abs(truth[NAV_PITCH])) < 2.0 * DEG
+    )
+    return streak + 1 if ok else 0
+
+
+@jit
+def turn_reward(truth: np.ndarray, cmd: np.ndarray, action: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """heading, attitude, drift, effort (``TurnEnv``)."""
+    out[0] = -w[0] * bounded_square(wrap(cmd[CMD_HEADING] - truth[NAV_HEADING]), 30.0 * DEG)
+    out[1] = -w[1] * bounded_square(math.hypot(truth[NAV_ROLL], truth[NAV_PITCH]), 5.0 * DEG)
+    out[2] = -w[2] * bounded_square(truth[NAV_SPEED], 0.1)
+    out[3] = -w[3] * effort(action)
+
+
+@jit
+def turn_status(truth: np.ndarray, cmd: np.ndarray, streak: int) -> int:
+    """Within 5° of the target heading and below 5°/s of yaw rate."""
+    ok = abs(wrap(cmd[CMD_HEADING] - truth[NAV_HEADING])) < 5.0 * DEG and abs(truth[NAV_R]) < 5.0 * DEG
+    return streak + 1 if ok else 0
+
+
+@jit
+def climb_reward(truth: np.ndarray, cmd: np.ndarray, action: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """pitch, roll, heading, effort (``ClimbEnv``)."""
+    out[0] = -w[0] * bounded_square(cmd[CMD_PITCH] - truth[NAV_PITCH], 3.0 * DEG)
+    out[1] = -w[1] * bounded_square(truth[NAV_ROLL], 5.0 * DEG)
+    out[2] = -w[2] * bounded_square(wrap(cmd[CMD_HEADING] - truth[NAV_HEADING]), 10.0 * DEG)
+    out[3] = -w[3] * effort(action)
+
+
+@jit
+def climb_status(truth: np.ndarray, cmd: np.ndarray, streak: int) -> int:
+    """Within 2° of the commanded pitch with less than 2° of roll."""
+    ok = abs(cmd[CMD_PITCH] - truth[NAV_PITCH]) < 2.0 * DEG and abs(truth[NAV_ROLL]) < 2.0 * DEG
+    return streak + 1 if ok else 0
+
+
+@jit(parallel=True)
+def task_step_batch(
+    task: int,
+    truth: np.ndarray,
+    cmd: np.ndarray,
+    actions: np.ndarray,
+    weights: np.ndarray,
+    active: np.ndarray,
+    streak: np.ndarray,
+    terms: np.ndarray,
+) -> None:
+    """Reward terms (N, n_terms) and new streaks (N,) of every vehicle whose ``active`` flag is set (others: 0, kept).
+
+    Args:
+        task: ``TASK_STRAIGHT``, ``TASK_TURN`` or ``TASK_CLIMB``.
+        truth: (N, N_NAV) true navigation rows.
+        cmd: (N, N_CMD) command rows.
+        actions: (N, 3·n_fins) applied actions.
+        weights: (n_terms,) reward weights in term order.
+        active: (N,) bool; a vehicle that failed this cycle gets zero terms and keeps its streak.
+        streak: (N,) int64 success streaks, updated in place.
+        terms: (N, n_terms) out.
+    """
+    for v in prange(truth.shape[0]):
+        if not active[v]:
+            for k in range(terms.shape[1]):
+                terms[v, k] = 0.0
+            continue
+        if task == TASK_STRAIGHT:
+            straight_reward(truth[v], cmd[v], actions[v], weights, terms[v])
+            streak[v] = straight_status(truth[v], cmd[v], streak[v])
+        elif task == TASK_TURN:
+            turn_reward(truth[v], cmd[v], actions[v], weights, terms[v])
+            streak[v] = turn_status(truth[v], cmd[v], streak[v])
+        else:
+            climb_reward(truth[v], cmd[v], actions[v], weights, terms[v])
+            streak[v] = climb_status(truth[v], cmd[v], streak[v])
