@@ -30,13 +30,30 @@ import math
 import numpy as np
 
 from fin_env.config import EKFConfig, SensorsConfig
+from fin_env.sensing.attitude_batch import (
+    ALIGN_CYCLE_END,
+    ALIGNMENT_CODES,
+    N_NOISE_PARAMS,
+    N_WORK,
+    R_FLOOR_M_S2,
+    W_GYRO,
+    W_H,
+    W_HX,
+    W_PHI,
+    W_Q,
+    W_R,
+    W_U,
+    W_X_PRIOR,
+    extrapolate_cycle,
+    pack_noise_policy,
+    stage_cycle,
+)
 from fin_env.sensing.ekf import AttitudeEKF, GyroIntegrator, attitude_from_accel, process_jacobian, process_model
 from fin_env.sensing.sensors import DEG, STANDARD_GRAVITY
 from fin_env.sensing.suite import CycleSamples
 
 __all__ = ["AttitudeEstimator", "NoisePolicy"]
 
-R_FLOOR_M_S2 = 1e-4
 _I2 = np.eye(2)
 _I2.setflags(write=False)
 
@@ -144,10 +161,23 @@ class AttitudeEstimator:
         self.filter = AttitudeEKF(gravity_m_s2)
         self.gyro = GyroIntegrator()
         self.p0 = np.eye(2) * (ekf.initial_std_deg * DEG) ** 2
+        self._alignment = ALIGNMENT_CODES[ekf.alignment]
+        self._params = np.zeros(N_NOISE_PARAMS)
+        work = self._work = np.zeros(N_WORK)
+        self._u = work[W_U : W_U + 3]
+        self._phi = work[W_PHI : W_PHI + 4].reshape(2, 2)
+        self._q = work[W_Q : W_Q + 4].reshape(2, 2)
+        self._x_prior = work[W_X_PRIOR : W_X_PRIOR + 2]
+        self._h = work[W_H : W_H + 6].reshape(3, 2)
+        self._hx = work[W_HX : W_HX + 3]
+        self._r = work[W_R : W_R + 9].reshape(3, 3)
+        self._gyro_next = work[W_GYRO : W_GYRO + 2]
         self.reset()
 
     def reset(self) -> None:
-        """Forget everything; the next cycle initialises from the accelerometer."""
+        """Forget everything; the next cycle initialises from the accelerometer (and the noise policy is repacked)."""
+        if self.config.mode == "cycle":
+            pack_noise_policy(self.policy, self._params)
         self.cycles = 0
         self.estimate = np.zeros(2)
         self.covariance = self.p0.copy()
@@ -169,42 +199,65 @@ class AttitudeEstimator:
         """Process one cycle of samples; returns the cycle-end estimate [φ̂, θ̂] (rad)."""
         if self.config.mode == "sensor_rate":
             self._step_sensor_rate(s)
+            self._step_gyro(s)
+        elif self.cycles == 0:
+            self._first_cycle(s)
+            self._step_gyro(s)
         else:
             self._step_cycle_mode(s)
-        first = self.cycles == 0
-        u_cycle = np.array([s.rate_mean[0], s.rate_mean[1], s.yaw_rate_cycle])
-        if first:
-            self.gyro.initialise(self.estimate)
-        else:
-            self.gyro.step(u_cycle, self.cycle_s)
-        self.gyro_estimate = self.gyro.x.copy()
         self.posterior = self.filter.x.copy()
         self.posterior_cov = self.filter.P.copy()
         self.cycles += 1
         return self.estimate
 
-    def _step_cycle_mode(self, s: CycleSamples) -> None:
-        ekf, policy, n, big_t = self.filter, self.policy, s.n, self.cycle_s
-        r_cov = policy.measurement_cov(s.accel_mean, n, raw=False)
+    def _step_gyro(self, s: CycleSamples) -> None:
+        if self.cycles == 0:
+            self.gyro.initialise(self.estimate)
+        else:
+            self.gyro.step(np.array([s.rate_mean[0], s.rate_mean[1], s.yaw_rate_cycle]), self.cycle_s)
+        self.gyro_estimate = self.gyro.x.copy()
+
+    def _first_cycle(self, s: CycleSamples) -> None:
+        """Cycle mode, first cycle: x = the accelerometer tilt, P = P₀ (and the output extrapolated)."""
+        ekf = self.filter
+        ekf.initialise(attitude_from_accel(s.accel_mean), self.p0)
         if self.config.alignment == "cycle_end":
-            if self.cycles == 0:
-                ekf.initialise(attitude_from_accel(s.accel_mean), self.p0)
-            else:
-                u = np.array([s.rate_mean[0], s.rate_mean[1], s.yaw_rate_cycle])
-                ekf.propagate(u, big_t, policy.process_cov(ekf.x, u, big_t, n, big_t))
-                ekf.correct(s.accel_mean.copy(), r_cov)
             self.estimate, self.covariance = ekf.x.copy(), ekf.P.copy()
             return
-        halves = s.rate_mean_halves
-        if self.cycles == 0:
-            ekf.initialise(attitude_from_accel(s.accel_mean), self.p0)
+        self._prev_half = s.rate_mean_halves[1].copy()
+        self._extrapolate_output(s)
+
+    def _extrapolate_output(self, s: CycleSamples) -> None:
+        estimate, covariance = np.empty(2), np.empty((2, 2))
+        extrapolate_cycle(
+            self._params, self.filter.x, self.filter.P, s.rate_mean_halves, s.yaw_rate_cycle, s.n, self.cycle_s,
+            estimate, covariance,
+        )  # fmt: skip
+        self.estimate, self.covariance = estimate, covariance
+
+    def _step_cycle_mode(self, s: CycleSamples) -> None:
+        """Cycle mode after the first cycle: compiled staging, filterpy's predict and update, compiled output.
+
+        ``stage_cycle`` evaluates Φ, Q, x⁻, H, h(x⁻), R and the gyro integrator in one call; filterpy predicts and
+        updates; ``extrapolate_cycle`` carries the ``mid_cycle`` output half a cycle ahead (see ``attitude_batch``).
+        """
+        ekf, big_t = self.filter, self.cycle_s
+        x = ekf.x
+        if not (isinstance(x, np.ndarray) and x.ndim == 1 and len(x) == 2):
+            ekf._check_state()  # raises the ShapeTrapError before the compiled call sees a wrong-shaped x
+        stage_cycle(
+            s.accel_mean, s.rate_mean, s.rate_mean_halves, s.yaw_rate_cycle, self._params, s.n, big_t,
+            self._alignment, x, self._prev_half, self.gyro.x, self._work,
+        )  # fmt: skip
+        ekf.predict_update_staged(
+            self._u, big_t, self._phi, self._q, self._x_prior, s.accel_mean, self._r, self._h, self._hx
+        )
+        self.gyro.x = self._gyro_next.copy()
+        self.gyro_estimate = self.gyro.x.copy()
+        if self._alignment == ALIGN_CYCLE_END:
+            self.estimate, self.covariance = ekf.x.copy(), ekf.P.copy()
         else:
-            rate = 0.5 * (self._prev_half + halves[0])
-            u = np.array([rate[0], rate[1], s.yaw_rate_cycle])
-            ekf.propagate(u, big_t, policy.process_cov(ekf.x, u, big_t, n, big_t))
-            ekf.correct(s.accel_mean.copy(), r_cov)
-        self._prev_half = halves[1].copy()
-        self._extrapolate(halves[1], s.yaw_rate_cycle, 0.5 * big_t, max(1, n - n // 2), big_t)
+            self._extrapolate_output(s)
 
     def _step_sensor_rate(self, s: CycleSamples) -> None:
         ekf, policy, dt = self.filter, self.policy, self.sample_dt_s

@@ -91,6 +91,15 @@ def attitude_from_accel(accel_m_s2: np.ndarray) -> np.ndarray:
     return np.array([math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az))])
 
 
+def _is_shape(value: Any, n: int, m: int = 0) -> bool:
+    """Whether ``value`` is an (n,) array (``m`` = 0) or an (n, m) array, without allocating a shape tuple."""
+    if not isinstance(value, np.ndarray):
+        return False
+    if m == 0:
+        return value.ndim == 1 and len(value) == n
+    return value.ndim == 2 and len(value) == n and value.size == n * m
+
+
 def _require_shape(name: str, value: Any, shape: tuple[int, ...]) -> None:
     actual = value.shape if isinstance(value, np.ndarray) else np.shape(value)
     if actual != shape:
@@ -117,6 +126,9 @@ class AttitudeEKF(ExtendedKalmanFilter):
         self.dt_s = 0.0
         self.x = np.zeros(DIM_X)
         self.P = np.eye(DIM_X)
+        self._staged_x: np.ndarray | None = None
+        self._staged_h = np.zeros((DIM_Z, DIM_X))
+        self._staged_hx = np.zeros(DIM_Z)
 
     def initialise(self, x0: np.ndarray, p0: np.ndarray) -> None:
         """Set the state and covariance (copies)."""
@@ -129,7 +141,13 @@ class AttitudeEKF(ExtendedKalmanFilter):
         _require_shape("P", self.P, (DIM_X, DIM_X))
 
     def predict_x(self, u: np.ndarray | float = 0) -> None:
-        """x⁻ = x + Δt·f(x, u), the nonlinear state prediction (filterpy's default is linear F·x + B·u)."""
+        """x⁻ = x + Δt·f(x, u), the nonlinear state prediction (filterpy's default is linear F·x + B·u).
+
+        Inside ``predict_update_staged`` the caller's x⁻ is taken instead of being evaluated again.
+        """
+        if self._staged_x is not None:
+            self.x, self._staged_x = self._staged_x, None
+            return
         self._check_state()
         _require_shape("u", u, (DIM_U,))
         self.x = self.x + self.dt_s * process_model(self.x, np.asarray(u))
@@ -165,6 +183,63 @@ class AttitudeEKF(ExtendedKalmanFilter):
         super().update(z, HJacobian, Hx, R=R, args=args, hx_args=hx_args, residual=residual)
         _require_shape("residual y", self.y, (DIM_Z,))
         self._check_state()
+
+    def predict_update_staged(
+        self,
+        u: np.ndarray,
+        dt_s: float,
+        phi: np.ndarray,
+        q: np.ndarray,
+        x_prior: np.ndarray,
+        z: np.ndarray,
+        r: np.ndarray,
+        h: np.ndarray,
+        hx: np.ndarray,
+    ) -> None:
+        """Run filterpy's ``predict`` then ``update`` with Φ, Q, x⁻, H(x⁻) and h(x⁻) evaluated by the caller.
+
+        The lean form of ``propagate`` + ``correct`` for a caller that evaluated the models already (the compiled
+        ``attitude_batch.stage_cycle``): filterpy still computes P⁻ = Φ P Φᵀ + Q and the Joseph-form update. The
+        shape guard is kept as checks that allocate nothing: x (2,) and P (2×2) before, z (3,) and x, P, the
+        residual after.
+
+        Args:
+            u: rate input [p, q, r] (rad/s), (3,).
+            dt_s: the predict interval (s).
+            phi: Φ = I + Δt·∂f/∂x at the prior state, (2, 2).
+            q: process noise Q, (2, 2).
+            x_prior: x⁻ = x + Δt·f(x, u) (rad), (2,); becomes the filter state until the update replaces it.
+            z: specific-force measurement (m/s²), (3,).
+            r: measurement noise R, (3, 3).
+            h: H = ∂h/∂x at x⁻, (3, 2).
+            hx: h(x⁻) (m/s²), (3,).
+
+        Raises:
+            ShapeTrapError: if x, P or z has the wrong shape, or the update broadcast the residual.
+        """
+        if not (_is_shape(self.x, DIM_X) and _is_shape(self.P, DIM_X, DIM_X) and _is_shape(z, DIM_Z)):
+            self._check_state()
+            _require_shape("z", z, (DIM_Z,))
+        self.dt_s = dt_s
+        self.F = phi
+        self.Q = q
+        self._staged_x = x_prior
+        self._staged_h = h
+        self._staged_hx = hx
+        try:
+            ExtendedKalmanFilter.predict(self, u=u)
+        finally:
+            self._staged_x = None
+        ExtendedKalmanFilter.update(self, z, self._staged_jacobian, self._staged_measurement, R=r)
+        if not (_is_shape(self.y, DIM_Z) and _is_shape(self.x, DIM_X) and _is_shape(self.P, DIM_X, DIM_X)):
+            _require_shape("residual y", self.y, (DIM_Z,))
+            self._check_state()
+
+    def _staged_jacobian(self, x: np.ndarray) -> np.ndarray:
+        return self._staged_h
+
+    def _staged_measurement(self, x: np.ndarray) -> np.ndarray:
+        return self._staged_hx
 
     def correct(self, z: np.ndarray, r: np.ndarray) -> None:
         """Update with a specific-force measurement ``z`` (3,) and its noise covariance ``r`` (3×3)."""

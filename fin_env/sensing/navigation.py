@@ -23,11 +23,162 @@ import math
 
 import numpy as np
 
+from fin_env._compile import jit, prange
 from fin_env.config import DeadReckoningConfig, VehicleConfig
-from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table
+from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table, compose_weights
 from fin_env.sensing.sensors import DEG
 
-__all__ = ["DeadReckoning", "FinModelSpeed"]
+__all__ = ["DeadReckoning", "FinModelSpeed", "fin_model_speed_batch", "fin_model_speed_cycle"]
+
+
+@jit(inline=True)
+def _interp(x: float, grid: np.ndarray, values: np.ndarray) -> float:
+    """``numpy.interp`` of one point (held beyond the ends), with NumPy's arithmetic."""
+    n = grid.shape[0]
+    if x < grid[0]:
+        return values[0]
+    if x >= grid[n - 1]:
+        return values[n - 1]
+    j = 0
+    while grid[j + 1] <= x:
+        j += 1
+    if grid[j] == x:
+        return values[j]
+    slope = (values[j + 1] - values[j]) / (grid[j + 1] - grid[j])
+    return slope * (x - grid[j]) + values[j]
+
+
+@jit(inline=True)
+def _surge_cycle(
+    speed_mps: float,
+    total_x: np.ndarray,
+    speed_grid: np.ndarray,
+    cycle_s: float,
+    substeps: int,
+    surge_mass_kg: float,
+    x_u: float,
+    x_uu: float,
+) -> tuple[float, float]:
+    """Euler substeps of (m − X_u̇)·u̇ = X̄(u) + X_u·u + X_|u|u·u|u|; returns (end speed, cycle-mean speed)."""
+    dt = cycle_s / substeps
+    u = speed_mps
+    total = 0.5 * u
+    for i in range(substeps):
+        drag = x_u * u + x_uu * u * abs(u)
+        u += dt * (_interp(u, speed_grid, total_x) + drag) / surge_mass_kg
+        total += u if i < substeps - 1 else 0.5 * u
+    return u, total / substeps
+
+
+@jit
+def fin_model_speed_cycle(
+    library: np.ndarray,
+    thrust_membership: np.ndarray,
+    lift_membership: np.ndarray,
+    bias_rad: np.ndarray,
+    efficiency: np.ndarray,
+    composition: int,
+    table: np.ndarray,
+    total_x: np.ndarray,
+    speed_grid: np.ndarray,
+    speed_mps: float,
+    cycle_s: float,
+    substeps: int,
+    surge_mass_kg: float,
+    x_u: float,
+    x_uu: float,
+) -> tuple[float, float]:
+    """One cycle of the fin-model surge speed: latch the command table, integrate the surge equation.
+
+    Args:
+        library: the kinematics-set tables (n_sets, n_U, 2, n_coef) (``KinematicsLibrary.tables``).
+        thrust_membership: per-fin signed thrust membership, (n_fins,).
+        lift_membership: per-fin signed lift membership, (n_fins,).
+        bias_rad: per-fin bias rotation β (rad), (n_fins,).
+        efficiency: per-fin thrust efficiency the model assumes, (n_fins,).
+        composition: ``COMPOSITION_CODES`` value.
+        table: out, the command table (n_fins, n_U, 2, n_coef) (``build_command_table``).
+        total_x: out, the total cycle-mean body-x fin force on the speed grid (N), (n_U,).
+        speed_grid: inflow-speed grid (m/s), (n_U,).
+        speed_mps: surge speed at the start of the cycle (m/s).
+        cycle_s: fin cycle T (s).
+        substeps: Euler substeps per cycle.
+        surge_mass_kg: m − X_u̇ (kg).
+        x_u: linear surge damping X_u (N·s/m).
+        x_uu: quadratic surge damping X_|u|u (N·s²/m²).
+
+    Returns:
+        (speed at the end of the cycle, cycle-mean speed by the trapezoidal rule) (m/s).
+    """
+    build_command_table(library, thrust_membership, lift_membership, bias_rad, efficiency, composition, table)
+    for i in range(total_x.shape[0]):
+        acc = 0.0
+        for f in range(table.shape[0]):
+            acc += table[f, i, 0, 0]
+        total_x[i] = acc
+    return _surge_cycle(speed_mps, total_x, speed_grid, cycle_s, substeps, surge_mass_kg, x_u, x_uu)
+
+
+@jit(parallel=True)
+def fin_model_speed_batch(
+    library: np.ndarray,
+    thrust_membership: np.ndarray,
+    lift_membership: np.ndarray,
+    bias_rad: np.ndarray,
+    efficiency: np.ndarray,
+    composition: int,
+    speed_grid: np.ndarray,
+    cycle_s: float,
+    substeps: int,
+    surge_mass_kg: float,
+    x_u: float,
+    x_uu: float,
+    active: np.ndarray,
+    speed_mps: np.ndarray,
+    mean_speed_mps: np.ndarray,
+) -> None:
+    """``fin_model_speed_cycle`` for N vehicles in parallel over rows (one nominal vehicle model for all).
+
+    Only the cycle-mean thrust column of each command table is evaluated (the same sums as
+    ``build_command_table``), so row v equals the single-vehicle path.
+
+    Args:
+        library: the kinematics-set tables (n_sets, n_U, 2, n_coef).
+        thrust_membership: signed thrust memberships, (N, n_fins).
+        lift_membership: signed lift memberships, (N, n_fins).
+        bias_rad: bias rotations β (rad), (N, n_fins).
+        efficiency: thrust efficiencies the model assumes, (N, n_fins).
+        composition: ``COMPOSITION_CODES`` value.
+        speed_grid: inflow-speed grid (m/s), (n_U,).
+        cycle_s: fin cycle T (s).
+        substeps: Euler substeps per cycle.
+        surge_mass_kg: m − X_u̇ (kg).
+        x_u: linear surge damping X_u (N·s/m).
+        x_uu: quadratic surge damping X_|u|u (N·s²/m²).
+        active: rows to step, bool (N,); inactive rows are untouched.
+        speed_mps: per-row surge speed state (m/s), (N,), advanced in place to the end of the cycle.
+        mean_speed_mps: out, per-row cycle-mean speed (m/s), (N,).
+    """
+    n_sets, n_u = library.shape[0], library.shape[1]
+    for v in prange(thrust_membership.shape[0]):
+        if not active[v]:
+            continue
+        weights = np.empty(n_sets)
+        total_x = np.zeros(n_u)
+        for f in range(thrust_membership.shape[1]):
+            compose_weights(thrust_membership[v, f], lift_membership[v, f], composition, weights)
+            c, s = math.cos(bias_rad[v, f]), math.sin(bias_rad[v, f])
+            eta = efficiency[v, f]
+            for i in range(n_u):
+                x0 = 0.0
+                z0 = 0.0
+                for j in range(n_sets):
+                    x0 += weights[j] * library[j, i, 0, 0]
+                    z0 += weights[j] * library[j, i, 1, 0]
+                total_x[i] += eta * (c * x0 + s * z0)
+        end, mean = _surge_cycle(speed_mps[v], total_x, speed_grid, cycle_s, substeps, surge_mass_kg, x_u, x_uu)
+        speed_mps[v] = end
+        mean_speed_mps[v] = mean
 
 
 class FinModelSpeed:
@@ -62,8 +213,11 @@ class FinModelSpeed:
         return float(np.interp(speed_mps, self.library.speed_grid, self._total_x))
 
     def step_cycle(self, thrust_membership: np.ndarray, lift_membership: np.ndarray, bias_rad: np.ndarray) -> float:
-        """Latch a cycle's command, integrate the surge equation over the cycle; returns the cycle-mean speed."""
-        build_command_table(
+        """Latch a cycle's command, integrate the surge equation over the cycle; returns the cycle-mean speed.
+
+        One compiled call (``fin_model_speed_cycle``); the memberships and bias are per fin, shape (n_fins,).
+        """
+        self.speed_mps, mean = fin_model_speed_cycle(
             self.library.tables,
             np.asarray(thrust_membership, dtype=np.float64),
             np.asarray(lift_membership, dtype=np.float64),
@@ -71,17 +225,16 @@ class FinModelSpeed:
             self._ones,
             self.composition,
             self.table,
+            self._total_x,
+            self.library.speed_grid,
+            self.speed_mps,
+            self.cycle_s,
+            self.substeps,
+            self.surge_mass_kg,
+            self.x_u,
+            self.x_uu,
         )
-        self._total_x = self.table[:, :, 0, 0].sum(axis=0)
-        dt = self.cycle_s / self.substeps
-        u = self.speed_mps
-        total = 0.5 * u
-        for i in range(self.substeps):
-            drag = self.x_u * u + self.x_uu * u * abs(u)
-            u += dt * (self.thrust_n(u) + drag) / self.surge_mass_kg
-            total += u if i < self.substeps - 1 else 0.5 * u
-        self.speed_mps = u
-        return total / self.substeps
+        return mean
 
 
 class DeadReckoning:
