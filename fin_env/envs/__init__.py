@@ -12,13 +12,14 @@ import gymnasium as gym
 
 __all__ = ["ENV_IDS", "default_vehicle", "register_envs"]
 
-# ID → (entry point, max_episode_steps); the step limits mirror each task class's ``max_episode_steps``.
+# ID → (entry point, max_episode_steps, native vector entry point); the step limits mirror each task class's
+# ``max_episode_steps``. Tasks with compiled kernels have a native vector env (``fin_env.envs.vector``).
 _ENVS = {
-    "FinUUV-Straight-v0": ("fin_env.envs.straight:StraightEnv", 75),
-    "FinUUV-Turn-v0": ("fin_env.envs.turn:TurnEnv", 50),
-    "FinUUV-Climb-v0": ("fin_env.envs.climb:ClimbEnv", 40),
-    "FinUUV-Hover-v0": ("fin_env.envs.hover:HoverEnv", 75),
-    "FinUUV-Waypoint-v0": ("fin_env.envs.waypoint:WaypointEnv", 200),
+    "FinUUV-Straight-v0": ("fin_env.envs.straight:StraightEnv", 75, "fin_env.envs.vector:make_straight"),
+    "FinUUV-Turn-v0": ("fin_env.envs.turn:TurnEnv", 50, "fin_env.envs.vector:make_turn"),
+    "FinUUV-Climb-v0": ("fin_env.envs.climb:ClimbEnv", 40, "fin_env.envs.vector:make_climb"),
+    "FinUUV-Hover-v0": ("fin_env.envs.hover:HoverEnv", 75, None),
+    "FinUUV-Waypoint-v0": ("fin_env.envs.waypoint:WaypointEnv", 200, None),
 }
 ENV_IDS = tuple(_ENVS)
 
@@ -30,9 +31,11 @@ def register_envs() -> None:
     import ``fin_env`` in its workers, so ``make_vec_env("FinUUV-Straight-v0", vec_env_cls=SubprocVecEnv)`` finds
     the IDs there too, as it does in the parent process.
     """
-    for env_id, (entry_point, steps) in _ENVS.items():
+    for env_id, (entry_point, steps, vector_entry_point) in _ENVS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=steps)
+            gym.register(
+                id=env_id, entry_point=entry_point, max_episode_steps=steps, vector_entry_point=vector_entry_point
+            )
     if "forkserver" in multiprocessing.get_all_start_methods():
         from multiprocessing import forkserver
 

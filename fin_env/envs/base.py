@@ -180,6 +180,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     # A task whose reward and success condition are compiled kernels (``fin_env.envs.task_kernels``) names them here;
     # a task with richer state overrides ``_reward_terms`` and ``_task_status`` instead.
     reward_kernel: ClassVar[Any] = None
+    task_code: ClassVar[int | None] = None  # the task's branch of ``task_kernels.task_step_batch`` (vector env)
     status_kernel: ClassVar[Any] = None
     success_window: ClassVar[int] = 1
     terminate_on_success: ClassVar[bool] = False
@@ -299,15 +300,14 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             raise ValueError(f"action must have shape {applied.shape} = 3 values per fin, got shape {a.shape}")
         check_action_finite(a, clip_action(a, applied))
         deg = self.active_degradation
-        if self._plain_actuators:
-            command = applied
-        else:
-            command = applied.reshape(self.n_fins, 3).copy()
-            command[deg.stuck] = deg.stuck_action[deg.stuck]
+        command: np.ndarray = applied
+        if not self._plain_actuators:
+            per_fin = applied.reshape(self.n_fins, 3).copy()
+            per_fin[deg.stuck] = deg.stuck_action[deg.stuck]
+            command = per_fin.ravel()
             if deg.delay_cycles:
-                self._queue.append(command.ravel())
+                self._queue.append(command)
                 command = self._queue.popleft()
-            command = command.ravel()
         split_command(command, self.bias_limit_rad, deg.bias_offset_rad, self._thrust, self._lift, self._bias)
         self.plant.step_cycle(self._thrust, self._lift, self._bias, deg.efficiency)
         self._steps += 1

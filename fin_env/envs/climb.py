@@ -9,7 +9,7 @@ import numpy as np
 
 from fin_env.envs.base import Commands, FinUUVEnv
 from fin_env.envs.docs import task_docstring
-from fin_env.envs.task_kernels import climb_reward, climb_status
+from fin_env.envs.task_kernels import TASK_CLIMB, climb_reward, climb_status
 
 __all__ = ["ClimbEnv"]
 
@@ -39,6 +39,7 @@ class ClimbEnv(FinUUVEnv):
 
     reward_kernel = staticmethod(climb_reward)
     status_kernel = staticmethod(climb_status)
+    task_code: ClassVar[int | None] = TASK_CLIMB
 
 
 ClimbEnv.__doc__ = task_docstring(

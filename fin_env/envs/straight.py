@@ -9,7 +9,7 @@ import numpy as np
 
 from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
 from fin_env.envs.docs import task_docstring
-from fin_env.envs.task_kernels import straight_reward, straight_status
+from fin_env.envs.task_kernels import TASK_STRAIGHT, straight_reward, straight_status
 
 __all__ = ["StraightEnv"]
 
@@ -36,6 +36,7 @@ class StraightEnv(FinUUVEnv):
 
     reward_kernel = staticmethod(straight_reward)
     status_kernel = staticmethod(straight_status)
+    task_code: ClassVar[int | None] = TASK_STRAIGHT
 
 
 StraightEnv.__doc__ = task_docstring(

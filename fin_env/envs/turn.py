@@ -9,7 +9,7 @@ import numpy as np
 
 from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
 from fin_env.envs.docs import task_docstring
-from fin_env.envs.task_kernels import turn_reward, turn_status
+from fin_env.envs.task_kernels import TASK_TURN, turn_reward, turn_status
 
 __all__ = ["TurnEnv"]
 
@@ -38,6 +38,7 @@ class TurnEnv(FinUUVEnv):
 
     reward_kernel = staticmethod(turn_reward)
     status_kernel = staticmethod(turn_status)
+    task_code: ClassVar[int | None] = TASK_TURN
     terminate_on_success: ClassVar[bool] = True
 
 

@@ -1,0 +1,515 @@
+"""The native vector env: N vehicles of one FinUUV task stepped together, one compiled call per stage.
+
+``FinUUVVectorEnv`` is registered as the ``vector_entry_point`` of the tasks whose reward and success condition are
+compiled kernels (Straight, Turn, Climb), so ``gym.make_vec("FinUUV-Straight-v0", num_envs=1024)`` returns it. Each
+step runs, for all vehicles at once: the actuator commands (degradation applied), the plant (``BatchPlant``), the
+true navigation rows, the failure checks, the INS (sensors, attitude EKF, fin-model speed, dead reckoning), the task
+kernels, the error integrals and the observations. Sub-env ``i`` is the single env ``gym.make(ID)`` seeded with
+``seed + i``: it draws its task, degradation and sensor noise from its own generator in the same order, and every
+stage computes the same arithmetic as the single env's (the same compiled kernels, or a compiled EKF held to
+filterpy's numbers to 1e-9), so the vector env reproduces N single envs (tests).
+
+Semantics follow Gymnasium's ``SyncVectorEnv`` over ``gym.make`` envs: ``max_episode_steps`` truncation
+(``TimeLimit``), autoreset in ``NEXT_STEP`` mode by default (the step after an episode ends resets that sub-env and
+returns its first observation with reward 0), or ``SAME_STEP`` (the reset happens in the ending step; the final
+observation and info are in ``info["final_obs"]`` / ``info["final_info"]``), and ``reset(options={"reset_mask":
+mask})`` for a partial reset. Infos are dicts of arrays with ``_key`` masks.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from fin_env._compile import jit, prange
+from fin_env.config import ConfigError
+from fin_env.degradation import parse_degradation, sample_degradation
+from fin_env.dynamics.batch import BatchPlant
+from fin_env.dynamics.packing import PlantModifiers
+from fin_env.envs.base import FinUUVEnv, split_command
+from fin_env.envs.rows import (
+    CMD_HEADING,
+    CMD_SPEED,
+    FAILURES,
+    N_CMD,
+    N_NAV,
+    NAV_HEADING,
+    NAV_PITCH,
+    NAV_ROLL,
+    NAV_SPEED,
+    fill_observation_batch,
+    integrate_errors,
+    mean_specific_force,
+    physical_failure,
+    truth_row,
+)
+from fin_env.envs.spaces import Obs, check_action_finite, clip_action
+from fin_env.envs.task_kernels import task_step_batch
+
+__all__ = ["FinUUVVectorEnv", "make_climb", "make_straight", "make_turn"]
+
+
+@jit(parallel=True)
+def _commands_batch(
+    actions: np.ndarray,
+    applied: np.ndarray,
+    bad: np.ndarray,
+    stuck: np.ndarray,
+    stuck_action: np.ndarray,
+    bias_limit_rad: float,
+    bias_offset_rad: np.ndarray,
+    thrust: np.ndarray,
+    lift: np.ndarray,
+    bias_rad: np.ndarray,
+) -> None:
+    """Clip every action (first non-finite index per row into ``bad``), apply stuck fins, split into fin commands."""
+    n_fins = thrust.shape[1]
+    for v in prange(actions.shape[0]):
+        bad[v] = clip_action(actions[v], applied[v])
+        command = applied[v].copy()
+        for f in range(n_fins):
+            if stuck[v, f]:
+                for k in range(3):
+                    command[3 * f + k] = stuck_action[v, f, k]
+        split_command(command, bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
+
+
+@jit(parallel=True)
+def _after_plant_batch(
+    states: np.ndarray,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+    cycle_s: float,
+    gravity: float,
+    with_accel: bool,
+    max_attitude_rad: float,
+    max_depth_m: float,
+    truth: np.ndarray,
+    failure: np.ndarray,
+) -> None:
+    """True navigation rows (specific force only when the observation is the truth) and failure codes."""
+    for v in prange(states.shape[0]):
+        truth_row(states[v], record_x[v], cycle_s, truth[v])
+        if with_accel:
+            mean_specific_force(record_x[v], record_xdot[v], gravity, truth[v])
+        failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
+
+
+@jit(parallel=True)
+def _integrate_errors_batch(
+    est: np.ndarray, cmd: np.ndarray, decay: float, cycle_s: float, active: np.ndarray, integrals: np.ndarray
+) -> None:
+    for v in prange(est.shape[0]):
+        if active[v]:
+            integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
+
+
+class _RowPlant:
+    """The view of row ``v`` of a ``BatchPlant`` that ``InertialNavigation`` reads (state, record, time)."""
+
+    def __init__(self, plant: BatchPlant) -> None:
+        self._plant = plant
+        self.n_sub = plant.n_sub
+        self.cycle_s = plant.cycle_s
+        self.row = 0
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._plant.states[self.row]
+
+    @property
+    def record_x(self) -> np.ndarray:
+        return self._plant.record_x[self.row]
+
+    @property
+    def record_xdot(self) -> np.ndarray:
+        return self._plant.record_xdot[self.row]
+
+    @property
+    def time_s(self) -> float:
+        return float(self._plant.time_s[self.row])
+
+    @property
+    def position_ned_m(self) -> np.ndarray:
+        return self._plant.states[self.row, 0:3].copy()
+
+
+class _LoopINS:
+    """The onboard INS of every vehicle as N ``InertialNavigation`` objects (the path for any INS configuration)."""
+
+    def __init__(self, template: FinUUVEnv, plant: BatchPlant) -> None:
+        from fin_env.envs.rows import row_from_estimate
+        from fin_env.sensing.ins import InertialNavigation
+
+        self._row_from_estimate = row_from_estimate
+        self._view = _RowPlant(plant)
+        raw = template.obs_mode == "raw_sensors"
+        self._ins = [
+            InertialNavigation(template.vehicle, template._ins.config, raw_attitude=raw)
+            for _ in range(plant.n_vehicles)
+        ]
+
+    def reset_row(self, v: int, rng: np.random.Generator, noise_scale: float, est: np.ndarray) -> None:
+        self._view.row = v
+        self._row_from_estimate(self._ins[v].reset(self._view, rng, noise_scale), est[v])  # type: ignore[arg-type]
+
+    def update(
+        self,
+        active: np.ndarray,
+        thrust: np.ndarray,
+        lift: np.ndarray,
+        issued_bias_rad: np.ndarray,
+        est: np.ndarray,
+    ) -> None:
+        for v in np.flatnonzero(active):
+            self._view.row = int(v)
+            estimate = self._ins[v].update(self._view, thrust[v], lift[v], issued_bias_rad[v])  # type: ignore[arg-type]
+            self._row_from_estimate(estimate, est[v])
+
+
+class FinUUVVectorEnv(VectorEnv):
+    """N sub-envs of one FinUUV task in one process, stepped by batched compiled kernels.
+
+    Args:
+        task: the single-env class (``StraightEnv``, ``TurnEnv``, ``ClimbEnv``) or a registered FinUUV ID.
+        num_envs: N.
+        max_episode_steps: truncation limit (default: the task's).
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default, as Gymnasium's vector envs) or ``SAME_STEP``.
+        **env_kwargs: the single env's keyword arguments (``vehicle``, ``obs_mode``, ``degradation``, ``sensors``,
+            ``reward_weights``); ``action_mode`` must be ``continuous``.
+
+    Raises:
+        ConfigError: for a task without compiled kernels, a non-continuous action mode, or a bad argument.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}  # noqa: RUF012
+
+    def __init__(
+        self,
+        task: type[FinUUVEnv] | str,
+        num_envs: int,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **env_kwargs: Any,
+    ) -> None:
+        env_cls = _task_class(task)
+        if env_cls.reward_kernel is None or env_cls.task_code is None:
+            raise ConfigError(
+                f"{env_cls.__name__} has no compiled task kernels, so no native vector env; use "
+                "gym.make_vec(..., vectorization_mode='sync') for it"
+            )
+        if not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ConfigError(f"num_envs = {num_envs!r}: must be an integer ≥ 1")
+        if env_kwargs.get("action_mode", "continuous") != "continuous":
+            raise ConfigError(
+                f"action_mode = {env_kwargs['action_mode']!r}: the native vector env is 'continuous' only"
+            )
+        if env_kwargs.get("render_mode") is not None:
+            raise ConfigError("render_mode: the native vector env does not render; render a single env instead")
+        self.autoreset_mode = AutoresetMode(autoreset_mode)
+        if self.autoreset_mode == AutoresetMode.DISABLED:
+            raise ConfigError("autoreset_mode = DISABLED is not supported: use NEXT_STEP or SAME_STEP")
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        self.template = env_cls(**env_kwargs)
+        t = self.template
+        self.env_cls = env_cls
+        self._task_code = int(env_cls.task_code)
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = int(max_episode_steps or env_cls.max_episode_steps)  # type: ignore[attr-defined]
+        self.single_observation_space = t.observation_space
+        self.single_action_space = t.action_space
+        self.observation_space = batch_space(t.observation_space, self.num_envs)
+        self.action_space = batch_space(t.action_space, self.num_envs)
+        self.render_mode = None
+        self.spec = None
+        n, nf = self.num_envs, t.n_fins
+        self.n_fins = nf
+        self.plant = BatchPlant(t.vehicle, n)
+        self.cycle_s = self.plant.cycle_s
+        self._gravity = t.vehicle.water.gravity_m_s2
+        self._ins: _LoopINS | None = None if t.obs_mode == "truth" else _LoopINS(t, self.plant)
+        self._term_names = t._term_names
+        self._weights = t._weights.copy()
+        self._error_decay = t._error_decay
+        self._truth = np.zeros((n, N_NAV))
+        self._est = np.zeros((n, N_NAV))
+        self._cmd = np.zeros((n, N_CMD))
+        self._integrals = np.zeros((n, 2))
+        self._applied = np.zeros((n, 3 * nf))
+        self._prev_action = np.zeros((n, 3 * nf))
+        self._bad = np.zeros(n, dtype=np.int64)
+        self._thrust, self._lift, self._bias = np.zeros((n, nf)), np.zeros((n, nf)), np.zeros((n, nf))
+        self._efficiency = np.ones((n, nf))
+        self._stuck = np.zeros((n, nf), dtype=np.bool_)
+        self._stuck_action = np.zeros((n, nf, 3))
+        self._bias_offset = np.zeros((n, nf))
+        self._delay: list[deque[np.ndarray] | None] = [None] * n
+        self._streak = np.zeros(n, dtype=np.int64)
+        self._terms = np.zeros((n, len(self._term_names)))
+        self._failure = np.zeros(n, dtype=np.int64)
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._needs_reset = np.zeros(n, dtype=np.bool_)
+        self._degradation_info: list[dict[str, Any]] = [{} for _ in range(n)]
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._seeds: list[int | None] = [None] * n
+        self._obs = np.zeros((n, len(Obs) + 3 * nf), dtype=np.float32)
+        self._all = np.ones(n, dtype=np.bool_)
+        self._nominal_modifiers = PlantModifiers()
+
+    # ---------------------------------------------------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-env (or those of ``options["reset_mask"]``); an int ``seed`` seeds sub-env i with seed+i."""
+        options = dict(options or {})
+        mask = np.asarray(options.pop("reset_mask", self._all), dtype=np.bool_)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed: expected {self.num_envs} seeds (one per sub-env), got {len(seeds)}")
+        rows = np.flatnonzero(mask)
+        self._reset_rows(rows, seeds, options)
+        fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+        return self._obs.copy(), self._reset_info(rows)
+
+    def _reset_rows(self, rows: np.ndarray, seeds: list[int | None], options: dict[str, Any]) -> None:
+        t = self.template
+        spec = t._degradation_spec
+        if "degradation" in options:
+            spec = parse_degradation(options["degradation"], t.fin_names)
+        task_options = {k: v for k, v in options.items() if k != "degradation"}
+        changed_modifiers: dict[int, PlantModifiers] = {}
+        positions, eulers, nus = [], [], []
+        sensor_rngs: list[tuple[np.random.Generator, float]] = []
+        for v in rows.tolist():
+            if seeds[v] is not None or self._rngs[v] is None:
+                self._rngs[v], self._seeds[v] = seeding.np_random(seeds[v])
+            rng = self._rngs[v]
+            assert rng is not None
+            task_rng, degradation_rng, sensor_rng = rng.spawn(3)
+            deg = sample_degradation(spec, t.fin_names, degradation_rng)
+            self._efficiency[v] = deg.efficiency
+            self._stuck[v] = deg.stuck
+            self._stuck_action[v] = deg.stuck_action
+            self._bias_offset[v] = deg.bias_offset_rad
+            self._delay[v] = (
+                deque(np.zeros(3 * self.n_fins) for _ in range(deg.delay_cycles)) if deg.delay_cycles else None
+            )
+            self._degradation_info[v] = deg.as_dict()
+            changed_modifiers[v] = deg.modifiers
+            t._streak = 0
+            initial = t._sample_task(task_rng, dict(task_options))
+            t._sync_commands()
+            self._cmd[v] = t._cmd_row
+            positions.append(initial.get("position_ned_m", (0.0, 0.0, 0.0)))
+            eulers.append(initial.get("euler_rad", (0.0, 0.0, 0.0)))
+            nus.append(initial.get("nu", (0.0,) * 6))
+            sensor_rngs.append((sensor_rng, deg.sensor_noise_scale))
+        if rows.size == 0:
+            return
+        self.plant.set_modifiers([changed_modifiers[v] for v in rows.tolist()], indices=rows.tolist())
+        self.plant.reset(np.array(positions, float), np.array(eulers, float), np.array(nus, float), indices=rows)
+        for j, v in enumerate(rows.tolist()):
+            state = self.plant.states[v]
+            held = state[None, :]
+            truth_row(state, held, self.cycle_s, self._truth[v])
+            if self._ins is None:
+                mean_specific_force(held, np.zeros_like(held), self._gravity, self._truth[v])
+                self._est[v] = self._truth[v]
+            else:
+                self._ins.reset_row(v, *sensor_rngs[j], self._est)
+        self._prev_action[rows] = 0.0
+        self._integrals[rows] = 0.0
+        self._streak[rows] = 0
+        self._steps[rows] = 0
+        self._needs_reset[rows] = False
+
+    def _reset_info(self, rows: np.ndarray) -> dict[str, Any]:
+        return {}
+
+    # ---------------------------------------------------------------------------------------------------------------
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Advance every sub-env one fin cycle (actions (N, 3·n_fins), clipped to [−1, 1]; NaN/inf raises)."""
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
+        a = np.ascontiguousarray(a)
+        resetting = self._needs_reset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
+        _commands_batch(
+            a,
+            self._applied,
+            self._bad,
+            self._stuck,
+            self._stuck_action,
+            self.template.bias_limit_rad,
+            self._bias_offset,
+            self._thrust,
+            self._lift,
+            self._bias,
+        )
+        bad_rows = np.flatnonzero(self._bad >= 0)
+        if bad_rows.size:
+            v = int(bad_rows[0])
+            check_action_finite(a[v], int(self._bad[v]))
+        command = self._applied
+        if any(d is not None for d in self._delay):
+            command = self._delayed_commands()
+        self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
+        self._steps += 1
+        _after_plant_batch(
+            self.plant.states,
+            self.plant.record_x,
+            self.plant.record_xdot,
+            self.cycle_s,
+            self._gravity,
+            self._ins is None,
+            self.template.max_attitude_rad,
+            self.template.max_depth_m,
+            self._truth,
+            self._failure,
+        )
+        active = self._failure == 0
+        if resetting is not None:
+            active &= ~resetting
+        if self._ins is None:
+            self._est[active] = self._truth[active]
+        else:
+            issued_bias = command[:, 2::3] * self.template.bias_limit_rad
+            self._ins.update(active, self._thrust, self._lift, issued_bias, self._est)
+        self._prev_action[:] = self._applied
+        task_step_batch(
+            self._task_code,
+            self._truth,
+            self._cmd,
+            self._applied,
+            self._weights,
+            active,
+            self._streak,
+            self._terms,
+        )
+        _integrate_errors_batch(self._est, self._cmd, self._error_decay, self.cycle_s, active, self._integrals)
+        failed = self._failure > 0
+        success = (self._streak >= self.env_cls.success_window) & active
+        terminated = failed | (success & self.env_cls.terminate_on_success)
+        truncated = self._steps >= self.max_episode_steps
+        rewards = self._terms.sum(axis=1) - 10.0 * failed
+        info = self._step_info(success)
+        if resetting is not None and resetting.any():
+            rows = np.flatnonzero(resetting)
+            self._reset_rows(rows, [None] * self.num_envs, {})
+            rewards[rows], terminated[rows], truncated[rows] = 0.0, False, False
+        fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            self._needs_reset = done
+            return self._obs.copy(), rewards, terminated, truncated, info
+        rows = np.flatnonzero(done)
+        if rows.size:
+            final_obs = self._obs.copy()
+            info["final_obs"] = np.full(self.num_envs, None, dtype=object)
+            info["_final_obs"] = done.copy()
+            for v in rows.tolist():
+                info["final_obs"][v] = final_obs[v]
+            info["final_info"] = {k: val for k, val in info.items() if not k.startswith(("final", "_final"))}
+            info["_final_info"] = done.copy()
+            self._reset_rows(rows, [None] * self.num_envs, {})
+            fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+        return self._obs.copy(), rewards, terminated, truncated, info
+
+    def _delayed_commands(self) -> np.ndarray:
+        command = self._applied.copy()
+        for v, queue in enumerate(self._delay):
+            if queue is None:
+                continue
+            per_fin = command[v].reshape(self.n_fins, 3)
+            per_fin[self._stuck[v]] = self._stuck_action[v][self._stuck[v]]
+            queue.append(per_fin.ravel().copy())
+            command[v] = queue.popleft()
+            split_command(
+                command[v],
+                self.template.bias_limit_rad,
+                self._bias_offset[v],
+                self._thrust[v],
+                self._lift[v],
+                self._bias[v],
+            )
+        return command
+
+    def _step_info(self, success: np.ndarray) -> dict[str, Any]:
+        mask = self._all
+        truth, cmd = self._truth, self._cmd
+        info: dict[str, Any] = {}
+        for k, name in enumerate(self._term_names):
+            info[f"reward_{name}"], info[f"_reward_{name}"] = self._terms[:, k].copy(), mask
+        heading_error = np.degrees(
+            np.arctan2(
+                np.sin(cmd[:, CMD_HEADING] - truth[:, NAV_HEADING]), np.cos(cmd[:, CMD_HEADING] - truth[:, NAV_HEADING])
+            )
+        )
+        info["is_success"], info["_is_success"] = success.copy(), mask
+        info["time_s"], info["_time_s"] = self._steps * self.cycle_s, mask
+        info["heading_error_deg"], info["_heading_error_deg"] = heading_error, mask
+        info["speed_error_mps"], info["_speed_error_mps"] = cmd[:, CMD_SPEED] - truth[:, NAV_SPEED], mask
+        info["true_roll_deg"], info["_true_roll_deg"] = np.degrees(truth[:, NAV_ROLL]), mask
+        info["true_pitch_deg"], info["_true_pitch_deg"] = np.degrees(truth[:, NAV_PITCH]), mask
+        failed = self._failure > 0
+        if failed.any():
+            reasons = np.full(self.num_envs, None, dtype=object)
+            for v in np.flatnonzero(failed).tolist():
+                reasons[v] = FAILURES[int(self._failure[v])]
+            info["termination_reason"], info["_termination_reason"] = reasons, failed
+        return info
+
+    def set_degradation(self, degradation: Any) -> None:
+        """Replace the degradation spec of every sub-env for all following episodes."""
+        self.template.set_degradation(degradation)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Release the template env."""
+        self.template.close()
+
+
+def _task_class(task: type[FinUUVEnv] | str) -> type[FinUUVEnv]:
+    if isinstance(task, str):
+        creator = gym.envs.registration.load_env_creator(gym.spec(task).entry_point)  # type: ignore[arg-type]
+        if not (isinstance(creator, type) and issubclass(creator, FinUUVEnv)):
+            raise ConfigError(f"task = {task!r} is not a FinUUV env")
+        return creator  # type: ignore[return-value]
+    if isinstance(task, type) and issubclass(task, FinUUVEnv):
+        return task
+    raise ConfigError(f"task = {task!r}: pass a FinUUV env class or ID")
+
+
+def make_straight(num_envs: int = 1, **kwargs: Any) -> FinUUVVectorEnv:
+    """``vector_entry_point`` of FinUUV-Straight-v0."""
+    from fin_env.envs.straight import StraightEnv
+
+    return FinUUVVectorEnv(StraightEnv, num_envs=num_envs, **kwargs)
+
+
+def make_turn(num_envs: int = 1, **kwargs: Any) -> FinUUVVectorEnv:
+    """``vector_entry_point`` of FinUUV-Turn-v0."""
+    from fin_env.envs.turn import TurnEnv
+
+    return FinUUVVectorEnv(TurnEnv, num_envs=num_envs, **kwargs)
+
+
+def make_climb(num_envs: int = 1, **kwargs: Any) -> FinUUVVectorEnv:
+    """``vector_entry_point`` of FinUUV-Climb-v0."""
+    from fin_env.envs.climb import ClimbEnv
+
+    return FinUUVVectorEnv(ClimbEnv, num_envs=num_envs, **kwargs)
