@@ -465,6 +465,10 @@ class FinUUVVectorEnv(VectorEnv):
         info["heading_error_deg"], info["_heading_error_deg"] = heading_error, mask
         info["speed_error_mps"], info["_speed_error_mps"] = cmd[:, CMD_SPEED] - truth[:, NAV_SPEED], mask
         info["true_roll_deg"], info["_true_roll_deg"] = np.degrees(truth[:, NAV_ROLL]), mask
+        attitude_error = np.hypot(
+            self._est[:, NAV_ROLL] - truth[:, NAV_ROLL], self._est[:, NAV_PITCH] - truth[:, NAV_PITCH]
+        )
+        info["attitude_error_deg"], info["_attitude_error_deg"] = np.degrees(attitude_error), mask
         info["true_pitch_deg"], info["_true_pitch_deg"] = np.degrees(truth[:, NAV_PITCH]), mask
         failed = self._failure > 0
         if failed.any():
