@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 
@@ -21,7 +22,8 @@ from fin_env.config import (
     SensorsConfig,
     VehicleConfig,
 )
-from fin_env.sensing.attitude import NoisePolicy
+from fin_env.dynamics.plant import Plant
+from fin_env.sensing.attitude import AttitudeEstimator, NoisePolicy
 from fin_env.sensing.ekf import (
     AttitudeEKF,
     ShapeTrapError,
@@ -33,6 +35,7 @@ from fin_env.sensing.ekf import (
     process_model,
 )
 from fin_env.sensing.experiment import run_ins_experiment
+from fin_env.sensing.suite import CycleSamples, SensorSuite
 
 G = 9.81
 
@@ -246,3 +249,126 @@ def test_nees_detects_the_half_cycle_lag(two_fin: VehicleConfig) -> None:
     """Updating the cycle-end state with a mid-cycle-centred average is a model error the covariance cannot see."""
     average = ensemble_nees(two_fin, EKFConfig(model_noise_deg=0.05, alignment="cycle_end"))
     assert average.mean() > 2.0 * chi2.ppf(0.975, df=2 * N_RUNS) / N_RUNS
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# the lean cycle-mode path (compiled staging around filterpy's predict and update) against the original code
+
+
+class _FrozenEKF(ExtendedKalmanFilter):
+    """The original ``AttitudeEKF`` algebra: nonlinear Euler predict_x, Φ = I + Δt·F, filterpy's Joseph update."""
+
+    def __init__(self) -> None:
+        super().__init__(dim_x=2, dim_z=3, dim_u=3)
+        self.dt_s = 0.0
+
+    def predict_x(self, u: np.ndarray | float = 0) -> None:
+        self.x = self.x + self.dt_s * process_model(self.x, np.asarray(u))
+
+
+class FrozenCycleEstimator:
+    """The cycle-mode ``AttitudeEstimator`` as it was before the lean path (numpy Q/R/Φ, Python extrapolation)."""
+
+    def __init__(self, ekf: EKFConfig, sensors: SensorsConfig, g: float, cycle_s: float) -> None:
+        self.config, self.cycle_s, self.g = ekf, cycle_s, g
+        self.policy = NoisePolicy(ekf, sensors, g, cycle_s)
+        self.filter = _FrozenEKF()
+        self.p0 = np.eye(2) * math.radians(ekf.initial_std_deg) ** 2
+        self.cycles = 0
+        self.gyro_x = np.zeros(2)
+        self.prev_half = np.zeros(2)
+
+    def _propagate_correct(self, u: np.ndarray, n: int, z: np.ndarray) -> None:
+        ekf, big_t = self.filter, self.cycle_s
+        q = self.policy.process_cov(ekf.x, u, big_t, n, big_t)
+        ekf.dt_s = big_t
+        ekf.F = np.eye(2) + big_t * process_jacobian(ekf.x, u)
+        ekf.Q = q
+        ekf.predict(u=u)
+        g = (self.g,)
+        r = self.policy.measurement_cov(z, n, raw=False)
+        ekf.update(z.copy(), measurement_jacobian, measurement_model, R=r, args=g, hx_args=g)
+
+    def step_cycle(self, s: CycleSamples) -> None:
+        ekf, n, big_t = self.filter, s.n, self.cycle_s
+        first = self.cycles == 0
+        if first:
+            ekf.x, ekf.P = attitude_from_accel(s.accel_mean), self.p0.copy()
+        elif self.config.alignment == "cycle_end":
+            self._propagate_correct(np.array([s.rate_mean[0], s.rate_mean[1], s.yaw_rate_cycle]), n, s.accel_mean)
+        else:
+            rate = 0.5 * (self.prev_half + s.rate_mean_halves[0])
+            self._propagate_correct(np.array([rate[0], rate[1], s.yaw_rate_cycle]), n, s.accel_mean)
+        if self.config.alignment == "cycle_end":
+            self.estimate, self.covariance = ekf.x.copy(), ekf.P.copy()
+        else:
+            half = s.rate_mean_halves[1]
+            self.prev_half = half.copy()
+            u = np.array([half[0], half[1], s.yaw_rate_cycle])
+            dt = 0.5 * big_t
+            phi = np.eye(2) + dt * process_jacobian(ekf.x, u)
+            q = self.policy.process_cov(ekf.x, u, dt, max(1, n - n // 2), big_t)
+            self.estimate = ekf.x + dt * process_model(ekf.x, u)
+            self.covariance = phi @ ekf.P @ phi.T + q
+        u_cycle = np.array([s.rate_mean[0], s.rate_mean[1], s.yaw_rate_cycle])
+        self.gyro_x = self.estimate.copy() if first else self.gyro_x + big_t * process_model(self.gyro_x, u_cycle)
+        self.cycles += 1
+
+
+@pytest.fixture(scope="module")
+def recorded_samples(two_fin: VehicleConfig) -> list[CycleSamples]:
+    """200 cycles of a noisy run with varied fin commands (pitch and roll swing)."""
+    plant = Plant(two_fin)
+    suite = SensorSuite(SensorsConfig(), two_fin, np.random.default_rng(4))
+    rng = np.random.default_rng(9)
+    out = []
+    for k in range(200):
+        t0 = plant.time_s
+        lift = 0.4 * math.sin(2 * math.pi * k * plant.cycle_s / 8.0) + np.array([0.15, -0.15]) * math.sin(k / 4.0)
+        thrust = np.clip(0.5 + 0.3 * rng.standard_normal(2), -1.0, 1.0)
+        plant.step_cycle(thrust, np.clip(lift + 0.1 * rng.standard_normal(2), -1, 1), np.zeros(2), np.ones(2))
+        out.append(copy.deepcopy(suite.measure_cycle(plant.record_x, plant.record_xdot, t0)))
+    return out
+
+
+@pytest.mark.parametrize("policy", ["paper", "honest"])
+@pytest.mark.parametrize("alignment", ["mid_cycle", "cycle_end"])
+def test_lean_cycle_path_equals_the_original_code(
+    two_fin: VehicleConfig, recorded_samples: list[CycleSamples], policy: str, alignment: str
+) -> None:
+    """Every output of every cycle to 1e-12 (the compiled Q, R, Φ, H, h and extrapolation change rounding only)."""
+    ekf = EKFConfig(policy=policy, alignment=alignment)  # type: ignore[arg-type]
+    g, cycle_s = two_fin.water.gravity_m_s2, two_fin.fin_model.cycle_s
+    lean = AttitudeEstimator(ekf, SensorsConfig(), g, cycle_s, cycle_s / 20, 0.1)
+    frozen = FrozenCycleEstimator(ekf, SensorsConfig(), g, cycle_s)
+    pitch = []
+    for s in recorded_samples:
+        returned = lean.step_cycle(s)
+        frozen.step_cycle(s)
+        assert returned is lean.estimate
+        for got, want in [
+            (lean.estimate, frozen.estimate),
+            (lean.covariance, frozen.covariance),
+            (lean.posterior, frozen.filter.x),
+            (lean.posterior_cov, frozen.filter.P),
+            (lean.gyro_estimate, frozen.gyro_x),
+        ]:
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        assert lean.filter.x.shape == (2,) and (lean.cycles == 1 or lean.filter.y.shape == (3,))
+        pitch.append(lean.estimate[1])
+    assert np.ptp(pitch) > math.radians(8.0)  # the attitude really moved
+
+
+def test_staged_predict_update_keeps_the_shape_guard() -> None:
+    ekf = AttitudeEKF(G)
+    ekf.initialise(np.zeros(2), np.eye(2) * 0.01)
+    x_prior, h, hx = np.zeros(2), measurement_jacobian(np.zeros(2), G), measurement_model(np.zeros(2), G)
+    args = (np.zeros(3), 0.4, np.eye(2), np.eye(2) * 1e-6, x_prior)
+    with pytest.raises(ShapeTrapError, match="z has shape"):
+        ekf.predict_update_staged(*args, np.array([[0.1], [0.0], [-9.8]]), np.eye(3) * 1e-3, h, hx)
+    ekf.x = np.zeros((2, 1))
+    with pytest.raises(ShapeTrapError, match="x has shape"):
+        ekf.predict_update_staged(*args, np.array([0.1, 0.0, -9.8]), np.eye(3) * 1e-3, h, hx)
+    ekf.x = np.zeros(2)
+    ekf.predict_update_staged(*args, np.array([0.1, 0.0, -9.8]), np.eye(3) * 1e-3, h, hx)
+    assert ekf.x.shape == (2,) and ekf.P.shape == (2, 2) and ekf._staged_x is None

@@ -1,4 +1,4 @@
-"""Dead reckoning: the fin-model speed, the position update, fixes, and the drift with and without them."""
+"""Dead reckoning: the fin-model speed (compiled and batched), the position update, fixes, and the drift."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ import pytest
 
 from fin_env.characterisation import thrust_drag_curve
 from fin_env.config import DeadReckoningConfig, InsConfig, VehicleConfig
+from fin_env.dynamics.fins import build_command_table
 from fin_env.sensing.experiment import InsRun, run_ins_experiment
-from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed
+from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed, fin_model_speed_batch
 
 
 @pytest.fixture(scope="module")
@@ -80,3 +81,81 @@ def test_integrated_acceleration_speed_is_much_worse(two_fin: VehicleConfig, def
     m = run_ins_experiment(two_fin, ins, duration_s=30.0, seed=0).metrics
     assert m["dead_reckoning_error_final_m"] > 10.0 * default_run.metrics["dead_reckoning_error_final_m"]
     assert m["speed_estimate_rms_error_mps"] > 0.1
+
+
+class FrozenFinModelSpeed(FinModelSpeed):
+    """The Python ``FinModelSpeed.step_cycle`` as it was before the compiled call (np.interp in a Python loop)."""
+
+    def step_cycle(self, thrust_membership: np.ndarray, lift_membership: np.ndarray, bias_rad: np.ndarray) -> float:
+        build_command_table(
+            self.library.tables,
+            np.asarray(thrust_membership, dtype=np.float64),
+            np.asarray(lift_membership, dtype=np.float64),
+            np.asarray(bias_rad, dtype=np.float64),
+            self._ones,
+            self.composition,
+            self.table,
+        )
+        self._total_x = self.table[:, :, 0, 0].sum(axis=0)
+        dt = self.cycle_s / self.substeps
+        u = self.speed_mps
+        total = 0.5 * u
+        for i in range(self.substeps):
+            drag = self.x_u * u + self.x_uu * u * abs(u)
+            u += dt * (float(np.interp(u, self.library.speed_grid, self._total_x)) + drag) / self.surge_mass_kg
+            total += u if i < self.substeps - 1 else 0.5 * u
+        self.speed_mps = u
+        return total / self.substeps
+
+
+def random_commands(rng: np.random.Generator, n_fins: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    thrust, lift = rng.uniform(-1.0, 1.0, n_fins), rng.uniform(-1.0, 1.0, n_fins)
+    if k % 60 < 20:  # full thrust, then full reverse: the speed crosses the grid point at 0 both ways
+        thrust[:] = 1.0
+    elif k % 60 < 40:
+        thrust[:] = -1.0
+    return thrust, lift, rng.uniform(-0.5, 0.5, n_fins)
+
+
+@pytest.mark.parametrize("vehicle_name", ["two_fin", "four_fin"])
+def test_compiled_fin_model_speed_equals_the_python_code(vehicle_name: str, request: pytest.FixtureRequest) -> None:
+    vehicle = request.getfixturevalue(vehicle_name)
+    compiled, frozen = FinModelSpeed(vehicle), FrozenFinModelSpeed(vehicle)
+    compiled.reset(0.05)
+    frozen.reset(0.05)
+    rng = np.random.default_rng(3)
+    speeds = []
+    for k in range(300):
+        command = random_commands(rng, compiled.n_fins, k)
+        assert compiled.step_cycle(*command) == pytest.approx(frozen.step_cycle(*command), abs=1e-12)
+        assert abs(compiled.speed_mps - frozen.speed_mps) <= 1e-12
+        assert np.abs(compiled.table - frozen.table).max() <= 1e-12
+        assert compiled.thrust_n(0.1) == pytest.approx(frozen.thrust_n(0.1), abs=1e-12)
+        speeds.append(compiled.speed_mps)
+    assert min(speeds) < -0.1 and max(speeds) > 0.1
+
+
+def test_fin_model_speed_batch_rows_equal_the_single_path(four_fin: VehicleConfig) -> None:
+    n_rows, model = 5, FinModelSpeed(four_fin)
+    singles = [FinModelSpeed(four_fin) for _ in range(n_rows)]
+    speed, mean = np.linspace(-0.2, 0.3, n_rows), np.zeros(n_rows)
+    for v, single in enumerate(singles):
+        single.reset(float(speed[v]))
+    ones = np.ones((n_rows, model.n_fins))
+    rng = np.random.default_rng(8)
+    active = np.ones(n_rows, dtype=np.bool_)
+    for k in range(100):
+        commands = [random_commands(rng, model.n_fins, k + 7 * v) for v in range(n_rows)]
+        thrust, lift, bias = (np.array([c[i] for c in commands]) for i in range(3))
+        active[3] = k % 3 != 0  # row 3 skips every third cycle
+        before = speed[3], mean[3]
+        fin_model_speed_batch(
+            model.library.tables, thrust, lift, bias, ones, model.composition, model.library.speed_grid,
+            model.cycle_s, model.substeps, model.surge_mass_kg, model.x_u, model.x_uu, active, speed, mean,
+        )  # fmt: skip
+        for v, single in enumerate(singles):
+            if active[v]:
+                assert mean[v] == single.step_cycle(thrust[v], lift[v], bias[v])
+                assert speed[v] == single.speed_mps
+            else:
+                assert (speed[v], mean[v]) == before
