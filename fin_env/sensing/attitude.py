@@ -21,6 +21,11 @@ previous mid-cycle over the gyro samples in between (second half of the last cyc
 with the cycle average, then extrapolate half a cycle on the gyro for the cycle-end output (and its covariance),
 which is not fed back. ``cycle_end`` updates the end state with the average directly, as a naïve implementation
 would. ``sensor_rate`` predicts and updates at every sample and extrapolates to the cycle end.
+
+**Cost.** In cycle mode the models and noise matrices of a cycle are evaluated by one compiled call
+(``attitude_batch.stage_cycle``, the same expressions as ``NoisePolicy`` and ``ekf``, from the policy packed by
+``pack_noise_policy`` at ``reset``), filterpy's ``predict`` and ``update`` run on them, and a second compiled call
+extrapolates the output. ``attitude_batch.attitude_cycles_batch`` is the same cycle mode for N vehicles.
 """
 
 from __future__ import annotations

@@ -11,9 +11,13 @@ specific force [a_x, a_y, a_z] (paper-model §2.1-§2.4, NED/body axes, θ posit
 nonlinear Euler step, and ``propagate`` sets ``F`` to Φ = I + Δt·∂f/∂x before filterpy's ``predict`` so that
 P⁻ = Φ P Φᵀ + Q. filterpy's ``update`` is the Joseph form P = (I − KH)P(I − KH)ᵀ + KRKᵀ.
 
+``predict_update_staged`` is the lean form of ``propagate`` + ``correct`` used by ``AttitudeEstimator`` in cycle
+mode: the caller evaluates Φ, Q, x⁻, H(x⁻), h(x⁻) and R in one compiled call (``attitude_batch.stage_cycle``) and
+filterpy's ``predict`` and ``update`` run on them unchanged.
+
 Shapes: every vector is 1-D (x (2,), z (3,), u (3,)). filterpy's default column-vector x combined with a 1-D z
 silently broadcasts the residual and turns x into a matrix (style-anchors §1.7), so the shapes are checked on every
-predict and update and a ``ShapeTrapError`` is raised instead.
+predict and update and a ``ShapeTrapError`` is raised instead (in the staged path by checks that allocate nothing).
 """
 
 from __future__ import annotations

@@ -104,7 +104,7 @@ def test_propagate_and_update_are_the_ekf_equations() -> None:
 @pytest.mark.parametrize("policy", ["paper", "honest"])
 def test_process_noise_is_g_sigma_gt(policy: str) -> None:
     """Q = Δt²·G Σ_u Gᵀ + σ_m²(Δt/T)·I; the closed form against the matrix product."""
-    noise = NoisePolicy(EKFConfig(policy=policy), SensorsConfig(), G, 0.4)
+    noise = NoisePolicy(EKFConfig(policy=policy), SensorsConfig(), G, 0.4)  # type: ignore[arg-type]
     x, u = np.radians([20.0, -35.0]), np.array([0.3, -0.2, 0.1])
     sigma_u = noise.rate_input_cov(u, 20, 0.4)
     g = input_jacobian(x)
@@ -261,6 +261,7 @@ class _FrozenEKF(ExtendedKalmanFilter):
     def __init__(self) -> None:
         super().__init__(dim_x=2, dim_z=3, dim_u=3)
         self.dt_s = 0.0
+        self.x: np.ndarray = np.zeros(2)
 
     def predict_x(self, u: np.ndarray | float = 0) -> None:
         self.x = self.x + self.dt_s * process_model(self.x, np.asarray(u))
