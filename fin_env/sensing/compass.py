@@ -14,6 +14,7 @@ import numpy as np
 
 from fin_env._compile import jit
 from fin_env.config import CompassConfig
+from fin_env.sensing.noise import NoiseSource
 
 __all__ = ["Compass"]
 
@@ -95,7 +96,7 @@ class Compass:
     def __init__(
         self,
         config: CompassConfig,
-        rng: np.random.Generator,
+        rng: NoiseSource,
         dt_s: float,
         stride: int = 1,
         offset: int = 0,

@@ -33,7 +33,7 @@ Every function is written once in the numba subset; with ``FIN_ENV_JIT=0`` it ru
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 
@@ -41,6 +41,8 @@ from fin_env._compile import JIT_ENABLED, jit
 
 __all__ = [
     "CounterStream",
+    "Key",
+    "NoiseSource",
     "fill_standard_normal",
     "fill_uniform",
     "raw_bits",
@@ -48,8 +50,11 @@ __all__ = [
     "uniform",
 ]
 
+Key: TypeAlias = "int | np.uint64"  # a stream key (uint64)
+
 # uint64 arithmetic: numpy's uint64 in the compiled path (wraps), masked Python ints in the reference
 _u64: Any = np.uint64 if JIT_ENABLED else int
+_i64: Any = np.int64 if JIT_ENABLED else int  # int64 ↔ float conversions are single instructions, uint64 ones are not
 _MASK = _u64(0xFFFFFFFFFFFFFFFF)
 _GAMMA = _u64(0x9E3779B97F4A7C15)
 _M1 = _u64(0xBF58476D1CE4E5B9)
@@ -88,7 +93,7 @@ _ZIG_SCALE, _ZIG_INNER, _ZIG_FY = _ziggurat_tables()
 
 
 @jit
-def raw_bits(key: int, position: int) -> int:
+def raw_bits(key: Key, position: Key) -> int:
     """The 64-bit word at ``position`` of stream ``key``: SplitMix64's output number ``position`` (both uint64)."""
     z = (_u64(key) + (_u64(position) + _ONE) * _GAMMA) & _MASK
     z = ((z ^ (z >> _S30)) * _M1) & _MASK
@@ -99,11 +104,11 @@ def raw_bits(key: int, position: int) -> int:
 @jit
 def _unit(word: int) -> float:
     """The top 53 bits of a word as a float in [0, 1)."""
-    return float(word >> _S11) * _TWO_M53
+    return float(_i64(word >> _S11)) * _TWO_M53
 
 
 @jit
-def uniform(key: int, counter: float) -> float:
+def uniform(key: Key, counter: float) -> float:
     """Value ``counter`` of stream ``key`` as a uniform in [0, 1).
 
     Args:
@@ -113,27 +118,16 @@ def uniform(key: int, counter: float) -> float:
     Returns:
         The uniform variate.
     """
-    return _unit(raw_bits(key, _u64(counter)))
+    return _unit(raw_bits(key, _u64(_i64(counter))))
 
 
 @jit
-def standard_normal(key: int, counter: float) -> float:
-    """Value ``counter`` of stream ``key`` as a standard normal variate (exact ziggurat, see the module docstring).
-
-    Args:
-        key: the stream (uint64).
-        counter: the position in the stream, a whole number in [0, 2⁴⁸) (int or float).
-
-    Returns:
-        The N(0, 1) variate.
-    """
-    base = _u64(counter)
-    word = raw_bits(key, base)
+def _normal_slow(key: Key, base: int, word: int) -> float:
+    """The ziggurat after its first word missed the inner rectangle: wedge test, tail, retries at sub-positions."""
     sub = _ONE
     while True:
         idx = int(word & _LOW8)
-        u53 = word >> _S11
-        x = float(u53) * _ZIG_SCALE[idx]
+        x = float(_i64(word >> _S11)) * _ZIG_SCALE[idx]
         negative = ((word >> _S8) & _ONE) == _ONE
         if x < _ZIG_INNER[idx]:
             return -x if negative else x
@@ -155,14 +149,34 @@ def standard_normal(key: int, counter: float) -> float:
 
 
 @jit
-def fill_standard_normal(key: int, start: float, out: np.ndarray) -> None:
+def standard_normal(key: Key, counter: float) -> float:
+    """Value ``counter`` of stream ``key`` as a standard normal variate (exact ziggurat, see the module docstring).
+
+    Args:
+        key: the stream (uint64).
+        counter: the position in the stream, a whole number in [0, 2⁴⁸) (int or float).
+
+    Returns:
+        The N(0, 1) variate.
+    """
+    base = _u64(_i64(counter))
+    word = raw_bits(key, base)
+    idx = int(word & _LOW8)
+    x = float(_i64(word >> _S11)) * _ZIG_SCALE[idx]
+    if x < _ZIG_INNER[idx]:  # ≈ 98.8 %: inside the layer's inner rectangle
+        return -x if ((word >> _S8) & _ONE) == _ONE else x
+    return _normal_slow(key, base, word)
+
+
+@jit
+def fill_standard_normal(key: Key, start: float, out: np.ndarray) -> None:
     """Values ``start``, ``start`` + 1, … of stream ``key`` as standard normals into the 1-D array ``out``."""
     for i in range(out.shape[0]):
         out[i] = standard_normal(key, start + i)
 
 
 @jit
-def fill_uniform(key: int, start: float, out: np.ndarray) -> None:
+def fill_uniform(key: Key, start: float, out: np.ndarray) -> None:
     """Values ``start``, ``start`` + 1, … of stream ``key`` as uniforms in [0, 1) into the 1-D array ``out``."""
     for i in range(out.shape[0]):
         out[i] = uniform(key, start + i)
@@ -179,7 +193,7 @@ class CounterStream:
         counter: the position of the next value.
     """
 
-    def __init__(self, key: int | np.uint64, counter: int = 0) -> None:
+    def __init__(self, key: Key, counter: int = 0) -> None:
         self.key = _u64(int(key))
         self.counter = int(counter)
 
@@ -197,3 +211,6 @@ class CounterStream:
     def random(self, size: int | tuple[int, ...] | None = None) -> np.ndarray:
         """The next ``prod(size)`` values as uniforms in [0, 1), shape ``size``."""
         return self._take(size, fill_uniform)
+
+
+NoiseSource: TypeAlias = "np.random.Generator | CounterStream"  # what the sensor reference models draw from

@@ -14,8 +14,11 @@ substep rate, the ADC parts at the sample instants (paper-model §3):
 
 The compass lives in ``fin_env.sensing.compass`` and is re-exported here.
 
-Every random draw comes from the ``numpy.random.Generator`` the model is given (one per sensor, spawned from the
-run's seed by ``SensorSuite``), never from ``np.random``. Per-run constants (random biases) are drawn at ``reset``.
+These classes are the readable reference of the sensor models; ``SensorSuite`` runs all four in one compiled kernel
+(``fin_env.sensing.suite``) that draws the same values in the same order from counter-based streams, and a test
+drives these classes with those streams (``fin_env.sensing.noise.CounterStream``) to check the kernel against them.
+Every random draw comes from the source the model is given (a ``numpy.random.Generator`` or a ``CounterStream``),
+never from ``np.random``. Per-run constants (random biases) are drawn at ``reset``.
 With ``ideal`` the sample is the true value; with ``gaussian_only`` it is the true value plus white Gaussian noise
 of the hardware chain's variance (see ``fin_env.config.sensing``).
 """
@@ -29,6 +32,7 @@ import numpy as np
 from fin_env._compile import jit
 from fin_env.config import AccelerometerConfig, DepthSensorConfig, GyroConfig
 from fin_env.sensing.compass import Compass
+from fin_env.sensing.noise import NoiseSource
 
 __all__ = [
     "STANDARD_GRAVITY",
@@ -137,7 +141,7 @@ class _FilteredSensor:
         n_channels: int,
         cutoff_hz: float,
         density: np.ndarray,
-        rng: np.random.Generator,
+        rng: NoiseSource,
         dt_s: float,
         stride: int,
         offset: int,
@@ -207,7 +211,7 @@ class Accelerometer(_FilteredSensor):
     """
 
     def __init__(
-        self, config: AccelerometerConfig, rng: np.random.Generator, dt_s: float, stride: int = 1, offset: int = 0
+        self, config: AccelerometerConfig, rng: NoiseSource, dt_s: float, stride: int = 1, offset: int = 0
     ) -> None:
         density = np.asarray(config.noise_density_ug_per_rthz) * 1e-6 * STANDARD_GRAVITY
         super().__init__(3, config.cutoff_hz, density, rng, dt_s, stride, offset)
@@ -242,9 +246,7 @@ class Gyro(_FilteredSensor):
     the drift that pure gyro integration accumulates (paper-model §3.2). Args as for ``Accelerometer``.
     """
 
-    def __init__(
-        self, config: GyroConfig, rng: np.random.Generator, dt_s: float, stride: int = 1, offset: int = 0
-    ) -> None:
+    def __init__(self, config: GyroConfig, rng: NoiseSource, dt_s: float, stride: int = 1, offset: int = 0) -> None:
         density = np.full(2, config.noise_density_dps_per_rthz * DEG)
         super().__init__(2, config.cutoff_hz, density, rng, dt_s, stride, offset)
         self.config = config
@@ -324,7 +326,7 @@ class DepthSensor:
         stride, offset: sampling of the input block, as for ``Accelerometer``.
     """
 
-    def __init__(self, config: DepthSensorConfig, rng: np.random.Generator, stride: int = 1, offset: int = 0) -> None:
+    def __init__(self, config: DepthSensorConfig, rng: NoiseSource, stride: int = 1, offset: int = 0) -> None:
         self.config = config
         self.rng = rng
         self.stride = stride

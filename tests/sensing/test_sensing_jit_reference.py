@@ -14,7 +14,8 @@ import sys
 import numpy as np
 from fin_env.config import CompassConfig, GyroConfig, SensorsConfig, load_vehicle
 from fin_env.dynamics.plant import Plant
-from fin_env.sensing.suite import SensorSuite
+from fin_env.sensing.layout import N_AGGREGATES
+from fin_env.sensing.suite import N_KEYS, N_PARAMS, N_STATE, SensorSuite, init_sensor_row, sense_cycles_batch
 
 vehicle = load_vehicle("two_fin")
 plant = Plant(vehicle)
@@ -26,8 +27,20 @@ for k in range(6):
     plant.step_cycle(np.array([0.7, 0.5]), np.array([0.3, -0.2]), np.zeros(2), np.ones(2))
     s = suite.measure_cycle(plant.record_x, plant.record_xdot, t0)
     rows.append(np.concatenate([s.accel_m_s2.ravel(), s.rate_rad_s.ravel(), s.depth_m, s.heading_rad,
-                                s.yaw_rate_rad_s, s.accel_mean, s.rate_mean, [s.yaw_rate_cycle, s.heading_mean_rad]]))
-np.save(sys.argv[1], np.array(rows))
+                                s.yaw_rate_rad_s, s.accel_mean, s.rate_mean, [s.yaw_rate_cycle, s.heading_mean_rad],
+                                s.aggregates]))
+# the batched kernel (prange) on two rows of different configs
+params, states = np.zeros((2, N_PARAMS)), np.zeros((2, N_STATE))
+keys, agg = np.zeros((2, N_KEYS), dtype=np.uint64), np.zeros((2, N_AGGREGATES))
+init_sensor_row(config, vehicle, np.random.default_rng(3), params[0], states[0], keys[0])
+init_sensor_row(SensorsConfig(), vehicle, np.random.default_rng(4), params[1], states[1], keys[1])
+batch = []
+for k in range(4):
+    plant.step_cycle(np.array([0.7, 0.5]), np.array([0.3, -0.2]), np.zeros(2), np.ones(2))
+    rx = np.stack([plant.record_x, plant.record_x])
+    sense_cycles_batch(rx, np.stack([plant.record_xdot, plant.record_xdot]), params, states, keys, agg)
+    batch.append(np.concatenate([agg.ravel(), states.ravel()]))
+np.save(sys.argv[1], np.concatenate([np.array(rows).ravel(), np.array(batch).ravel()]))
 """
 
 
@@ -40,5 +53,5 @@ def run(tmp_path: Path, jit: str) -> np.ndarray:
 
 def test_compiled_and_python_sensor_paths_agree(tmp_path: Path) -> None:
     compiled, reference = run(tmp_path, "1"), run(tmp_path, "0")
-    assert compiled.shape == reference.shape and compiled.shape[0] == 6
+    assert compiled.shape == reference.shape
     np.testing.assert_allclose(compiled, reference, rtol=0, atol=1e-12)
