@@ -1,10 +1,13 @@
 """N vehicles of one design, stepped one fin cycle at a time in one compiled call, in parallel over vehicles.
 
-The batched kernels run, for each vehicle ``v`` in a ``prange`` loop, exactly the single-vehicle path of ``Plant``
-(``kernel.command_and_integrate`` on row ``v`` of every array), so vehicle ``v`` of a ``BatchPlant`` reproduces a
-``Plant`` given the same parameters and commands to the last bit. Vehicles share the design (fins, kinematics
-library, cycle and ``n_sub``) but each has its own packed parameters (drag scale, mass error, buoyancy offset,
-current), its own commands and its own state.
+``step_cycles_batch`` and ``integrate_cycles_batch`` run, for each vehicle ``v`` in a ``prange`` loop, exactly the
+single-vehicle path of ``Plant`` (``kernel.command_and_integrate`` on row ``v`` of every array), so they reproduce a
+``Plant`` given the same parameters and commands to the last bit. ``BatchPlant.step_cycle`` with N > 1 runs the
+SIMD kernel ``lanes.lane_cycles`` instead (``lanes.LANES`` vehicles per vector block, blocks in parallel): about
+2–3× the vehicle cycles per second, equal to ``Plant`` to rounding (fused multiply-adds; the tests hold it to 1e-9
+over a 15 s run and observe about 1e-14). With N = 1 it runs ``Plant``'s kernel on the calling thread (bit-identical).
+Vehicles share the design (fins, kinematics library, cycle and ``n_sub``) but each has its own packed parameters
+(drag scale, mass error, buoyancy offset, current), its own commands and its own state.
 
 Threads: numba's default (one per core). ``BatchPlant`` starts the pool with workers that sleep between cycles
 (``_compile.launch_parallel_threads``; call it first when using the kernels below directly), which keeps it fast
@@ -29,6 +32,7 @@ from fin_env.dynamics.kernel import (
     phase_basis_table,
     rk4_cycle,
 )
+from fin_env.dynamics.lanes import LANES, lane_cycles
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, STATE_DIM, PlantModifiers, pack_params
 from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
 
@@ -235,6 +239,10 @@ class BatchPlant:
             raise ValueError(f"params: every vehicle's cycle must be the design's {self.cycle_s} s")
         self._params = params
         self._diagonal = np.array([mass_matrices_are_diagonal(row) for row in params], dtype=np.bool_)
+        n_blocks = -(-self.n_vehicles // LANES)
+        self._block_diagonal = np.array(
+            [self._diagonal[b * LANES : (b + 1) * LANES].all() for b in range(n_blocks)], dtype=np.bool_
+        )
         phase_basis_table(self.cycle_s, self.n_sub, self.basis)
 
     def set_modifiers(
@@ -292,6 +300,9 @@ class BatchPlant:
     ) -> None:
         """Latch one cycle's command of every vehicle and integrate the cycle (all arguments (N, n_fins)).
 
+        ``states``, ``tables``, ``record_x`` and ``record_xdot`` hold the results when this returns (the SIMD kernel
+        keeps its vector layout only inside the call). N = 1 runs ``Plant``'s kernel; N > 1 ``lanes.lane_cycles``.
+
         Args:
             thrust_membership: signed per-fin thrust membership in [−1, 1] (negative = reverse set).
             lift_membership: signed per-fin lift membership in [−1, 1] (negative = down-lift set).
@@ -325,8 +336,8 @@ class BatchPlant:
                 self.record_xdot[0],
                 self._work[0],
             )
-        else:
-            step_cycles_batch(
+        else:  # the SIMD kernel: LANES vehicles per vector block, blocks in parallel
+            lane_cycles(
                 self.library.tables,
                 thrust,
                 lift,
@@ -338,10 +349,12 @@ class BatchPlant:
                 self._params,
                 self.library.speed_grid,
                 self.basis,
-                self._diagonal,
+                self._block_diagonal,
                 self.record_x,
                 self.record_xdot,
-                self._work,
+                self.n_fins,
+                self.tables.shape[2],
+                self.tables.shape[4],
             )
         self.time_s += self.cycle_s
 

@@ -2,7 +2,9 @@
 
 Oracles: ``integrate_cycle_reference`` (the RK4 loop over ``state_derivative`` that the optimisation started from),
 N independent ``Plant`` objects, and kinetic-energy conservation in an ideal fluid for the non-diagonal mass-matrix
-path. Every comparison is held to 1e-12; the paths are written to agree bit for bit.
+path. Every comparison of the scalar paths is held to 1e-12 (they are written to agree bit for bit). The SIMD path of
+``BatchPlant.step_cycle`` (``lanes.lane_cycles``, N > 1) uses fused multiply-adds, so it is held to ``SIMD_TOL`` =
+1e-9 against ``Plant`` over 15 s runs (observed about 1e-14).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from fin_env.dynamics.batch import BatchPlant, build_command_tables, integrate_c
 from fin_env.dynamics.fins import build_command_table, harmonic_basis
 from fin_env.dynamics.integrate import integrate_cycle, integrate_cycle_reference
 from fin_env.dynamics.kernel import mass_matrices_are_diagonal, phase_basis_table
+from fin_env.dynamics.lanes import LANE_SHAPES, LANES
 from fin_env.dynamics.packing import (
     I_NU,
     I_QUAT,
@@ -40,6 +43,7 @@ from fin_env.dynamics.plant import Plant
 from fin_env.dynamics.rigid_body import quaternion_from_euler
 
 TOL = 1e-12
+SIMD_TOL = 1e-9
 MODIFIERS = PlantModifiers(drag_scale=1.4, mass_scale=1.1, buoyancy_offset_n=0.02, current_ned_mps=(0.05, -0.03, 0.01))
 
 
@@ -324,3 +328,93 @@ def test_batch_plant_leaves_the_openmp_environment_as_it_found_it(
     monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
     BatchPlant(two_fin, 2)
     assert os.environ["OMP_WAIT_POLICY"] == "ACTIVE"
+
+
+def assert_batch_tracks_plants(
+    batch: BatchPlant, singles: list[Plant], rng: np.random.Generator, seconds: float = 15.0
+) -> float:
+    """Step the batch and the single plants with the same per-vehicle random commands; return the worst deviation.
+
+    Deviations are relative to max(1, |value|) per entry, over states, records and tables, every cycle.
+    """
+    n = batch.n_vehicles
+    worst = 0.0
+    for _ in range(int(np.ceil(seconds / batch.cycle_s))):
+        commands = random_commands(rng, (n, batch.n_fins))
+        batch.step_cycle(*commands)
+        for i, plant in enumerate(singles):
+            plant.step_cycle(*(c[i] for c in commands))
+            for got, want in (
+                (batch.states[i], plant.state),
+                (batch.record_x[i], plant.record_x),
+                (batch.record_xdot[i], plant.record_xdot),
+            ):
+                worst = max(worst, float(np.max(np.abs(got - want) / np.maximum(1.0, np.abs(want)))))
+            assert np.array_equal(batch.tables[i], plant.table)
+    assert np.all(np.isfinite(batch.states))
+    assert np.allclose(batch.time_s, singles[0].time_s)
+    return worst
+
+
+def varied_modifiers(n: int) -> list[PlantModifiers]:
+    """Per-vehicle drag scale, mass error, buoyancy offset and water current (every vehicle different)."""
+    return [
+        PlantModifiers(
+            drag_scale=1.0 + 0.9 * (i % 5) / 4,
+            mass_scale=0.9 + 0.2 * ((3 * i) % 7) / 6,
+            buoyancy_offset_n=0.03 * ((i % 4) - 1.5),
+            current_ned_mps=(0.0, 0.0, 0.0) if i % 3 == 0 else (0.05 * np.cos(i), 0.05 * np.sin(i), 0.01 * (i % 2)),
+        )
+        for i in range(n)
+    ]
+
+
+@pytest.mark.parametrize("vehicle_name", ["two_fin", "four_fin"])
+@pytest.mark.parametrize("n", [1, 7, 64])
+def test_simd_batch_matches_single_plants_over_15_s(vehicle_name: str, n: int, rng: np.random.Generator) -> None:
+    """Vehicle v of the (SIMD for N > 1) batch equals a Plant with its parameters and commands, 15 s, to 1e-9."""
+    vehicle = load_vehicle(vehicle_name)
+    modifiers = varied_modifiers(n)
+    batch = BatchPlant(vehicle, n, modifiers)
+    assert (batch.n_fins, *batch.tables.shape[2:3], batch.tables.shape[4]) in LANE_SHAPES
+    singles = [Plant(vehicle, m) for m in modifiers]
+    starts = rng.uniform(-1.0, 1.0, (n, 3)), rng.uniform(-0.4, 0.4, (n, 6))
+    batch.reset(euler_rad=starts[0], nu=starts[1])
+    for i, plant in enumerate(singles):
+        plant.reset(euler_rad=tuple(starts[0][i]), nu=tuple(starts[1][i]))
+    assert np.max(np.abs(batch.states - np.stack([p.state for p in singles]))) <= 1e-15
+    worst = assert_batch_tracks_plants(batch, singles, rng)
+    assert worst <= SIMD_TOL
+    if n > 1:  # the vehicles really differ
+        assert np.ptp(batch.states[:, I_NU]) > 0.05 and np.ptp(batch.states[:, 0]) > 0.1
+
+
+def test_simd_batch_with_a_dense_vehicle_in_a_block(two_fin: VehicleConfig, rng: np.random.Generator) -> None:
+    """One vehicle with dense mass matrices sends its lane block down the dense products; all still match."""
+    n = LANES + 3
+    modifiers = varied_modifiers(n)
+    batch = BatchPlant(two_fin, n, modifiers)
+    singles = [Plant(two_fin, m) for m in modifiers]
+    dense = cg_offset_params(singles[2], (0.01, -0.004, 0.006), cross_added_mass=-0.002)
+    params = batch.params.copy()
+    params[2] = dense
+    batch.params = params
+    singles[2].params = dense
+    assert not batch._block_diagonal[0] and batch._block_diagonal[1]
+    for i, plant in enumerate(singles):
+        batch.states[i] = plant.state[:] = STARTS[i % len(STARTS)]
+    assert assert_batch_tracks_plants(batch, singles, rng, seconds=6.0) <= SIMD_TOL
+
+
+def test_batch_of_a_design_outside_the_lane_shapes_runs_the_scalar_kernel(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
+    """A CSV set with 4 harmonics on five speeds is not a lane shape: the batch falls back to Plant's kernel exactly."""
+    vehicle = csv_vehicle(tmp_path)
+    modifiers = varied_modifiers(5)
+    batch = BatchPlant(vehicle, 5, modifiers)
+    assert (batch.n_fins, batch.tables.shape[2], batch.tables.shape[4]) not in LANE_SHAPES
+    singles = [Plant(vehicle, m) for m in modifiers]
+    for i, plant in enumerate(singles):
+        batch.states[i] = plant.state[:] = STARTS[i % len(STARTS)]
+    assert assert_batch_tracks_plants(batch, singles, rng, seconds=4.0) == 0.0
