@@ -1,10 +1,19 @@
-"""Speed measurements behind ``fin-env bench``: medians of repeated timed runs, never asserted in tests."""
+"""Speed measurements behind ``fin-env bench``: medians of repeated timed runs, never asserted in tests.
+
+``bench_envs`` is what ``fin-env bench --json`` reports, all in one process and one run, so every figure can be read
+against the reference measured beside it: Gymnasium's Pendulum-v1 (``gym.make``, default wrappers), the single
+FinUUV env through ``gym.make`` (default wrappers, filterpy EKF in the loop), the native vector env at several sizes,
+and SB3 PPO training on Pendulum-v1 (``make_vec_env``, ``DummyVecEnv``) and on the FinUUV env (the native vector env
+through its SB3 adapter) with the same ``n_envs`` and PPO settings. Actions are drawn once, up front, from a seeded
+generator, so drawing them is not timed.
+"""
 
 from __future__ import annotations
 
 import statistics
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -12,9 +21,22 @@ from fin_env.config import VehicleConfig
 from fin_env.dynamics.batch import BatchPlant
 from fin_env.dynamics.plant import Plant
 
-__all__ = ["BATCH_SIZES", "bench_batch_plant", "bench_plant", "median_rate"]
+__all__ = [
+    "BATCH_SIZES",
+    "PPO_N_ENVS",
+    "PPO_STEPS",
+    "bench_batch_plant",
+    "bench_envs",
+    "bench_plant",
+    "bench_ppo",
+    "bench_single_env",
+    "bench_vector_env",
+    "median_rate",
+]
 
 BATCH_SIZES = (1, 64, 1024)
+PPO_STEPS = 8192
+PPO_N_ENVS = 8
 
 
 def median_rate(run: Callable[[], int], repeats: int = 5) -> float:
@@ -74,3 +96,141 @@ def bench_plant(vehicle: VehicleConfig, cycles: int = 2000, repeats: int = 5) ->
         "sim_seconds_per_wall_second": rate * plant.cycle_s,
         "batch_fin_cycles_per_s": {str(n): bench_batch_plant(vehicle, n, cycles, repeats) for n in BATCH_SIZES},
     }
+
+
+def _actions(space: Any, n: int, seed: int = 0) -> np.ndarray:
+    """``n`` uniformly random actions of a Box space (float32), drawn before timing."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(space.low, space.high, size=(n, *space.shape)).astype(np.float32)
+
+
+def bench_single_env(env_id: str, steps: int = 3000, repeats: int = 3, **kwargs: Any) -> float:
+    """Steps per second of ``gym.make(env_id)`` (default wrappers) under random actions, resetting at episode end."""
+    import gymnasium as gym
+
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    actions = _actions(env.action_space, steps)
+    for a in actions[:50]:  # compile / warm caches
+        env.step(a)
+
+    def run() -> int:
+        env.reset(seed=1)
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        return steps
+
+    rate = median_rate(run, repeats)
+    env.close()
+    return rate
+
+
+def bench_vector_env(env_id: str, num_envs: int, env_steps: int = 60_000, repeats: int = 3) -> float:
+    """Env-steps per second (num_envs × vector steps / s) of ``gym.make_vec(env_id, num_envs)``, autoreset included.
+
+    Each timed run takes about ``env_steps`` env-steps (at least 20 vector steps).
+    """
+    import gymnasium as gym
+
+    venv = gym.make_vec(env_id, num_envs=num_envs)
+    venv.reset(seed=0)
+    n_steps = max(20, -(-env_steps // num_envs))
+    actions = _actions(venv.action_space, n_steps)
+    for a in actions[:3]:
+        venv.step(a)
+
+    def run() -> int:
+        venv.reset(seed=1)
+        for a in actions:
+            venv.step(a)
+        return n_steps * num_envs
+
+    rate = median_rate(run, repeats)
+    venv.close()
+    return rate
+
+
+def bench_ppo(make_env: Callable[[], Any], steps: int = PPO_STEPS, repeats: int = 3) -> float:
+    """Environment steps per second of SB3 PPO ``learn(steps)``, median over ``repeats`` fresh models.
+
+    Rollouts of 1024 steps (``n_steps`` × n_envs), batch 256, CPU, one torch thread; a short warm-up run first.
+    """
+    import torch
+    from stable_baselines3 import PPO
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        env = make_env()
+        n_steps = max(1, 1024 // env.num_envs)
+        warm = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=256, seed=0, device="cpu")
+        warm.learn(n_steps * env.num_envs)
+
+        def run() -> int:
+            model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=256, seed=0, device="cpu")
+            model.learn(steps)
+            return steps
+
+        rate = median_rate(run, repeats)
+        env.close()
+    finally:
+        torch.set_num_threads(threads)
+    return rate
+
+
+def bench_envs(
+    env_id: str = "FinUUV-Straight-v0",
+    vector_sizes: tuple[int, ...] = BATCH_SIZES,
+    ppo_n_envs: int = PPO_N_ENVS,
+    repeats: int = 3,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """The ``fin-env bench --json`` figures (see the module docstring), measured in this order in one process.
+
+    Returns:
+        ``pendulum_steps_per_s``, ``single_steps_per_s``, ``vector_steps_per_s`` (keyed by num_envs),
+        ``ppo_pendulum_steps_per_s``, ``ppo_fin_steps_per_s``, ``ppo_fin_over_pendulum``, ``single_over_pendulum``,
+        ``sim_seconds_per_wall_second`` (single env), ``vector_sim_seconds_per_wall_second``, ``cycle_s``,
+        ``ppo_n_envs``, ``ppo_steps``, ``repeats``.
+    """
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import fin_env  # noqa: F401  (registers the IDs)
+    from fin_env.envs.sb3 import make_sb3_vec_env
+
+    say = progress or (lambda _: None)
+    result: dict[str, Any] = {"env_id": env_id, "repeats": repeats}
+    say("Pendulum-v1, gym.make")
+    result["pendulum_steps_per_s"] = bench_single_env("Pendulum-v1", steps=5000, repeats=repeats)
+    say(f"{env_id}, gym.make (filterpy EKF)")
+    result["single_steps_per_s"] = bench_single_env(env_id, repeats=repeats)
+    vector: dict[str, float] = {}
+    for n in vector_sizes:
+        say(f"{env_id}, native vector env, num_envs = {n}")
+        vector[str(n)] = bench_vector_env(env_id, n, repeats=repeats)
+    result["vector_steps_per_s"] = vector
+    say(f"PPO on Pendulum-v1, n_envs = {ppo_n_envs}")
+    result["ppo_pendulum_steps_per_s"] = bench_ppo(
+        lambda: make_vec_env("Pendulum-v1", n_envs=ppo_n_envs, seed=0), repeats=repeats
+    )
+    say(f"PPO on {env_id}, n_envs = {ppo_n_envs} (native vector env)")
+    result["ppo_fin_steps_per_s"] = bench_ppo(lambda: make_sb3_vec_env(env_id, ppo_n_envs, seed=0), repeats=repeats)
+    cycle_s = _cycle_s(env_id)
+    result["cycle_s"] = cycle_s
+    result["sim_seconds_per_wall_second"] = result["single_steps_per_s"] * cycle_s
+    result["vector_sim_seconds_per_wall_second"] = {n: r * cycle_s for n, r in vector.items()}
+    result["single_over_pendulum"] = result["single_steps_per_s"] / result["pendulum_steps_per_s"]
+    result["ppo_fin_over_pendulum"] = result["ppo_fin_steps_per_s"] / result["ppo_pendulum_steps_per_s"]
+    result["ppo_n_envs"], result["ppo_steps"] = ppo_n_envs, PPO_STEPS
+    return result
+
+
+def _cycle_s(env_id: str) -> float:
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    cycle = float(env.unwrapped.plant.cycle_s)  # type: ignore[attr-defined]
+    env.close()
+    return cycle

@@ -120,12 +120,17 @@ def cmd_open_loop(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Speed of the simulator; --plant times the plant alone."""
-    from fin_env.bench import bench_plant
+    """Speed of the envs against Pendulum-v1 and PPO on both; --plant times the plant alone."""
+    from fin_env.bench import bench_envs, bench_plant
 
-    vehicle = _vehicle(args)
-    result: dict[str, Any] = bench_plant(vehicle, cycles=args.cycles, repeats=args.repeats)
-    _emit(args, result, f"plant speed ({vehicle.name}, median of {args.repeats} runs of {args.cycles} cycles)")
+    if args.plant:
+        vehicle = _vehicle(args)
+        result: dict[str, Any] = bench_plant(vehicle, cycles=args.cycles, repeats=args.repeats)
+        _emit(args, result, f"plant speed ({vehicle.name}, median of {args.repeats} runs of {args.cycles} cycles)")
+        return 0
+    progress = None if args.json else (lambda what: print(f"  timing {what} ...", file=sys.stderr, flush=True))
+    result = bench_envs(args.env, repeats=args.repeats, progress=progress)
+    _emit(args, result, f"env speed ({args.env}, medians of {args.repeats} runs; PPO {result['ppo_steps']} steps)")
     return 0
 
 
@@ -379,7 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p, out=False)
     p.add_argument("--plant", action="store_true", help="time the plant alone (one fin cycle of RK4 substeps)")
     p.add_argument("--cycles", type=int, default=2000, help="fin cycles per timed run (default 2000)")
-    p.add_argument("--repeats", type=int, default=5, help="timed runs; the median is reported (default 5)")
+    p.add_argument("--repeats", type=int, default=3, help="timed runs; the median is reported (default 3)")
+    p.add_argument("--env", default="FinUUV-Straight-v0", help="FinUUV ID to time (default FinUUV-Straight-v0)")
     p = parsers["maneuver"]
     p.add_argument("name", choices=["straight", "yaw", "climb", "hover"], help="the maneuver")
     p.add_argument("--vehicle", default=None, help="vehicle (default: the maneuver's own; two_fin, four_fin or a YAML)")

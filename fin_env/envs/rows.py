@@ -9,7 +9,8 @@ A fin-cycle step of a FinUUV env reduces, per vehicle, to a few float64 rows:
 - the **observation** (``spaces.Obs`` slots, then the previous action).
 
 ``FinUUVEnv`` calls the scalar kernels on one row; ``FinUUVVectorEnv`` calls the ``*_batch`` forms, which loop the
-same scalar kernels over rows, so both envs compute every quantity with the same arithmetic.
+same scalar kernels over rows, so both envs compute every quantity with the same arithmetic. The batched forms run
+on the calling thread: each row costs well under a microsecond, less than waking a thread pool.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import math
 
 import numpy as np
 
-from fin_env._compile import jit, prange
+from fin_env._compile import jit
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT
 from fin_env.dynamics.rigid_body import (
     euler_from_quaternion,
@@ -129,10 +130,10 @@ def mean_specific_force(record_x: np.ndarray, record_xdot: np.ndarray, gravity: 
     out[NAV_ACCEL], out[NAV_ACCEL + 1], out[NAV_ACCEL + 2] = fx / n, fy / n, fz / n
 
 
-@jit(parallel=True)
+@jit
 def truth_rows_batch(states: np.ndarray, record_x: np.ndarray, cycle_s: float, out: np.ndarray) -> None:
     """``truth_row`` for every vehicle: states (N, 13), record_x (N, n_sub, 13) into ``out`` (N, ``N_NAV``)."""
-    for v in prange(states.shape[0]):
+    for v in range(states.shape[0]):
         truth_row(states[v], record_x[v], cycle_s, out[v])
 
 
@@ -206,12 +207,12 @@ def fill_observation(
         out[i] = min(OBS_BOUND, max(-OBS_BOUND, buf[i])) if finite else 0.0
 
 
-@jit(parallel=True)
+@jit
 def fill_observation_batch(
     est: np.ndarray, cmd: np.ndarray, integrals: np.ndarray, prev_action: np.ndarray, out: np.ndarray
 ) -> None:
     """``fill_observation`` for every row: est (N, ``N_NAV``), cmd (N, ``N_CMD``), integrals (N, 2), actions (N, A)."""
-    for v in prange(est.shape[0]):
+    for v in range(est.shape[0]):
         fill_observation(est[v], cmd[v], integrals[v], prev_action[v], out[v])
 
 

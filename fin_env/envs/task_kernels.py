@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from fin_env._compile import jit, prange
+from fin_env._compile import jit
 from fin_env.envs.rewards import bounded_square, effort
 from fin_env.envs.rows import (
     CMD_HEADING,
@@ -99,7 +99,7 @@ def climb_status(truth: np.ndarray, cmd: np.ndarray, streak: int) -> int:
     return streak + 1 if ok else 0
 
 
-@jit(parallel=True)
+@jit
 def task_step_batch(
     task: int,
     truth: np.ndarray,
@@ -122,7 +122,7 @@ def task_step_batch(
         streak: (N,) int64 success streaks, updated in place.
         terms: (N, n_terms) out.
     """
-    for v in prange(truth.shape[0]):
+    for v in range(truth.shape[0]):
         if not active[v]:
             for k in range(terms.shape[1]):
                 terms[v, k] = 0.0

@@ -27,7 +27,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fin_env._compile import jit, prange
+from fin_env._compile import jit
 from fin_env.config import ConfigError
 from fin_env.degradation import parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
@@ -55,7 +55,7 @@ from fin_env.envs.task_kernels import task_step_batch
 __all__ = ["FinUUVVectorEnv", "make_climb", "make_straight", "make_turn"]
 
 
-@jit(parallel=True)
+@jit
 def _commands_batch(
     actions: np.ndarray,
     applied: np.ndarray,
@@ -70,7 +70,7 @@ def _commands_batch(
 ) -> None:
     """Clip every action (first non-finite index per row into ``bad``), apply stuck fins, split into fin commands."""
     n_fins = thrust.shape[1]
-    for v in prange(actions.shape[0]):
+    for v in range(actions.shape[0]):
         bad[v] = clip_action(actions[v], applied[v])
         command = applied[v].copy()
         for f in range(n_fins):
@@ -80,7 +80,7 @@ def _commands_batch(
         split_command(command, bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
 
 
-@jit(parallel=True)
+@jit
 def _after_plant_batch(
     states: np.ndarray,
     record_x: np.ndarray,
@@ -94,18 +94,18 @@ def _after_plant_batch(
     failure: np.ndarray,
 ) -> None:
     """True navigation rows (specific force only when the observation is the truth) and failure codes."""
-    for v in prange(states.shape[0]):
+    for v in range(states.shape[0]):
         truth_row(states[v], record_x[v], cycle_s, truth[v])
         if with_accel:
             mean_specific_force(record_x[v], record_xdot[v], gravity, truth[v])
         failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
 
 
-@jit(parallel=True)
+@jit
 def _integrate_errors_batch(
     est: np.ndarray, cmd: np.ndarray, decay: float, cycle_s: float, active: np.ndarray, integrals: np.ndarray
 ) -> None:
-    for v in prange(est.shape[0]):
+    for v in range(est.shape[0]):
         if active[v]:
             integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
 
