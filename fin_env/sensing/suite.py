@@ -210,10 +210,9 @@ def _wrap(angle: float) -> float:
 
 
 @jit
-def _filtered_channel(
+def _filter_block(
     truth: np.ndarray,
     col: int,
-    c: int,
     n_ch: int,
     params: np.ndarray,
     p_coef: int,
@@ -224,17 +223,21 @@ def _filtered_channel(
     ctr: float,
     analog: np.ndarray,
 ) -> None:
-    """Low-pass plus OU noise of channel ``c`` at every substep into ``analog`` (n_sub,); noise value k·n_ch + c."""
+    """Low-pass plus OU noise of ``n_ch`` channels at every substep into ``analog`` (n_sub·n_ch, row-major).
+
+    The noise of substep k, channel c is stream value ``ctr`` + k·n_ch + c. Channels are the inner loop, so their
+    independent recursions overlap in the CPU.
+    """
     a, b0, b1, g = params[p_coef], params[p_coef + 1], params[p_coef + 2], params[p_coef + 3]
-    gs = g * params[p_std + c]
-    y, u, nz = state[s_y + c], state[s_y + n_ch + c], state[s_y + 2 * n_ch + c]
     for k in range(truth.shape[0]):
-        x = truth[k, col + c]
-        y = a * y + b0 * u + b1 * x
-        u = x
-        nz = a * nz + gs * standard_normal(key, ctr + (k * n_ch + c))
-        analog[k] = y + nz
-    state[s_y + c], state[s_y + n_ch + c], state[s_y + 2 * n_ch + c] = y, u, nz
+        for c in range(n_ch):
+            x = truth[k, col + c]
+            y = a * state[s_y + c] + b0 * state[s_y + n_ch + c] + b1 * x
+            state[s_y + c] = y
+            state[s_y + n_ch + c] = x
+            nz = a * state[s_y + 2 * n_ch + c] + g * params[p_std + c] * standard_normal(key, ctr + (k * n_ch + c))
+            state[s_y + 2 * n_ch + c] = nz
+            analog[k * n_ch + c] = y + nz
 
 
 @jit
@@ -283,7 +286,7 @@ def _sense(
         cycle_start_s: start of the cycle (s), for the sample times.
         truth: scratch (n_sub, 9), the substep truth (``T_*``).
         buf: the per-sample buffer (≥ 18·n float64, segments ``_B_*``·n).
-        scratch: ≥ 2·n_sub + 1 float64.
+        scratch: ≥ 4·n_sub + 1 float64.
         agg: the aggregates row (``N_AGGREGATES``), written.
     """
     n_sub = record_x.shape[0]
@@ -302,7 +305,7 @@ def _sense(
             kk = j * stride + offset
             for col in range(N_TRUTH):
                 buf[_B_TRUTH * n + j * N_TRUTH + col] = truth[kk, col]
-    analog = scratch[:n_sub]
+    analog = scratch[: 3 * n_sub]
 
     # accelerometer
     mode = params[P_ACC_MODE]
@@ -315,11 +318,10 @@ def _sense(
             state[S_ACC_PRIMED] = 1.0
             ctr += 3.0
         lsb, limit = params[P_ACC_LSB], params[P_ACC_LIMIT]
-        for c in range(3):
-            _filtered_channel(truth, T_FX, c, 3, params, P_ACC_A, P_ACC_STD, state, S_ACC_Y, key, ctr, analog)
-            bias = state[S_ACC_BIAS + c]
-            for j in range(n):
-                x = min(limit, max(-limit, analog[j * stride + offset] + bias))
+        _filter_block(truth, T_FX, 3, params, P_ACC_A, P_ACC_STD, state, S_ACC_Y, key, ctr, analog)
+        for j in range(n):
+            for c in range(3):
+                x = min(limit, max(-limit, analog[3 * (j * stride + offset) + c] + state[S_ACC_BIAS + c]))
                 buf[out + 3 * j + c] = lsb * math.floor(x / lsb + 0.5)
         ctr += 3.0 * n_sub
     else:
@@ -346,12 +348,12 @@ def _sense(
         k_law, limit, n_max = params[P_GYR_K], params[P_GYR_LIMIT], params[P_GYR_N_MAX]
         count_std = params[P_GYR_COUNT_STD]
         ctr_count = ctr + 2.0 * n_sub
-        for c in range(2):
-            _filtered_channel(truth, T_P, c, 2, params, P_GYR_A, P_GYR_STD, state, S_GYR_Y, key, ctr, analog)
-            rate_bias = params[P_GYR_RATE_BIAS + c]
-            zce = state[S_GYR_ZCE + c]
-            for j in range(n):
-                w = min(limit, max(-limit, analog[j * stride + offset] + rate_bias))
+        _filter_block(truth, T_P, 2, params, P_GYR_A, P_GYR_STD, state, S_GYR_Y, key, ctr, analog)
+        for j in range(n):
+            for c in range(2):
+                rate_bias = params[P_GYR_RATE_BIAS + c]
+                zce = state[S_GYR_ZCE + c]
+                w = min(limit, max(-limit, analog[2 * (j * stride + offset) + c] + rate_bias))
                 n_true = math.copysign(math.sqrt(abs(w) / k_law), w)
                 count_noise = 0.0
                 if count_std > 0.0:
@@ -402,7 +404,7 @@ def _sense(
     draw_uniform = mode == MODE_HARDWARE
     draw_normal = mode == MODE_GAUSSIAN or (mode == MODE_HARDWARE and gm_gain > 0.0)
     ctr_normal = ctr + n_upd if draw_uniform else ctr
-    heading = scratch[n_sub : n_sub + n_upd + 1]
+    heading = scratch[3 * n_sub : 3 * n_sub + n_upd + 1]
     for i in range(n_upd):
         k = up_offset + i * up_stride
         if not full:
@@ -535,7 +537,7 @@ def sense_cycle(
     n = int(params[P_N_SAMPLES])
     truth = np.empty((n_sub, N_TRUTH))
     buf = np.empty(_B_AGG * n)
-    scratch = np.empty(2 * n_sub + 1)
+    scratch = np.empty(4 * n_sub + 1)
     _sense(record_x, record_xdot, params, state, keys, False, 0.0, truth, buf, scratch, aggregates_out)
 
 
@@ -570,7 +572,7 @@ def sense_cycles_batch(
     for chunk in prange(n_chunks):
         truth = np.empty((n_sub, N_TRUTH))
         buf = np.empty(_B_AGG * n_max)
-        scratch = np.empty(2 * n_sub + 1)
+        scratch = np.empty(4 * n_sub + 1)
         for v in range(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)):
             _sense(
                 record_x[v],
@@ -830,7 +832,7 @@ class SensorSuite:
             update_stride=int(self.params[P_CMP_UPDATE_STRIDE]),
         )
         self._truth = np.zeros((self.n_sub, N_TRUTH))
-        self._scratch = np.zeros(2 * self.n_sub + 1)
+        self._scratch = np.zeros(4 * self.n_sub + 1)
         n = self.n_samples
         self._buf = np.zeros(_B_AGG * n + N_AGGREGATES)
         b = self._buf
