@@ -17,7 +17,8 @@ their thread pool with sleeping rather than spinning idle workers.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any, TypeVar, cast, overload
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -88,3 +89,24 @@ def launch_parallel_threads() -> None:
         numba.get_num_threads()  # launches the threading layer (and loads its OpenMP library) if not running yet
     finally:
         del os.environ["OMP_WAIT_POLICY"]
+
+
+SERIAL_BELOW = 128  # batches smaller than this run their parallel loops on the calling thread
+
+
+@contextmanager
+def threads_for(n_rows: int) -> Iterator[None]:
+    """Run the enclosed parallel kernels on one thread when the batch has fewer than ``SERIAL_BELOW`` rows.
+
+    Waking numba's sleeping workers costs tens of microseconds per parallel loop, more than a small batch's work
+    (a vector env of 8 vehicles steps 2.6× faster on one thread); large batches keep every thread.
+    """
+    if not JIT_ENABLED or n_rows >= SERIAL_BELOW:
+        yield
+        return
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)

@@ -27,7 +27,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fin_env._compile import jit
+from fin_env._compile import jit, threads_for
 from fin_env.config import ConfigError
 from fin_env.degradation import parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
@@ -51,6 +51,7 @@ from fin_env.envs.rows import (
 )
 from fin_env.envs.spaces import Obs, check_action_finite, clip_action
 from fin_env.envs.task_kernels import task_step_batch
+from fin_env.sensing.ins_batch import BatchInertialNavigation, supports
 
 __all__ = ["FinUUVVectorEnv", "make_climb", "make_straight", "make_turn"]
 
@@ -59,6 +60,7 @@ __all__ = ["FinUUVVectorEnv", "make_climb", "make_straight", "make_turn"]
 def _commands_batch(
     actions: np.ndarray,
     applied: np.ndarray,
+    command: np.ndarray,
     bad: np.ndarray,
     stuck: np.ndarray,
     stuck_action: np.ndarray,
@@ -68,16 +70,20 @@ def _commands_batch(
     lift: np.ndarray,
     bias_rad: np.ndarray,
 ) -> None:
-    """Clip every action (first non-finite index per row into ``bad``), apply stuck fins, split into fin commands."""
+    """Clip the actions into ``applied``, apply stuck fins into ``command``, split that into fin commands.
+
+    ``bad[v]`` is the first non-finite index of row v's action, or −1.
+    """
     n_fins = thrust.shape[1]
     for v in range(actions.shape[0]):
         bad[v] = clip_action(actions[v], applied[v])
-        command = applied[v].copy()
+        for i in range(applied.shape[1]):
+            command[v, i] = applied[v, i]
         for f in range(n_fins):
             if stuck[v, f]:
                 for k in range(3):
-                    command[3 * f + k] = stuck_action[v, f, k]
-        split_command(command, bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
+                    command[v, 3 * f + k] = stuck_action[v, f, k]
+        split_command(command[v], bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
 
 
 @jit
@@ -155,16 +161,21 @@ class _LoopINS:
             for _ in range(plant.n_vehicles)
         ]
 
-    def reset_row(self, v: int, rng: np.random.Generator, noise_scale: float, est: np.ndarray) -> None:
-        self._view.row = v
-        self._row_from_estimate(self._ins[v].reset(self._view, rng, noise_scale), est[v])  # type: ignore[arg-type]
+    def reset_rows(self, rows: np.ndarray, rngs: Any, noise_scales: Any, states: np.ndarray, est: np.ndarray) -> None:
+        for v, rng, scale in zip(rows.tolist(), rngs, noise_scales, strict=True):
+            self._view.row = v
+            self._row_from_estimate(self._ins[v].reset(self._view, rng, scale), est[v])
 
     def update(
         self,
         active: np.ndarray,
+        record_x: np.ndarray,
+        record_xdot: np.ndarray,
         thrust: np.ndarray,
         lift: np.ndarray,
         issued_bias_rad: np.ndarray,
+        t_end_s: np.ndarray,
+        states: np.ndarray,
         est: np.ndarray,
     ) -> None:
         for v in np.flatnonzero(active):
@@ -233,7 +244,16 @@ class FinUUVVectorEnv(VectorEnv):
         self.plant = BatchPlant(t.vehicle, n)
         self.cycle_s = self.plant.cycle_s
         self._gravity = t.vehicle.water.gravity_m_s2
-        self._ins: _LoopINS | None = None if t.obs_mode == "truth" else _LoopINS(t, self.plant)
+        self._ins: _LoopINS | BatchInertialNavigation | None = None
+        if t.obs_mode != "truth":
+            config = t._ins.config
+            raw = t.obs_mode == "raw_sensors"
+            batched = supports(config)
+            self._ins = (
+                BatchInertialNavigation(t.vehicle, config, n, raw, max_cycles=self.max_episode_steps)
+                if batched
+                else _LoopINS(t, self.plant)
+            )
         self._term_names = t._term_names
         self._weights = t._weights.copy()
         self._error_decay = t._error_decay
@@ -242,6 +262,8 @@ class FinUUVVectorEnv(VectorEnv):
         self._cmd = np.zeros((n, N_CMD))
         self._integrals = np.zeros((n, 2))
         self._applied = np.zeros((n, 3 * nf))
+        self._command = np.zeros((n, 3 * nf))
+        self._has_delay = False
         self._prev_action = np.zeros((n, 3 * nf))
         self._bad = np.zeros(n, dtype=np.int64)
         self._thrust, self._lift, self._bias = np.zeros((n, nf)), np.zeros((n, nf)), np.zeros((n, nf))
@@ -268,6 +290,12 @@ class FinUUVVectorEnv(VectorEnv):
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every sub-env (or those of ``options["reset_mask"]``); an int ``seed`` seeds sub-env i with seed+i."""
+        with threads_for(self.num_envs):
+            return self._reset(seed, options)
+
+    def _reset(
+        self, seed: int | list[int | None] | None, options: dict[str, Any] | None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         options = dict(options or {})
         mask = np.asarray(options.pop("reset_mask", self._all), dtype=np.bool_)
         if mask.shape != (self.num_envs,):
@@ -309,6 +337,7 @@ class FinUUVVectorEnv(VectorEnv):
                 deque(np.zeros(3 * self.n_fins) for _ in range(deg.delay_cycles)) if deg.delay_cycles else None
             )
             self._degradation_info[v] = deg.as_dict()
+            self._has_delay = self._has_delay or deg.delay_cycles > 0
             changed_modifiers[v] = deg.modifiers
             t._streak = 0
             initial = t._sample_task(task_rng, dict(task_options))
@@ -322,15 +351,17 @@ class FinUUVVectorEnv(VectorEnv):
             return
         self.plant.set_modifiers([changed_modifiers[v] for v in rows.tolist()], indices=rows.tolist())
         self.plant.reset(np.array(positions, float), np.array(eulers, float), np.array(nus, float), indices=rows)
-        for j, v in enumerate(rows.tolist()):
+        for v in rows.tolist():
             state = self.plant.states[v]
             held = state[None, :]
             truth_row(state, held, self.cycle_s, self._truth[v])
             if self._ins is None:
                 mean_specific_force(held, np.zeros_like(held), self._gravity, self._truth[v])
                 self._est[v] = self._truth[v]
-            else:
-                self._ins.reset_row(v, *sensor_rngs[j], self._est)
+        if self._ins is not None:
+            rngs = [rng for rng, _ in sensor_rngs]
+            scales = [scale for _, scale in sensor_rngs]
+            self._ins.reset_rows(rows, rngs, scales, self.plant.states, self._est)
         self._prev_action[rows] = 0.0
         self._integrals[rows] = 0.0
         self._streak[rows] = 0
@@ -344,6 +375,10 @@ class FinUUVVectorEnv(VectorEnv):
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Advance every sub-env one fin cycle (actions (N, 3·n_fins), clipped to [−1, 1]; NaN/inf raises)."""
+        with threads_for(self.num_envs):
+            return self._step(actions)
+
+    def _step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
@@ -352,6 +387,7 @@ class FinUUVVectorEnv(VectorEnv):
         _commands_batch(
             a,
             self._applied,
+            self._command,
             self._bad,
             self._stuck,
             self._stuck_action,
@@ -365,8 +401,8 @@ class FinUUVVectorEnv(VectorEnv):
         if bad_rows.size:
             v = int(bad_rows[0])
             check_action_finite(a[v], int(self._bad[v]))
-        command = self._applied
-        if any(d is not None for d in self._delay):
+        command = self._command
+        if self._has_delay:
             command = self._delayed_commands()
         self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
         self._steps += 1
@@ -388,8 +424,18 @@ class FinUUVVectorEnv(VectorEnv):
         if self._ins is None:
             self._est[active] = self._truth[active]
         else:
-            issued_bias = command[:, 2::3] * self.template.bias_limit_rad
-            self._ins.update(active, self._thrust, self._lift, issued_bias, self._est)
+            issued_bias = np.ascontiguousarray(command[:, 2::3]) * self.template.bias_limit_rad
+            self._ins.update(
+                active,
+                self.plant.record_x,
+                self.plant.record_xdot,
+                self._thrust,
+                self._lift,
+                issued_bias,
+                self.plant.time_s,
+                self.plant.states,
+                self._est,
+            )
         self._prev_action[:] = self._applied
         task_step_batch(
             self._task_code,
@@ -431,13 +477,11 @@ class FinUUVVectorEnv(VectorEnv):
         return self._obs.copy(), rewards, terminated, truncated, info
 
     def _delayed_commands(self) -> np.ndarray:
-        command = self._applied.copy()
+        command = self._command.copy()
         for v, queue in enumerate(self._delay):
             if queue is None:
                 continue
-            per_fin = command[v].reshape(self.n_fins, 3)
-            per_fin[self._stuck[v]] = self._stuck_action[v][self._stuck[v]]
-            queue.append(per_fin.ravel().copy())
+            queue.append(command[v].copy())
             command[v] = queue.popleft()
             split_command(
                 command[v],

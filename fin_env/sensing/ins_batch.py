@@ -1,0 +1,310 @@
+"""The onboard INS of N vehicles in flat arrays: the batched counterpart of ``InertialNavigation``.
+
+Per fin cycle, for all vehicles at once: the four sensors and the cycle aggregates (``suite.sense_cycles_batch``), the
+cycle-mode attitude EKF (``attitude_batch.attitude_cycles_batch``, held to filterpy's numbers to 1e-9), the fin-model
+speed (``navigation.fin_model_speed_batch``) and dead reckoning, written as navigation rows (``fin_env.envs.rows``
+layout, which this module fills but does not import). Row v, reset with the generator an ``InertialNavigation`` would
+get, reproduces that ``InertialNavigation``: the same draws from the generator in the same order, the same
+counter-based sensor streams, the same pre-launch (held) cycle at reset.
+
+Supported: the cycle-mode EKF (either alignment, either noise policy), ``ekf`` and ``raw_sensors`` attitude, dead
+reckoning with or without periodic position fixes (an episode's fix noise is drawn at reset, ``max_fixes`` pairs, from
+the generator ``DeadReckoning`` would draw them from one pair at a time: the same numbers). ``supports(config)`` says
+whether a configuration can run here; the vector env falls back to one ``InertialNavigation`` per vehicle otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fin_env._compile import jit
+from fin_env.config import InsConfig, VehicleConfig
+from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary
+from fin_env.sensing.attitude import NoisePolicy
+from fin_env.sensing.attitude_batch import N_NOISE_PARAMS, alignment_code, attitude_cycles_batch, pack_noise_policy
+from fin_env.sensing.ins import scale_sensor_noise
+from fin_env.sensing.layout import (
+    A_ACCEL_MEAN,
+    A_DEPTH_LAST,
+    A_DEPTH_MEAN,
+    A_HEADING_LAST,
+    A_HEADING_MEAN,
+    A_RATE_MEAN,
+    A_YAW_RATE_CYCLE,
+    N_AGGREGATES,
+)
+from fin_env.sensing.navigation import fin_model_speed_batch
+from fin_env.sensing.suite import (
+    N_KEYS,
+    N_PARAMS,
+    N_STATE,
+    P_N_SAMPLES,
+    init_sensor_row,
+    pack_sensor_params,
+    sense_cycle,
+    sense_cycles_batch,
+)
+
+__all__ = ["BatchInertialNavigation", "supports"]
+
+# navigation-row columns (``fin_env.envs.rows``), repeated here so the sensing room does not import the envs
+_ROLL, _PITCH, _HEADING, _P, _Q, _R, _DEPTH, _DEPTH_RATE, _SPEED, _POS, _ACCEL = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 12
+FIN_MODEL_SUBSTEPS = 8
+
+
+def supports(config: InsConfig) -> bool:
+    """True if ``BatchInertialNavigation`` runs this INS configuration (a cycle-mode EKF)."""
+    return config.ekf.mode != "sensor_rate"
+
+
+@jit
+def _navigation_rows(
+    aggregates: np.ndarray,
+    attitude: np.ndarray,
+    raw_attitude: bool,
+    mean_speed: np.ndarray,
+    cycle_s: float,
+    first: bool,
+    active: np.ndarray,
+    dr: np.ndarray,
+    t_end_s: np.ndarray,
+    true_position: np.ndarray,
+    fix_noise: np.ndarray,
+    fix_count: np.ndarray,
+    depth_prev: np.ndarray,
+    position: np.ndarray,
+    variance: np.ndarray,
+    next_fix_s: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Dead reckoning and the navigation rows of the active vehicles (``InertialNavigation.update``/``_estimate``).
+
+    ``first`` marks the pre-launch cycle of a reset: no dead-reckoning step and a zero depth rate. ``dr`` holds
+    (speed error σ (m/s), heading error σ (rad), fix σ (m), fix interval (s, inf = none)); a fix uses the row's next
+    pre-drawn noise pair ``fix_noise[v, fix_count[v]]``.
+    """
+    for v in range(aggregates.shape[0]):
+        if not active[v]:
+            continue
+        a = aggregates[v]
+        ax, ay, az = a[A_ACCEL_MEAN], a[A_ACCEL_MEAN + 1], a[A_ACCEL_MEAN + 2]
+        if raw_attitude:
+            roll, pitch = math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az))
+        else:
+            roll, pitch = attitude[v, 0], attitude[v, 1]
+        if first:
+            depth_rate = 0.0
+        else:
+            horizontal = mean_speed[v] * cycle_s * math.cos(pitch)
+            position[v, 0] += horizontal * math.cos(a[A_HEADING_MEAN])
+            position[v, 1] += horizontal * math.sin(a[A_HEADING_MEAN])
+            position[v, 2] = a[A_DEPTH_LAST]
+            variance[v] += (dr[0] * cycle_s) ** 2 + (horizontal * dr[1]) ** 2
+            if t_end_s[v] >= next_fix_s[v] - 1e-9 and fix_count[v] < fix_noise.shape[1]:
+                k = fix_count[v]
+                gain = variance[v] / (variance[v] + dr[2] ** 2)
+                for i in range(2):
+                    fix = true_position[v, i] + dr[2] * fix_noise[v, k, i]
+                    position[v, i] += gain * (fix - position[v, i])
+                variance[v] *= 1.0 - gain
+                fix_count[v] = k + 1
+                next_fix_s[v] += dr[3]
+            depth_rate = (a[A_DEPTH_MEAN] - depth_prev[v]) / cycle_s
+        depth_prev[v] = a[A_DEPTH_MEAN]
+        heading = a[A_HEADING_LAST]
+        row = out[v]
+        row[_ROLL], row[_PITCH] = roll, pitch
+        row[_HEADING] = math.atan2(math.sin(heading), math.cos(heading))
+        row[_P], row[_Q], row[_R] = a[A_RATE_MEAN], a[A_RATE_MEAN + 1], a[A_YAW_RATE_CYCLE]
+        row[_DEPTH], row[_DEPTH_RATE], row[_SPEED] = a[A_DEPTH_LAST], depth_rate, mean_speed[v]
+        for i in range(3):
+            row[_POS + i] = position[v, i]
+            row[_ACCEL + i] = a[A_ACCEL_MEAN + i]
+
+
+class BatchInertialNavigation:
+    """Sensors, attitude EKF, fin-model speed and dead reckoning of N vehicles, stepped once per fin cycle.
+
+    Args:
+        vehicle: the vehicle design (its nominal model is what the fin-model speed assumes).
+        config: the validated INS configuration shared by the vehicles (``supports(config)`` must hold).
+        n_vehicles: N.
+        raw_attitude: report the accelerometer tilt of the cycle mean instead of the EKF (``raw_sensors``).
+        max_cycles: the longest episode (cycles); sets how many position fixes' noise is drawn per episode.
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleConfig,
+        config: InsConfig,
+        n_vehicles: int,
+        raw_attitude: bool = False,
+        max_cycles: int = 1000,
+    ):
+        if not supports(config):
+            raise ValueError("BatchInertialNavigation needs a cycle-mode EKF and no position fixes (see supports())")
+        n = n_vehicles
+        self.vehicle, self.config, self.raw_attitude = vehicle, config, raw_attitude
+        self.cycle_s = vehicle.fin_model.cycle_s
+        self.n_sub = vehicle.substeps_per_cycle
+        self.library = KinematicsLibrary.from_config(vehicle.fin_model)
+        self.composition = COMPOSITION_CODES[vehicle.fin_model.composition]
+        self.surge_mass_kg = vehicle.hull.mass_kg - vehicle.added_mass.X_udot
+        self.alignment = alignment_code(config.ekf)
+        self.sensor_params = np.zeros((n, N_PARAMS))
+        self.sensor_state = np.zeros((n, N_STATE))
+        self.keys = np.zeros((n, N_KEYS), dtype=np.uint64)
+        self.aggregates = np.zeros((n, N_AGGREGATES))
+        self.noise_params = np.zeros((n, N_NOISE_PARAMS))
+        self.x, self.p = np.zeros((n, 2)), np.zeros((n, 2, 2))
+        self.prev_half, self.cycles = np.zeros((n, 2)), np.zeros(n, dtype=np.int64)
+        self.attitude, self.covariance = np.zeros((n, 2)), np.zeros((n, 2, 2))
+        self.speed, self.mean_speed = np.zeros(n), np.zeros(n)
+        self.depth_prev = np.zeros(n)
+        self.position = np.zeros((n, 3))
+        self.variance, self.next_fix_s = np.zeros(n), np.full(n, math.inf)
+        d = config.dead_reckoning
+        interval = math.inf if d.fix_interval_s is None else d.fix_interval_s
+        self._dr = np.array([d.speed_error_std_mps, math.radians(d.heading_error_std_deg), d.fix_std_m, interval])
+        self.max_fixes = 0 if d.fix_interval_s is None else int(max_cycles * self.cycle_s / d.fix_interval_s) + 1
+        self.fix_noise = np.zeros((n, self.max_fixes, 2))
+        self.fix_count = np.zeros(n, dtype=np.int64)
+        self._ones = np.ones((n, len(vehicle.fin_model.fins)))
+        self._n_samples = 0
+        self._rows_by_scale: dict[float, tuple[InsConfig, np.ndarray, np.ndarray]] = {}
+
+    def _rows_for(self, noise_scale: float) -> tuple[InsConfig, np.ndarray, np.ndarray]:
+        """The (scaled config, sensor params row, noise-policy row) of a sensor-noise scale, built once per scale."""
+        if noise_scale not in self._rows_by_scale:
+            config = scale_sensor_noise(self.config, noise_scale)
+            sensors = pack_sensor_params(config.sensors, self.vehicle)
+            policy = NoisePolicy(config.ekf, config.sensors, self.vehicle.water.gravity_m_s2, self.cycle_s)
+            self._rows_by_scale[noise_scale] = (config, sensors, pack_noise_policy(policy))
+        return self._rows_by_scale[noise_scale]
+
+    def reset_rows(
+        self,
+        rows: np.ndarray,
+        rngs: list[np.random.Generator],
+        noise_scales: list[float],
+        states: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
+        """Start the episodes of ``rows`` (as ``InertialNavigation.reset``) and write their navigation rows.
+
+        Args:
+            rows: vehicle indices.
+            rngs: each row's episode generator (two children are spawned: sensors, position fixes).
+            noise_scales: each row's sensor-noise multiplier.
+            states: (N, 13) plant states, already placed at the initial state.
+            out: (N, N_NAV) navigation rows; the reset rows are written.
+        """
+        mask = np.zeros(self.x.shape[0], dtype=np.bool_)
+        held = np.empty((self.n_sub, states.shape[1]))
+        zeros = np.zeros_like(held)
+        for v, rng, scale in zip(rows.tolist(), rngs, noise_scales, strict=True):
+            config, sensor_row, noise_row = self._rows_for(scale)
+            sensor_rng, fix_rng = rng.spawn(2)
+            init_sensor_row(
+                config.sensors, self.vehicle, sensor_rng, self.sensor_params[v], self.sensor_state[v], self.keys[v]
+            )
+            self.noise_params[v] = noise_row
+            self.cycles[v] = 0
+            self.position[v] = states[v, 0:3]
+            self.variance[v], self.next_fix_s[v], self.fix_count[v] = 0.0, self._dr[3], 0
+            if self.max_fixes:
+                self.fix_noise[v] = fix_rng.standard_normal((self.max_fixes, 2))
+            self.speed[v] = self.mean_speed[v] = states[v, 7]
+            held[:] = states[v]
+            sense_cycle(held, zeros, self.sensor_params[v], self.sensor_state[v], self.keys[v], self.aggregates[v])
+            mask[v] = True
+        self._n_samples = int(self.sensor_params[rows[0], P_N_SAMPLES]) if rows.size else self._n_samples
+        self._attitude(mask)
+        self._navigation(True, mask, np.zeros(self.x.shape[0]), states, out)
+
+    def _navigation(
+        self, first: bool, active: np.ndarray, t_end_s: np.ndarray, states: np.ndarray, out: np.ndarray
+    ) -> None:
+        _navigation_rows(
+            self.aggregates,
+            self.attitude,
+            self.raw_attitude,
+            self.mean_speed,
+            self.cycle_s,
+            first,
+            active,
+            self._dr,
+            t_end_s,
+            states,
+            self.fix_noise,
+            self.fix_count,
+            self.depth_prev,
+            self.position,
+            self.variance,
+            self.next_fix_s,
+            out,
+        )
+
+    def _attitude(self, active: np.ndarray) -> None:
+        attitude_cycles_batch(
+            self.aggregates,
+            self.noise_params,
+            self._n_samples,
+            self.cycle_s,
+            self.alignment,
+            active,
+            self.x,
+            self.p,
+            self.prev_half,
+            self.cycles,
+            self.attitude,
+            self.covariance,
+        )
+
+    def update(
+        self,
+        active: np.ndarray,
+        record_x: np.ndarray,
+        record_xdot: np.ndarray,
+        thrust: np.ndarray,
+        lift: np.ndarray,
+        issued_bias_rad: np.ndarray,
+        t_end_s: np.ndarray,
+        states: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
+        """After ``BatchPlant.step_cycle``: one INS cycle for the ``active`` vehicles, their rows into ``out``.
+
+        Args:
+            active: (N,) bool, the vehicles that flew this cycle without failing.
+            record_x: the plant's substep record of the states (N, n_sub, 13).
+            record_xdot: of their derivatives (N, n_sub, 13).
+            thrust: the thrust memberships the vehicles issued (N, n_fins).
+            lift: the lift memberships they issued (N, n_fins).
+            issued_bias_rad: the bias they issued (N, n_fins), before any mounting offset (rad).
+            t_end_s: (N,) each vehicle's time since its reset at the end of this cycle (s).
+            states: (N, 13) plant states at the end of the cycle (a position fix reads the true position).
+            out: (N, N_NAV) navigation rows.
+        """
+        sense_cycles_batch(record_x, record_xdot, self.sensor_params, self.sensor_state, self.keys, self.aggregates)
+        self._attitude(active)
+        fin_model_speed_batch(
+            self.library.tables,
+            thrust,
+            lift,
+            issued_bias_rad,
+            self._ones,
+            self.composition,
+            self.library.speed_grid,
+            self.cycle_s,
+            FIN_MODEL_SUBSTEPS,
+            self.surge_mass_kg,
+            self.vehicle.damping.X_u,
+            self.vehicle.damping.X_uu,
+            active,
+            self.speed,
+            self.mean_speed,
+        )
+        self._navigation(False, active, t_end_s, states, out)
