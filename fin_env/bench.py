@@ -105,7 +105,10 @@ def _actions(space: Any, n: int, seed: int = 0) -> np.ndarray:
 
 
 def bench_single_env(env_id: str, steps: int = 3000, repeats: int = 3, **kwargs: Any) -> float:
-    """Steps per second of ``gym.make(env_id)`` (default wrappers) under random actions, resetting at episode end."""
+    """Steps per second of ``gym.make(env_id)`` (default wrappers) under random actions.
+
+    The seeded first reset happens before timing; the resets at episode ends are timed, as in training.
+    """
     import gymnasium as gym
 
     env = gym.make(env_id, **kwargs)
@@ -113,9 +116,9 @@ def bench_single_env(env_id: str, steps: int = 3000, repeats: int = 3, **kwargs:
     actions = _actions(env.action_space, steps)
     for a in actions[:50]:  # compile / warm caches
         env.step(a)
+    env.reset(seed=1)
 
     def run() -> int:
-        env.reset(seed=1)
         for a in actions:
             _, _, terminated, truncated, _ = env.step(a)
             if terminated or truncated:
@@ -127,22 +130,24 @@ def bench_single_env(env_id: str, steps: int = 3000, repeats: int = 3, **kwargs:
     return rate
 
 
-def bench_vector_env(env_id: str, num_envs: int, env_steps: int = 60_000, repeats: int = 3) -> float:
-    """Env-steps per second (num_envs × vector steps / s) of ``gym.make_vec(env_id, num_envs)``, autoreset included.
+def bench_vector_env(env_id: str, num_envs: int, env_steps: int = 20_000, repeats: int = 3) -> float:
+    """Env-steps per second (num_envs × vector steps / s) of ``gym.make_vec(env_id, num_envs)``.
 
-    Each timed run takes about ``env_steps`` env-steps (at least 20 vector steps).
+    Each timed run takes about ``env_steps`` env-steps and at least two episodes (so autoresets are timed, as in
+    training); the seeded first reset happens before timing.
     """
     import gymnasium as gym
 
     venv = gym.make_vec(env_id, num_envs=num_envs)
     venv.reset(seed=0)
-    n_steps = max(20, -(-env_steps // num_envs))
+    episode = int(getattr(venv.unwrapped, "max_episode_steps", 0) or gym.spec(env_id).max_episode_steps or 100)
+    n_steps = max(2 * episode + 10, -(-env_steps // num_envs))
     actions = _actions(venv.action_space, n_steps)
     for a in actions[:3]:
         venv.step(a)
+    venv.reset(seed=1)
 
     def run() -> int:
-        venv.reset(seed=1)
         for a in actions:
             venv.step(a)
         return n_steps * num_envs

@@ -207,6 +207,7 @@ class BatchPlant:
         self.composition = COMPOSITION_CODES[vehicle.fin_model.composition]
         self.tables = np.zeros((n_vehicles, self.n_fins, *self.library.tables.shape[1:]))
         self.basis = np.zeros((self.n_sub, 3, self.tables.shape[4]))
+        self._packed: dict[PlantModifiers | None, tuple[np.ndarray, bool]] = {}
         self.params = np.stack([pack_params(vehicle, m) for m in self._per_vehicle(modifiers)])
         self.states = np.zeros((n_vehicles, STATE_DIM))
         self.record_x = np.zeros((n_vehicles, self.n_sub, STATE_DIM))
@@ -232,17 +233,14 @@ class BatchPlant:
 
     @params.setter
     def params(self, params: np.ndarray) -> None:
-        params = np.ascontiguousarray(params, dtype=np.float64)
+        params = np.array(params, dtype=np.float64, order="C")  # a copy: set_modifiers writes rows in place
         if params.ndim != 2 or params.shape[0] != self.n_vehicles:
             raise ValueError(f"params: expected shape ({self.n_vehicles}, P), got {params.shape}")
         if np.any(params[:, P_CYCLE] != self.cycle_s):
             raise ValueError(f"params: every vehicle's cycle must be the design's {self.cycle_s} s")
         self._params = params
         self._diagonal = np.array([mass_matrices_are_diagonal(row) for row in params], dtype=np.bool_)
-        n_blocks = -(-self.n_vehicles // LANES)
-        self._block_diagonal = np.array(
-            [self._diagonal[b * LANES : (b + 1) * LANES].all() for b in range(n_blocks)], dtype=np.bool_
-        )
+        self._update_block_diagonal()
         phase_basis_table(self.cycle_s, self.n_sub, self.basis)
 
     def set_modifiers(
@@ -261,10 +259,20 @@ class BatchPlant:
             per_vehicle = list(modifiers)
             if len(per_vehicle) != len(chosen):
                 raise ValueError(f"modifiers: expected {len(chosen)} entries (one per index), got {len(per_vehicle)}")
-        params = self._params.copy()
         for i, m in zip(chosen, per_vehicle, strict=True):
-            params[i] = pack_params(self.vehicle, m)
-        self.params = params
+            if m not in self._packed:  # a vector env's resets repeat a few modifiers (nominal, above all)
+                row = pack_params(self.vehicle, m)
+                self._packed[m] = (row, bool(mass_matrices_are_diagonal(row)))
+            row, diagonal = self._packed[m]
+            self._params[i] = row
+            self._diagonal[i] = diagonal
+        self._update_block_diagonal()
+
+    def _update_block_diagonal(self) -> None:
+        n_blocks = -(-self.n_vehicles // LANES)
+        padded = np.ones(n_blocks * LANES, dtype=np.bool_)
+        padded[: self.n_vehicles] = self._diagonal
+        self._block_diagonal = np.asarray(padded.reshape(n_blocks, LANES).all(axis=1), dtype=np.bool_)
 
     def reset(
         self,

@@ -249,7 +249,10 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         """Start an episode; ``options`` may carry ``degradation`` (this episode only) and task overrides."""
         super().reset(seed=seed)
         options = dict(options or {})
-        task_rng, degradation_rng, sensor_rng = self.np_random.spawn(3)
+        # one child generator per episode, drawn from in a fixed order (degradation, task, sensor keys, then the
+        # position fixes' noise as they fall due), so an episode never depends on how long the previous one ran
+        episode_rng = self.np_random.spawn(1)[0]
+        task_rng = degradation_rng = sensor_rng = fix_rng = episode_rng
         spec = self._degradation_spec
         if "degradation" in options:
             spec = parse_degradation(options.pop("degradation"), self.fin_names)
@@ -263,7 +266,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         held = self.plant.state[None, :]
         self._update_truth(held, np.zeros_like(held))
         if self.obs_mode != "truth":
-            estimate = self._ins.reset(self.plant, sensor_rng, self.active_degradation.sensor_noise_scale)
+            estimate = self._ins.reset(self.plant, sensor_rng, fix_rng, self.active_degradation.sensor_noise_scale)
             row_from_estimate(estimate, self._est_row)
         self._prev_action = np.zeros(3 * self.n_fins)
         self._error_integrals = np.zeros(2)

@@ -9,8 +9,8 @@ A fin-cycle step of a FinUUV env reduces, per vehicle, to a few float64 rows:
 - the **observation** (``spaces.Obs`` slots, then the previous action).
 
 ``FinUUVEnv`` calls the scalar kernels on one row; ``FinUUVVectorEnv`` calls the ``*_batch`` forms, which loop the
-same scalar kernels over rows, so both envs compute every quantity with the same arithmetic. The batched forms run
-on the calling thread: each row costs well under a microsecond, less than waking a thread pool.
+same scalar kernels over rows, so both envs compute every quantity with the same arithmetic. Only the heavier batched
+forms are parallel loops; the vector env runs small batches on one thread (``_compile.threads_for``).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from fin_env._compile import jit
+from fin_env._compile import jit, prange
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT
 from fin_env.dynamics.rigid_body import (
     euler_from_quaternion,
@@ -207,12 +207,12 @@ def fill_observation(
         out[i] = min(OBS_BOUND, max(-OBS_BOUND, buf[i])) if finite else 0.0
 
 
-@jit
+@jit(parallel=True)
 def fill_observation_batch(
     est: np.ndarray, cmd: np.ndarray, integrals: np.ndarray, prev_action: np.ndarray, out: np.ndarray
 ) -> None:
     """``fill_observation`` for every row: est (N, ``N_NAV``), cmd (N, ``N_CMD``), integrals (N, 2), actions (N, A)."""
-    for v in range(est.shape[0]):
+    for v in prange(est.shape[0]):
         fill_observation(est[v], cmd[v], integrals[v], prev_action[v], out[v])
 
 

@@ -27,11 +27,10 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fin_env._compile import jit, threads_for
+from fin_env._compile import jit, prange, threads_for
 from fin_env.config import ConfigError
-from fin_env.degradation import parse_degradation, sample_degradation
+from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
-from fin_env.dynamics.packing import PlantModifiers
 from fin_env.envs.base import FinUUVEnv, split_command
 from fin_env.envs.rows import (
     CMD_HEADING,
@@ -86,7 +85,7 @@ def _commands_batch(
         split_command(command[v], bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
 
 
-@jit
+@jit(parallel=True)
 def _after_plant_batch(
     states: np.ndarray,
     record_x: np.ndarray,
@@ -100,7 +99,7 @@ def _after_plant_batch(
     failure: np.ndarray,
 ) -> None:
     """True navigation rows (specific force only when the observation is the truth) and failure codes."""
-    for v in range(states.shape[0]):
+    for v in prange(states.shape[0]):
         truth_row(states[v], record_x[v], cycle_s, truth[v])
         if with_accel:
             mean_specific_force(record_x[v], record_xdot[v], gravity, truth[v])
@@ -161,10 +160,13 @@ class _LoopINS:
             for _ in range(plant.n_vehicles)
         ]
 
-    def reset_rows(self, rows: np.ndarray, rngs: Any, noise_scales: Any, states: np.ndarray, est: np.ndarray) -> None:
-        for v, rng, scale in zip(rows.tolist(), rngs, noise_scales, strict=True):
+    def reset_rows(
+        self, rows: np.ndarray, sensor_rngs: Any, fix_rngs: Any, noise_scales: Any, states: np.ndarray, est: np.ndarray
+    ) -> None:
+        for v, sensor_rng, fix_rng, scale in zip(rows.tolist(), sensor_rngs, fix_rngs, noise_scales, strict=True):
             self._view.row = v
-            self._row_from_estimate(self._ins[v].reset(self._view, rng, scale), est[v])
+            estimate = self._ins[v].reset(self._view, sensor_rng, fix_rng, scale)
+            self._row_from_estimate(estimate, est[v])
 
     def update(
         self,
@@ -277,12 +279,11 @@ class FinUUVVectorEnv(VectorEnv):
         self._failure = np.zeros(n, dtype=np.int64)
         self._steps = np.zeros(n, dtype=np.int64)
         self._needs_reset = np.zeros(n, dtype=np.bool_)
-        self._degradation_info: list[dict[str, Any]] = [{} for _ in range(n)]
+        self._degradations: list[ActiveDegradation] = [ActiveDegradation.nominal(t.fin_names)] * n
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._obs = np.zeros((n, len(Obs) + 3 * nf), dtype=np.float32)
         self._all = np.ones(n, dtype=np.bool_)
-        self._nominal_modifiers = PlantModifiers()
 
     # ---------------------------------------------------------------------------------------------------------------
 
@@ -319,37 +320,37 @@ class FinUUVVectorEnv(VectorEnv):
         if "degradation" in options:
             spec = parse_degradation(options["degradation"], t.fin_names)
         task_options = {k: v for k, v in options.items() if k != "degradation"}
-        changed_modifiers: dict[int, PlantModifiers] = {}
         positions, eulers, nus = [], [], []
-        sensor_rngs: list[tuple[np.random.Generator, float]] = []
+        episode_rngs: list[np.random.Generator] = []
+        degradations: list[ActiveDegradation] = []
         for v in rows.tolist():
             if seeds[v] is not None or self._rngs[v] is None:
                 self._rngs[v], self._seeds[v] = seeding.np_random(seeds[v])
             rng = self._rngs[v]
             assert rng is not None
-            task_rng, degradation_rng, sensor_rng = rng.spawn(3)
-            deg = sample_degradation(spec, t.fin_names, degradation_rng)
-            self._efficiency[v] = deg.efficiency
-            self._stuck[v] = deg.stuck
-            self._stuck_action[v] = deg.stuck_action
-            self._bias_offset[v] = deg.bias_offset_rad
-            self._delay[v] = (
-                deque(np.zeros(3 * self.n_fins) for _ in range(deg.delay_cycles)) if deg.delay_cycles else None
-            )
-            self._degradation_info[v] = deg.as_dict()
-            self._has_delay = self._has_delay or deg.delay_cycles > 0
-            changed_modifiers[v] = deg.modifiers
-            t._streak = 0
-            initial = t._sample_task(task_rng, dict(task_options))
+            episode_rng = rng.spawn(1)[0]  # as FinUUVEnv.reset: one child per episode, drawn from in a fixed order
+            deg = sample_degradation(spec, t.fin_names, episode_rng)
+            degradations.append(deg)
+            self._degradations[v] = deg
+            if deg.delay_cycles:
+                self._delay[v] = deque(np.zeros(3 * self.n_fins) for _ in range(deg.delay_cycles))
+                self._has_delay = True
+            else:
+                self._delay[v] = None
+            initial = t._sample_task(episode_rng, dict(task_options))
             t._sync_commands()
             self._cmd[v] = t._cmd_row
             positions.append(initial.get("position_ned_m", (0.0, 0.0, 0.0)))
             eulers.append(initial.get("euler_rad", (0.0, 0.0, 0.0)))
             nus.append(initial.get("nu", (0.0,) * 6))
-            sensor_rngs.append((sensor_rng, deg.sensor_noise_scale))
+            episode_rngs.append(episode_rng)
         if rows.size == 0:
             return
-        self.plant.set_modifiers([changed_modifiers[v] for v in rows.tolist()], indices=rows.tolist())
+        self._efficiency[rows] = [d.efficiency for d in degradations]
+        self._stuck[rows] = [d.stuck for d in degradations]
+        self._stuck_action[rows] = [d.stuck_action for d in degradations]
+        self._bias_offset[rows] = [d.bias_offset_rad for d in degradations]
+        self.plant.set_modifiers([d.modifiers for d in degradations], indices=rows.tolist())
         self.plant.reset(np.array(positions, float), np.array(eulers, float), np.array(nus, float), indices=rows)
         for v in rows.tolist():
             state = self.plant.states[v]
@@ -359,9 +360,8 @@ class FinUUVVectorEnv(VectorEnv):
                 mean_specific_force(held, np.zeros_like(held), self._gravity, self._truth[v])
                 self._est[v] = self._truth[v]
         if self._ins is not None:
-            rngs = [rng for rng, _ in sensor_rngs]
-            scales = [scale for _, scale in sensor_rngs]
-            self._ins.reset_rows(rows, rngs, scales, self.plant.states, self._est)
+            scales = [d.sensor_noise_scale for d in degradations]
+            self._ins.reset_rows(rows, episode_rngs, episode_rngs, scales, self.plant.states, self._est)
         self._prev_action[rows] = 0.0
         self._integrals[rows] = 0.0
         self._streak[rows] = 0
@@ -521,6 +521,10 @@ class FinUUVVectorEnv(VectorEnv):
                 reasons[v] = FAILURES[int(self._failure[v])]
             info["termination_reason"], info["_termination_reason"] = reasons, failed
         return info
+
+    def degradation(self, index: int) -> dict[str, Any]:
+        """Sub-env ``index``'s degradation this episode, as a single env's ``info["degradation"]`` reports it."""
+        return self._degradations[index].as_dict()
 
     def set_degradation(self, degradation: Any) -> None:
         """Replace the degradation spec of every sub-env for all following episodes."""

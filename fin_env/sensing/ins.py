@@ -90,10 +90,11 @@ class InertialNavigation:
         self._depth_prev = 0.0
         self.last_samples: CycleSamples | None = None
 
-    def reset(self, plant: Plant, rng: np.random.Generator, noise_scale: float = 1.0) -> Estimate:
-        """Start an episode: new sensor streams from ``rng``, a pre-launch cycle at the initial state."""
+    def reset(
+        self, plant: Plant, sensor_rng: np.random.Generator, fix_rng: np.random.Generator, noise_scale: float = 1.0
+    ) -> Estimate:
+        """Start an episode: sensor keys from ``sensor_rng``, fix noise from ``fix_rng``, a pre-launch cycle."""
         config = scale_sensor_noise(self.config, noise_scale)
-        sensor_rng, fix_rng = rng.spawn(2)
         self.suite = SensorSuite(config.sensors, self.vehicle, sensor_rng)
         g = self.vehicle.water.gravity_m_s2
         self.attitude = AttitudeEstimator(

@@ -41,8 +41,9 @@ from fin_env.sensing.suite import (
     N_PARAMS,
     N_STATE,
     P_N_SAMPLES,
-    init_sensor_row,
+    draw_sensor_keys,
     pack_sensor_params,
+    reset_sensor_state,
     sense_cycle,
     sense_cycles_batch,
 )
@@ -187,7 +188,8 @@ class BatchInertialNavigation:
     def reset_rows(
         self,
         rows: np.ndarray,
-        rngs: list[np.random.Generator],
+        sensor_rngs: list[np.random.Generator],
+        fix_rngs: list[np.random.Generator],
         noise_scales: list[float],
         states: np.ndarray,
         out: np.ndarray,
@@ -196,7 +198,8 @@ class BatchInertialNavigation:
 
         Args:
             rows: vehicle indices.
-            rngs: each row's episode generator (two children are spawned: sensors, position fixes).
+            sensor_rngs: each row's sensor generator (the stream keys are drawn from it, as ``SensorSuite`` does).
+            fix_rngs: each row's position-fix generator.
             noise_scales: each row's sensor-noise multiplier.
             states: (N, 13) plant states, already placed at the initial state.
             out: (N, N_NAV) navigation rows; the reset rows are written.
@@ -204,12 +207,13 @@ class BatchInertialNavigation:
         mask = np.zeros(self.x.shape[0], dtype=np.bool_)
         held = np.empty((self.n_sub, states.shape[1]))
         zeros = np.zeros_like(held)
-        for v, rng, scale in zip(rows.tolist(), rngs, noise_scales, strict=True):
-            config, sensor_row, noise_row = self._rows_for(scale)
-            sensor_rng, fix_rng = rng.spawn(2)
-            init_sensor_row(
-                config.sensors, self.vehicle, sensor_rng, self.sensor_params[v], self.sensor_state[v], self.keys[v]
-            )
+        for v, sensor_rng, fix_rng, scale in zip(rows.tolist(), sensor_rngs, fix_rngs, noise_scales, strict=True):
+            _, sensor_row, noise_row = self._rows_for(scale)
+            # what init_sensor_row does, with the packed row cached per noise scale
+            self.sensor_params[v] = sensor_row
+            self.keys[v] = draw_sensor_keys(sensor_rng)
+            self.sensor_state[v] = 0.0
+            reset_sensor_state(self.sensor_params[v], self.sensor_state[v], self.keys[v])
             self.noise_params[v] = noise_row
             self.cycles[v] = 0
             self.position[v] = states[v, 0:3]

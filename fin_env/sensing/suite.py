@@ -715,8 +715,12 @@ def pack_sensor_params(config: SensorsConfig, vehicle: VehicleConfig) -> np.ndar
 
 
 def draw_sensor_keys(rng: np.random.Generator) -> np.ndarray:
-    """The four stream keys (``K_*``) of a run: the next four uint64 of ``rng`` (the sensors' configs play no part)."""
-    return rng.integers(0, 2**64, size=N_KEYS, dtype=np.uint64)
+    """The four stream keys (``K_*``) of a run: the next four raw 64-bit words of ``rng``'s bit generator.
+
+    The sensors' configs play no part. Raw words are what ``integers(0, 2**64)`` would give, without its bounded-range
+    machinery (10× cheaper; a vector env draws keys at every reset).
+    """
+    return np.asarray(rng.bit_generator.random_raw(N_KEYS), dtype=np.uint64)
 
 
 def init_sensor_row(
