@@ -157,32 +157,39 @@ def bench_vector_env(env_id: str, num_envs: int, env_steps: int = 20_000, repeat
     return rate
 
 
-def bench_ppo(make_env: Callable[[], Any], steps: int = PPO_STEPS, repeats: int = 3) -> float:
-    """Environment steps per second of SB3 PPO ``learn(steps)``, median over ``repeats`` fresh models.
+def bench_ppo(
+    make_envs: dict[str, Callable[[], Any]], steps: int = PPO_STEPS, repeats: int = 3
+) -> dict[str, float]:
+    """Environment steps per second of SB3 PPO ``learn(steps)`` on each env of ``make_envs``, median of ``repeats``.
 
-    Rollouts of 1024 steps (``n_steps`` × n_envs), batch 256, CPU, one torch thread; a short warm-up run first.
+    Rollouts of 1024 steps (``n_steps`` × n_envs), batch 256, CPU, one torch thread. Each env gets a warm-up run,
+    then the timed runs alternate between the envs (A, B, A, B, ...), each on a fresh model, so a slow spell of the
+    machine hits every env alike.
     """
     import torch
     from stable_baselines3 import PPO
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
+    envs = {name: make() for name, make in make_envs.items()}
+    rates: dict[str, list[float]] = {name: [] for name in envs}
     try:
-        env = make_env()
-        n_steps = max(1, 1024 // env.num_envs)
-        warm = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=256, seed=0, device="cpu")
-        warm.learn(n_steps * env.num_envs)
 
-        def run() -> int:
-            model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=256, seed=0, device="cpu")
-            model.learn(steps)
-            return steps
+        def model(env: Any) -> Any:
+            return PPO("MlpPolicy", env, n_steps=max(1, 1024 // env.num_envs), batch_size=256, seed=0, device="cpu")
 
-        rate = median_rate(run, repeats)
-        env.close()
+        for env in envs.values():
+            model(env).learn(1024)
+        for _ in range(repeats):
+            for name, env in envs.items():
+                t0 = time.perf_counter()
+                model(env).learn(steps)
+                rates[name].append(steps / (time.perf_counter() - t0))
     finally:
         torch.set_num_threads(threads)
-    return rate
+        for env in envs.values():
+            env.close()
+    return {name: statistics.median(values) for name, values in rates.items()}
 
 
 def bench_envs(
@@ -216,12 +223,15 @@ def bench_envs(
         say(f"{env_id}, native vector env, num_envs = {n}")
         vector[str(n)] = bench_vector_env(env_id, n, repeats=repeats)
     result["vector_steps_per_s"] = vector
-    say(f"PPO on Pendulum-v1, n_envs = {ppo_n_envs}")
-    result["ppo_pendulum_steps_per_s"] = bench_ppo(
-        lambda: make_vec_env("Pendulum-v1", n_envs=ppo_n_envs, seed=0), repeats=repeats
+    say(f"PPO on Pendulum-v1 and on {env_id} (native vector env), n_envs = {ppo_n_envs}, alternating")
+    ppo = bench_ppo(
+        {
+            "pendulum": lambda: make_vec_env("Pendulum-v1", n_envs=ppo_n_envs, seed=0),
+            "fin": lambda: make_sb3_vec_env(env_id, ppo_n_envs, seed=0),
+        },
+        repeats=repeats,
     )
-    say(f"PPO on {env_id}, n_envs = {ppo_n_envs} (native vector env)")
-    result["ppo_fin_steps_per_s"] = bench_ppo(lambda: make_sb3_vec_env(env_id, ppo_n_envs, seed=0), repeats=repeats)
+    result["ppo_pendulum_steps_per_s"], result["ppo_fin_steps_per_s"] = ppo["pendulum"], ppo["fin"]
     cycle_s = _cycle_s(env_id)
     result["cycle_s"] = cycle_s
     result["sim_seconds_per_wall_second"] = result["single_steps_per_s"] * cycle_s

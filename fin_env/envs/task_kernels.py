@@ -39,6 +39,7 @@ __all__ = [
     "straight_reward",
     "straight_status",
     "task_step_batch",
+    "task_step_row",
     "turn_reward",
     "turn_status",
 ]
@@ -127,12 +128,19 @@ def task_step_batch(
             for k in range(terms.shape[1]):
                 terms[v, k] = 0.0
             continue
-        if task == TASK_STRAIGHT:
-            straight_reward(truth[v], cmd[v], actions[v], weights, terms[v])
-            streak[v] = straight_status(truth[v], cmd[v], streak[v])
-        elif task == TASK_TURN:
-            turn_reward(truth[v], cmd[v], actions[v], weights, terms[v])
-            streak[v] = turn_status(truth[v], cmd[v], streak[v])
-        else:
-            climb_reward(truth[v], cmd[v], actions[v], weights, terms[v])
-            streak[v] = climb_status(truth[v], cmd[v], streak[v])
+        streak[v] = task_step_row(task, truth[v], cmd[v], actions[v], weights, streak[v], terms[v])
+
+
+@jit(inline=True)
+def task_step_row(
+    task: int, truth: np.ndarray, cmd: np.ndarray, action: np.ndarray, w: np.ndarray, streak: int, terms: np.ndarray
+) -> int:
+    """One vehicle's reward terms (into ``terms``) and new success streak (returned) for task code ``task``."""
+    if task == TASK_STRAIGHT:
+        straight_reward(truth, cmd, action, w, terms)
+        return straight_status(truth, cmd, streak)
+    if task == TASK_TURN:
+        turn_reward(truth, cmd, action, w, terms)
+        return turn_status(truth, cmd, streak)
+    climb_reward(truth, cmd, action, w, terms)
+    return climb_status(truth, cmd, streak)

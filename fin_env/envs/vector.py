@@ -18,6 +18,7 @@ mask})`` for a partial reset. Infos are dicts of arrays with ``_key`` masks.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Any
 
@@ -47,10 +48,14 @@ from fin_env.envs.rows import (
     mean_specific_force,
     physical_failure,
     truth_row,
+    wrap,
 )
 from fin_env.envs.spaces import Obs, check_action_finite, clip_action
-from fin_env.envs.task_kernels import task_step_batch
-from fin_env.sensing.ins_batch import BatchInertialNavigation, supports
+from fin_env.envs.task_kernels import task_step_batch, task_step_row
+from fin_env.sensing.attitude_batch import attitude_row
+from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, BatchInertialNavigation, navigation_row, supports
+from fin_env.sensing.navigation import fin_model_speed_row
+from fin_env.sensing.suite import sense_row
 
 __all__ = ["FinUUVVectorEnv", "make_climb", "make_straight", "make_turn"]
 
@@ -113,6 +118,206 @@ def _integrate_errors_batch(
     for v in range(est.shape[0]):
         if active[v]:
             integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
+
+
+@jit(parallel=True)
+def _post_plant_batch(
+    states: np.ndarray,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+    cycle_s: float,
+    gravity: float,
+    with_ins: bool,
+    max_attitude_rad: float,
+    max_depth_m: float,
+    skip: np.ndarray,
+    time_s: np.ndarray,
+    thrust: np.ndarray,
+    lift: np.ndarray,
+    issued_bias: np.ndarray,
+    sensor_params: np.ndarray,
+    sensor_state: np.ndarray,
+    keys: np.ndarray,
+    aggregates: np.ndarray,
+    noise_params: np.ndarray,
+    n_samples: int,
+    alignment: int,
+    x: np.ndarray,
+    p: np.ndarray,
+    prev_half: np.ndarray,
+    cycles: np.ndarray,
+    attitude: np.ndarray,
+    covariance: np.ndarray,
+    library: np.ndarray,
+    composition: int,
+    speed_grid: np.ndarray,
+    surge_mass_kg: float,
+    x_u: float,
+    x_uu: float,
+    ones: np.ndarray,
+    speed: np.ndarray,
+    raw_attitude: bool,
+    dr: np.ndarray,
+    fix_noise: np.ndarray,
+    fix_count: np.ndarray,
+    depth_prev: np.ndarray,
+    position: np.ndarray,
+    variance: np.ndarray,
+    next_fix_s: np.ndarray,
+    task: int,
+    applied: np.ndarray,
+    weights: np.ndarray,
+    decay: float,
+    cmd: np.ndarray,
+    truth: np.ndarray,
+    failure: np.ndarray,
+    est: np.ndarray,
+    streak: np.ndarray,
+    terms: np.ndarray,
+    integrals: np.ndarray,
+) -> None:
+    """Everything after the plant, vehicle by vehicle in one parallel loop (one thread wake-up, the record hot).
+
+    Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors, attitude
+    EKF, fin-model speed and dead reckoning into its estimate row (``with_ins``; otherwise the truth is the estimate),
+    the task's reward terms and streak, and the error integrals. The row kernels of the staged path (and of the single
+    env), in the same order.
+    """
+    n_sub = record_x.shape[1]
+    n_sets, n_u = library.shape[0], library.shape[1]
+    n_veh = states.shape[0]
+    n_chunks = (n_veh + _CHUNK - 1) // _CHUNK
+    for chunk in prange(n_chunks):
+        truth_buf, buf, scratch = np.empty((n_sub, 9)), np.empty(18 * max(1, n_samples)), np.empty(4 * n_sub + 1)
+        weights_buf, total_x = np.empty(n_sets), np.empty(n_u)
+        for v in range(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)):
+            truth_row(states[v], record_x[v], cycle_s, truth[v])
+            if not with_ins:
+                mean_specific_force(record_x[v], record_xdot[v], gravity, truth[v])
+            failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
+            if failure[v] == 0 and not skip[v]:
+                if with_ins:
+                    sense_row(
+                        record_x[v],
+                        record_xdot[v],
+                        sensor_params[v],
+                        sensor_state[v],
+                        keys[v],
+                        truth_buf,
+                        buf,
+                        scratch,
+                        aggregates[v],
+                    )
+                    attitude_row(
+                        aggregates[v],
+                        noise_params[v],
+                        n_samples,
+                        cycle_s,
+                        alignment,
+                        cycles[v] == 0,
+                        x[v],
+                        p[v],
+                        prev_half[v],
+                        attitude[v],
+                        covariance[v],
+                    )
+                    cycles[v] += 1
+                    end, mean = fin_model_speed_row(
+                        library,
+                        thrust[v],
+                        lift[v],
+                        issued_bias[v],
+                        ones[v],
+                        composition,
+                        speed_grid,
+                        cycle_s,
+                        FIN_MODEL_SUBSTEPS,
+                        surge_mass_kg,
+                        x_u,
+                        x_uu,
+                        speed[v],
+                        weights_buf,
+                        total_x,
+                    )
+                    speed[v] = end
+                    navigation_row(
+                        aggregates[v],
+                        attitude[v],
+                        raw_attitude,
+                        mean,
+                        cycle_s,
+                        False,
+                        dr,
+                        time_s[v],
+                        states[v],
+                        fix_noise,
+                        fix_count,
+                        depth_prev,
+                        position,
+                        variance,
+                        next_fix_s,
+                        v,
+                        est[v],
+                    )
+                else:
+                    for i in range(est.shape[1]):
+                        est[v, i] = truth[v, i]
+                streak[v] = task_step_row(task, truth[v], cmd[v], applied[v], weights, streak[v], terms[v])
+                integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
+            else:
+                for k in range(terms.shape[1]):
+                    terms[v, k] = 0.0
+
+
+_CHUNK = 16  # vehicles per parallel task (one scratch allocation each)
+
+INFO_COLUMNS = (
+    "time_s",
+    "heading_error_deg",
+    "speed_error_mps",
+    "true_roll_deg",
+    "true_pitch_deg",
+    "attitude_error_deg",
+)
+
+
+@jit
+def _outcomes_batch(
+    truth: np.ndarray,
+    est: np.ndarray,
+    cmd: np.ndarray,
+    terms: np.ndarray,
+    failure: np.ndarray,
+    streak: np.ndarray,
+    steps: np.ndarray,
+    skip: np.ndarray,
+    success_window: int,
+    terminate_on_success: bool,
+    max_episode_steps: int,
+    cycle_s: float,
+    rewards: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+    success: np.ndarray,
+    info: np.ndarray,
+) -> None:
+    """Rewards, flags and the ``INFO_COLUMNS`` of every vehicle after a step (a single env's ``step`` return)."""
+    deg = 180.0 / math.pi
+    for v in range(truth.shape[0]):
+        failed = failure[v] > 0
+        success[v] = streak[v] >= success_window and not failed and not skip[v]
+        terminated[v] = failed or (success[v] and terminate_on_success)
+        truncated[v] = steps[v] >= max_episode_steps
+        total = 0.0
+        for k in range(terms.shape[1]):
+            total += terms[v, k]
+        rewards[v] = total - (10.0 if failed else 0.0)
+        info[v, 0] = steps[v] * cycle_s
+        info[v, 1] = deg * wrap(cmd[v, CMD_HEADING] - truth[v, NAV_HEADING])
+        info[v, 2] = cmd[v, CMD_SPEED] - truth[v, NAV_SPEED]
+        info[v, 3] = deg * truth[v, NAV_ROLL]
+        info[v, 4] = deg * truth[v, NAV_PITCH]
+        info[v, 5] = deg * math.hypot(est[v, NAV_ROLL] - truth[v, NAV_ROLL], est[v, NAV_PITCH] - truth[v, NAV_PITCH])
 
 
 class _RowPlant:
@@ -284,6 +489,7 @@ class FinUUVVectorEnv(VectorEnv):
         self._seeds: list[int | None] = [None] * n
         self._obs = np.zeros((n, len(Obs) + 3 * nf), dtype=np.float32)
         self._all = np.ones(n, dtype=np.bool_)
+        self._none = np.zeros(n, dtype=np.bool_)
 
     # ---------------------------------------------------------------------------------------------------------------
 
@@ -406,54 +612,36 @@ class FinUUVVectorEnv(VectorEnv):
             command = self._delayed_commands()
         self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
         self._steps += 1
-        _after_plant_batch(
-            self.plant.states,
-            self.plant.record_x,
-            self.plant.record_xdot,
-            self.cycle_s,
-            self._gravity,
-            self._ins is None,
-            self.template.max_attitude_rad,
-            self.template.max_depth_m,
-            self._truth,
-            self._failure,
-        )
-        active = self._failure == 0
-        if resetting is not None:
-            active &= ~resetting
-        if self._ins is None:
-            self._est[active] = self._truth[active]
+        skip = resetting if resetting is not None else self._none
+        if isinstance(self._ins, BatchInertialNavigation):
+            self._post_plant_fused(command, skip)
         else:
-            issued_bias = np.ascontiguousarray(command[:, 2::3]) * self.template.bias_limit_rad
-            self._ins.update(
-                active,
-                self.plant.record_x,
-                self.plant.record_xdot,
-                self._thrust,
-                self._lift,
-                issued_bias,
-                self.plant.time_s,
-                self.plant.states,
-                self._est,
-            )
+            self._post_plant_staged(command, skip)
         self._prev_action[:] = self._applied
-        task_step_batch(
-            self._task_code,
+        n = self.num_envs
+        rewards, success = np.empty(n), np.empty(n, dtype=np.bool_)
+        terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+        columns = np.empty((n, len(INFO_COLUMNS)))
+        _outcomes_batch(
             self._truth,
+            self._est,
             self._cmd,
-            self._applied,
-            self._weights,
-            active,
-            self._streak,
             self._terms,
+            self._failure,
+            self._streak,
+            self._steps,
+            skip,
+            self.env_cls.success_window,
+            self.env_cls.terminate_on_success,
+            self.max_episode_steps,
+            self.cycle_s,
+            rewards,
+            terminated,
+            truncated,
+            success,
+            columns,
         )
-        _integrate_errors_batch(self._est, self._cmd, self._error_decay, self.cycle_s, active, self._integrals)
-        failed = self._failure > 0
-        success = (self._streak >= self.env_cls.success_window) & active
-        terminated = failed | (success & self.env_cls.terminate_on_success)
-        truncated = self._steps >= self.max_episode_steps
-        rewards = self._terms.sum(axis=1) - 10.0 * failed
-        info = self._step_info(success)
+        info = self._step_info(success, columns)
         if resetting is not None and resetting.any():
             rows = np.flatnonzero(resetting)
             self._reset_rows(rows, [None] * self.num_envs, {})
@@ -476,6 +664,101 @@ class FinUUVVectorEnv(VectorEnv):
             fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return self._obs.copy(), rewards, terminated, truncated, info
 
+    def _post_plant_fused(self, command: np.ndarray, skip: np.ndarray) -> None:
+        ins = self._ins
+        assert isinstance(ins, BatchInertialNavigation)
+        issued_bias = np.ascontiguousarray(command[:, 2::3]) * self.template.bias_limit_rad
+        _post_plant_batch(
+            self.plant.states,
+            self.plant.record_x,
+            self.plant.record_xdot,
+            self.cycle_s,
+            self._gravity,
+            True,
+            self.template.max_attitude_rad,
+            self.template.max_depth_m,
+            skip,
+            self.plant.time_s,
+            self._thrust,
+            self._lift,
+            issued_bias,
+            ins.sensor_params,
+            ins.sensor_state,
+            ins.keys,
+            ins.aggregates,
+            ins.noise_params,
+            ins._n_samples,
+            ins.alignment,
+            ins.x,
+            ins.p,
+            ins.prev_half,
+            ins.cycles,
+            ins.attitude,
+            ins.covariance,
+            ins.library.tables,
+            ins.composition,
+            ins.library.speed_grid,
+            ins.surge_mass_kg,
+            ins.vehicle.damping.X_u,
+            ins.vehicle.damping.X_uu,
+            ins._ones,
+            ins.speed,
+            ins.raw_attitude,
+            ins._dr,
+            ins.fix_noise,
+            ins.fix_count,
+            ins.depth_prev,
+            ins.position,
+            ins.variance,
+            ins.next_fix_s,
+            self._task_code,
+            self._applied,
+            self._weights,
+            self._error_decay,
+            self._cmd,
+            self._truth,
+            self._failure,
+            self._est,
+            self._streak,
+            self._terms,
+            self._integrals,
+        )
+
+    def _post_plant_staged(self, command: np.ndarray, skip: np.ndarray) -> None:
+        """The same stages as ``_post_plant_batch``, one batched call each (truth observation, per-vehicle INS)."""
+        _after_plant_batch(
+            self.plant.states,
+            self.plant.record_x,
+            self.plant.record_xdot,
+            self.cycle_s,
+            self._gravity,
+            self._ins is None,
+            self.template.max_attitude_rad,
+            self.template.max_depth_m,
+            self._truth,
+            self._failure,
+        )
+        active = (self._failure == 0) & ~skip
+        if self._ins is None:
+            self._est[active] = self._truth[active]
+        else:
+            issued_bias = np.ascontiguousarray(command[:, 2::3]) * self.template.bias_limit_rad
+            self._ins.update(
+                active,
+                self.plant.record_x,
+                self.plant.record_xdot,
+                self._thrust,
+                self._lift,
+                issued_bias,
+                self.plant.time_s,
+                self.plant.states,
+                self._est,
+            )
+        task_step_batch(
+            self._task_code, self._truth, self._cmd, self._applied, self._weights, active, self._streak, self._terms
+        )
+        _integrate_errors_batch(self._est, self._cmd, self._error_decay, self.cycle_s, active, self._integrals)
+
     def _delayed_commands(self) -> np.ndarray:
         command = self._command.copy()
         for v, queue in enumerate(self._delay):
@@ -493,27 +776,16 @@ class FinUUVVectorEnv(VectorEnv):
             )
         return command
 
-    def _step_info(self, success: np.ndarray) -> dict[str, Any]:
+    def _step_info(self, success: np.ndarray, columns: np.ndarray) -> dict[str, Any]:
+        """The step's info: arrays over sub-envs with all-True ``_key`` masks (``termination_reason`` where one)."""
         mask = self._all
-        truth, cmd = self._truth, self._cmd
+        terms = self._terms.copy()
         info: dict[str, Any] = {}
         for k, name in enumerate(self._term_names):
-            info[f"reward_{name}"], info[f"_reward_{name}"] = self._terms[:, k].copy(), mask
-        heading_error = np.degrees(
-            np.arctan2(
-                np.sin(cmd[:, CMD_HEADING] - truth[:, NAV_HEADING]), np.cos(cmd[:, CMD_HEADING] - truth[:, NAV_HEADING])
-            )
-        )
-        info["is_success"], info["_is_success"] = success.copy(), mask
-        info["time_s"], info["_time_s"] = self._steps * self.cycle_s, mask
-        info["heading_error_deg"], info["_heading_error_deg"] = heading_error, mask
-        info["speed_error_mps"], info["_speed_error_mps"] = cmd[:, CMD_SPEED] - truth[:, NAV_SPEED], mask
-        info["true_roll_deg"], info["_true_roll_deg"] = np.degrees(truth[:, NAV_ROLL]), mask
-        attitude_error = np.hypot(
-            self._est[:, NAV_ROLL] - truth[:, NAV_ROLL], self._est[:, NAV_PITCH] - truth[:, NAV_PITCH]
-        )
-        info["attitude_error_deg"], info["_attitude_error_deg"] = np.degrees(attitude_error), mask
-        info["true_pitch_deg"], info["_true_pitch_deg"] = np.degrees(truth[:, NAV_PITCH]), mask
+            info[f"reward_{name}"], info[f"_reward_{name}"] = terms[:, k], mask
+        info["is_success"], info["_is_success"] = success, mask
+        for k, name in enumerate(INFO_COLUMNS):
+            info[name], info[f"_{name}"] = columns[:, k], mask
         failed = self._failure > 0
         if failed.any():
             reasons = np.full(self.num_envs, None, dtype=object)

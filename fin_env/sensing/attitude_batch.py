@@ -50,6 +50,7 @@ __all__ = [
     "AttitudeBatch",
     "alignment_code",
     "attitude_cycles_batch",
+    "attitude_row",
     "extrapolate_cycle",
     "pack_noise_policy",
     "stage_cycle",
@@ -402,6 +403,9 @@ def _attitude_cycle(
         h1p, h1q = agg[A_RATE_HALF1], agg[A_RATE_HALF1 + 1]
         prev_half[0], prev_half[1] = h1p, h1q
         _extrapolate(par, x, p, h1p, h1q, r, 0.5 * cycle_s, max(1, n - n // 2), cycle_s, estimate, covariance)
+
+
+attitude_row = _attitude_cycle  # one vehicle's row of ``attitude_cycles_batch`` (for fused kernels)
 
 
 @jit(parallel=True)

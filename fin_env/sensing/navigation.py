@@ -28,7 +28,13 @@ from fin_env.config import DeadReckoningConfig, VehicleConfig
 from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table, compose_weights
 from fin_env.sensing.sensors import DEG
 
-__all__ = ["DeadReckoning", "FinModelSpeed", "fin_model_speed_batch", "fin_model_speed_cycle"]
+__all__ = [
+    "DeadReckoning",
+    "FinModelSpeed",
+    "fin_model_speed_batch",
+    "fin_model_speed_cycle",
+    "fin_model_speed_row",
+]
 
 
 @jit(inline=True)
@@ -164,21 +170,66 @@ def fin_model_speed_batch(
         if not active[v]:
             continue
         weights = np.empty(n_sets)
-        total_x = np.zeros(n_u)
-        for f in range(thrust_membership.shape[1]):
-            compose_weights(thrust_membership[v, f], lift_membership[v, f], composition, weights)
-            c, s = math.cos(bias_rad[v, f]), math.sin(bias_rad[v, f])
-            eta = efficiency[v, f]
-            for i in range(n_u):
-                x0 = 0.0
-                z0 = 0.0
-                for j in range(n_sets):
-                    x0 += weights[j] * library[j, i, 0, 0]
-                    z0 += weights[j] * library[j, i, 1, 0]
-                total_x[i] += eta * (c * x0 + s * z0)
-        end, mean = _surge_cycle(speed_mps[v], total_x, speed_grid, cycle_s, substeps, surge_mass_kg, x_u, x_uu)
+        total_x = np.empty(n_u)
+        end, mean = fin_model_speed_row(
+            library,
+            thrust_membership[v],
+            lift_membership[v],
+            bias_rad[v],
+            efficiency[v],
+            composition,
+            speed_grid,
+            cycle_s,
+            substeps,
+            surge_mass_kg,
+            x_u,
+            x_uu,
+            speed_mps[v],
+            weights,
+            total_x,
+        )
         speed_mps[v] = end
         mean_speed_mps[v] = mean
+
+
+@jit
+def fin_model_speed_row(
+    library: np.ndarray,
+    thrust_membership: np.ndarray,
+    lift_membership: np.ndarray,
+    bias_rad: np.ndarray,
+    efficiency: np.ndarray,
+    composition: int,
+    speed_grid: np.ndarray,
+    cycle_s: float,
+    substeps: int,
+    surge_mass_kg: float,
+    x_u: float,
+    x_uu: float,
+    speed_mps: float,
+    weights: np.ndarray,
+    total_x: np.ndarray,
+) -> tuple[float, float]:
+    """One vehicle's row of ``fin_model_speed_batch``: (end speed, cycle-mean speed) from ``speed_mps``.
+
+    ``weights`` (n_sets,) and ``total_x`` (n_U,) are scratch. Only the cycle-mean thrust column of the command table
+    is evaluated, with the sums of ``build_command_table``, so this equals ``fin_model_speed_cycle``.
+    """
+    n_sets, n_u = library.shape[0], library.shape[1]
+    for i in range(n_u):
+        total_x[i] = 0.0
+    for f in range(thrust_membership.shape[0]):
+        compose_weights(thrust_membership[f], lift_membership[f], composition, weights)
+        c, s = math.cos(bias_rad[f]), math.sin(bias_rad[f])
+        eta = efficiency[f]
+        for i in range(n_u):
+            x0 = 0.0
+            z0 = 0.0
+            for j in range(n_sets):
+                x0 += weights[j] * library[j, i, 0, 0]
+                z0 += weights[j] * library[j, i, 1, 0]
+            total_x[i] += eta * (c * x0 + s * z0)
+    return _surge_cycle(speed_mps, total_x, speed_grid, cycle_s, substeps, surge_mass_kg, x_u, x_uu)
 
 
 class FinModelSpeed:

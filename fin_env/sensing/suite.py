@@ -95,6 +95,8 @@ __all__ = [
     "reset_sensor_state",
     "sense_cycle",
     "sense_cycles_batch",
+    "sense_row",
+    "sense_scratch",
     "substep_truth",
 ]
 
@@ -538,6 +540,27 @@ def sense_cycle(
     truth = np.empty((n_sub, N_TRUTH))
     buf = np.empty(_B_AGG * n)
     scratch = np.empty(4 * n_sub + 1)
+    _sense(record_x, record_xdot, params, state, keys, False, 0.0, truth, buf, scratch, aggregates_out)
+
+
+def sense_scratch(n_sub: int, n_samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scratch arrays (truth, buf, scratch) ``sense_row`` needs for ``n_sub`` substeps and ``n_samples`` samples."""
+    return np.empty((n_sub, N_TRUTH)), np.empty(_B_AGG * max(1, n_samples)), np.empty(4 * n_sub + 1)
+
+
+@jit(inline=True)
+def sense_row(
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+    params: np.ndarray,
+    state: np.ndarray,
+    keys: np.ndarray,
+    truth: np.ndarray,
+    buf: np.ndarray,
+    scratch: np.ndarray,
+    aggregates_out: np.ndarray,
+) -> None:
+    """One vehicle's row of ``sense_cycles_batch`` with caller-owned scratch (``sense_scratch``), for fused kernels."""
     _sense(record_x, record_xdot, params, state, keys, False, 0.0, truth, buf, scratch, aggregates_out)
 
 
