@@ -139,6 +139,45 @@ def _latest_run_dir(root: Path, env_id: str) -> Path | None:
     return runs[-1][1] if runs else None
 
 
+VEC_ENVS = ("auto", "dummy", "native")
+
+
+def _training_env(
+    env_id: str,
+    params: Hyperparams,
+    seed: int,
+    run_dir: Path | None,
+    vec_env: str,
+    vec_kwargs: dict[str, Any],
+    n_envs: int | None = None,
+) -> Any:
+    """A VecEnv of the run: the native vector env (``VecMonitor``) or a ``DummyVecEnv`` (``Monitor`` per env).
+
+    ``run_dir`` None: no monitor file (the evaluation env). ``n_envs`` overrides the config's.
+    """
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    if vec_env not in VEC_ENVS:
+        raise ConfigError(f"--vec-env {vec_env!r}: use one of {list(VEC_ENVS)}")
+    has_native = gym.spec(env_id).vector_entry_point is not None
+    if vec_env == "native" and not has_native:
+        raise ConfigError(f"--vec-env native: {env_id} has no native vector env (Straight, Turn and Climb do)")
+    if vec_env == "native" and params.env_wrapper is not None:
+        raise ConfigError("--vec-env native: env_wrapper wraps single envs; use --vec-env dummy with it")
+    if vec_env == "native" or (vec_env == "auto" and has_native and params.env_wrapper is None):
+        from fin_env.envs.sb3 import make_sb3_vec_env
+
+        native = make_sb3_vec_env(env_id, n_envs or params.n_envs, seed=seed, env_kwargs=params.env_kwargs)
+        if run_dir is None:
+            return VecMonitor(native)
+        (run_dir / "monitor").mkdir(parents=True, exist_ok=True)
+        return VecMonitor(native, filename=str(run_dir / "monitor" / "monitor.csv"), info_keywords=("is_success",))
+    monitor_dir = None if run_dir is None else str(run_dir / "monitor")
+    return make_vec_env(env_id, n_envs=n_envs or params.n_envs, seed=seed, monitor_dir=monitor_dir, **vec_kwargs)
+
+
 class TrainResult(StrictModel):
     """Where a training run wrote its files, and how long it took."""
 
@@ -163,12 +202,17 @@ def train(
     eval_episodes: int = 10,
     save_freq: int = 10_000,
     verbose: int = 0,
+    vec_env: str = "auto",
 ) -> TrainResult:
-    """Train and save in rl-zoo3's layout; see the module docstring."""
+    """Train and save in rl-zoo3's layout; see the module docstring.
+
+    ``vec_env``: ``native`` trains on the native vector env (``fin_env.envs.sb3``, one process, batched kernels,
+    ``VecMonitor``), ``dummy`` on SB3's ``DummyVecEnv`` of single envs (``Monitor`` each); ``auto`` picks native when
+    the env has one and no ``env_wrapper`` is configured. Both give the same episodes for the same seed.
+    """
     import gymnasium as gym
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
-    from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.callbacks import RewardTermsCallback
@@ -203,8 +247,8 @@ def train(
         "wrapper_class": wrapper,
         "wrapper_kwargs": wrapper_kwargs,
     }
-    env = make_vec_env(env_id, n_envs=params.n_envs, seed=seed, monitor_dir=str(run_dir / "monitor"), **vec_kwargs)
-    eval_env = make_vec_env(env_id, n_envs=1, seed=seed + TRAIN_SEED_LIMIT // 2, **vec_kwargs)
+    env = _training_env(env_id, params, seed, run_dir, vec_env, vec_kwargs)
+    eval_env = _training_env(env_id, params, seed + TRAIN_SEED_LIMIT // 2, None, vec_env, vec_kwargs, n_envs=1)
     if wrapper is not None and wrapper.__name__ == "ResidualActionWrapper":
         (run_dir / "residual.yml").write_text(yaml.safe_dump({"env": env_id, **wrapper_kwargs}))
     norm_kwargs = params.normalize if isinstance(params.normalize, dict) else {}
@@ -264,7 +308,7 @@ def train(
     model_path = run_dir / f"{env_id}.zip"
     model.save(model_path)
     if params.normalize:
-        env.save(str(run_dir / "vecnormalize.pkl"))  # type: ignore[attr-defined]
+        env.save(str(run_dir / "vecnormalize.pkl"))
     env.close()
     eval_env.close()
     return TrainResult(

@@ -293,6 +293,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         eval_freq=args.eval_freq,
         save_freq=args.save_freq,
         verbose=args.verbose,
+        vec_env=args.vec_env,
     )
     _emit(args, result.model_dump(), f"trained {args.algo} on {args.env}")
     return 0
@@ -417,6 +418,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-tb", "--tensorboard-log", default=None, help="TensorBoard log dir")
     p.add_argument("-P", "--progress", action="store_true", help="show SB3's progress bar")
     p.add_argument("--resume", action="store_true", help="continue the newest run from its last checkpoint")
+    p.add_argument(
+        "--vec-env",
+        choices=["auto", "dummy", "native"],
+        default="auto",
+        help="native: the batched vector env (one process); dummy: SB3 DummyVecEnv; auto: native where it exists",
+    )
     p.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default configs/<algo>.yml)")
     p.add_argument("--eval-freq", type=int, default=10_000, help="evaluate every N steps (default 10 000)")
     p.add_argument("--save-freq", type=int, default=10_000, help="checkpoint every N steps (default 10 000)")
