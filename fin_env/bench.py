@@ -157,9 +157,7 @@ def bench_vector_env(env_id: str, num_envs: int, env_steps: int = 20_000, repeat
     return rate
 
 
-def bench_ppo(
-    make_envs: dict[str, Callable[[], Any]], steps: int = PPO_STEPS, repeats: int = 3
-) -> dict[str, float]:
+def bench_ppo(make_envs: dict[str, Callable[[], Any]], steps: int = PPO_STEPS, repeats: int = 3) -> dict[str, float]:
     """Environment steps per second of SB3 PPO ``learn(steps)`` on each env of ``make_envs``, median of ``repeats``.
 
     Rollouts of 1024 steps (``n_steps`` × n_envs), batch 256, CPU, one torch thread. Each env gets a warm-up run,
