@@ -196,6 +196,9 @@ def bench_envs(
     ppo_n_envs: int = PPO_N_ENVS,
     repeats: int = 3,
     progress: Callable[[str], None] | None = None,
+    ppo_steps: int = PPO_STEPS,
+    single_steps: int = 3000,
+    vector_env_steps: int = 20_000,
 ) -> dict[str, Any]:
     """The ``fin-env bench --json`` figures (see the module docstring), measured in this order in one process.
 
@@ -213,13 +216,13 @@ def bench_envs(
     say = progress or (lambda _: None)
     result: dict[str, Any] = {"env_id": env_id, "repeats": repeats}
     say("Pendulum-v1, gym.make")
-    result["pendulum_steps_per_s"] = bench_single_env("Pendulum-v1", steps=5000, repeats=repeats)
+    result["pendulum_steps_per_s"] = bench_single_env("Pendulum-v1", steps=max(single_steps, 5000), repeats=repeats)
     say(f"{env_id}, gym.make (filterpy EKF)")
-    result["single_steps_per_s"] = bench_single_env(env_id, repeats=repeats)
+    result["single_steps_per_s"] = bench_single_env(env_id, steps=single_steps, repeats=repeats)
     vector: dict[str, float] = {}
     for n in vector_sizes:
         say(f"{env_id}, native vector env, num_envs = {n}")
-        vector[str(n)] = bench_vector_env(env_id, n, repeats=repeats)
+        vector[str(n)] = bench_vector_env(env_id, n, env_steps=vector_env_steps, repeats=repeats)
     result["vector_steps_per_s"] = vector
     say(f"PPO on Pendulum-v1 and on {env_id} (native vector env), n_envs = {ppo_n_envs}, alternating")
     ppo = bench_ppo(
@@ -227,6 +230,7 @@ def bench_envs(
             "pendulum": lambda: make_vec_env("Pendulum-v1", n_envs=ppo_n_envs, seed=0),
             "fin": lambda: make_sb3_vec_env(env_id, ppo_n_envs, seed=0),
         },
+        steps=ppo_steps,
         repeats=repeats,
     )
     result["ppo_pendulum_steps_per_s"], result["ppo_fin_steps_per_s"] = ppo["pendulum"], ppo["fin"]
@@ -236,7 +240,7 @@ def bench_envs(
     result["vector_sim_seconds_per_wall_second"] = {n: r * cycle_s for n, r in vector.items()}
     result["single_over_pendulum"] = result["single_steps_per_s"] / result["pendulum_steps_per_s"]
     result["ppo_fin_over_pendulum"] = result["ppo_fin_steps_per_s"] / result["ppo_pendulum_steps_per_s"]
-    result["ppo_n_envs"], result["ppo_steps"] = ppo_n_envs, PPO_STEPS
+    result["ppo_n_envs"], result["ppo_steps"] = ppo_n_envs, ppo_steps
     return result
 
 

@@ -22,9 +22,14 @@ from fin_env.config import ConfigError
 FIN_ENV = [sys.executable, "-m", "fin_env.cli"]
 
 
-def test_train_2048_steps_writes_the_zoo_layout(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize("vec_env", ["auto", "dummy"])
+def test_train_2048_steps_writes_the_zoo_layout(
+    vec_env: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     argv = [
         "train",
+        "--vec-env",
+        vec_env,
         "--algo",
         "ppo",
         "--env",
