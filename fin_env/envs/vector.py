@@ -13,7 +13,9 @@ Semantics follow Gymnasium's ``SyncVectorEnv`` over ``gym.make`` envs: ``max_epi
 (``TimeLimit``), autoreset in ``NEXT_STEP`` mode by default (the step after an episode ends resets that sub-env and
 returns its first observation with reward 0), or ``SAME_STEP`` (the reset happens in the ending step; the final
 observation and info are in ``info["final_obs"]`` / ``info["final_info"]``), and ``reset(options={"reset_mask":
-mask})`` for a partial reset. Infos are dicts of arrays with ``_key`` masks.
+mask})`` for a partial reset. Step infos are dicts of arrays with ``_key`` masks (the reward terms, ``is_success``,
+``INFO_COLUMNS``, ``termination_reason`` where a vehicle failed); ``reset`` returns an empty info, and
+``degradation(i)`` gives sub-env i's degradation of the episode as a single env's ``info["degradation"]``.
 """
 
 from __future__ import annotations
@@ -486,7 +488,6 @@ class FinUUVVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(n, dtype=np.bool_)
         self._degradations: list[ActiveDegradation] = [ActiveDegradation.nominal(t.fin_names)] * n
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._seeds: list[int | None] = [None] * n
         self._obs = np.zeros((n, len(Obs) + 3 * nf), dtype=np.float32)
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
@@ -518,7 +519,7 @@ class FinUUVVectorEnv(VectorEnv):
         rows = np.flatnonzero(mask)
         self._reset_rows(rows, seeds, options)
         fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
-        return self._obs.copy(), self._reset_info(rows)
+        return self._obs.copy(), {}
 
     def _reset_rows(self, rows: np.ndarray, seeds: list[int | None], options: dict[str, Any]) -> None:
         t = self.template
@@ -531,7 +532,7 @@ class FinUUVVectorEnv(VectorEnv):
         degradations: list[ActiveDegradation] = []
         for v in rows.tolist():
             if seeds[v] is not None or self._rngs[v] is None:
-                self._rngs[v], self._seeds[v] = seeding.np_random(seeds[v])
+                self._rngs[v], _ = seeding.np_random(seeds[v])
             rng = self._rngs[v]
             assert rng is not None
             episode_rng = rng.spawn(1)[0]  # as FinUUVEnv.reset: one child per episode, drawn from in a fixed order
@@ -573,9 +574,6 @@ class FinUUVVectorEnv(VectorEnv):
         self._streak[rows] = 0
         self._steps[rows] = 0
         self._needs_reset[rows] = False
-
-    def _reset_info(self, rows: np.ndarray) -> dict[str, Any]:
-        return {}
 
     # ---------------------------------------------------------------------------------------------------------------
 
