@@ -58,7 +58,6 @@ __all__ = [
     "physical_failure",
     "row_from_estimate",
     "truth_row",
-    "truth_rows_batch",
     "wrap",
 ]
 
@@ -128,13 +127,6 @@ def mean_specific_force(record_x: np.ndarray, record_xdot: np.ndarray, gravity: 
         fy += record_xdot[s, I_NU + 1] + r * u - p * w - gravity * dy
         fz += record_xdot[s, I_NU + 2] + p * v - q * u - gravity * dz
     out[NAV_ACCEL], out[NAV_ACCEL + 1], out[NAV_ACCEL + 2] = fx / n, fy / n, fz / n
-
-
-@jit
-def truth_rows_batch(states: np.ndarray, record_x: np.ndarray, cycle_s: float, out: np.ndarray) -> None:
-    """``truth_row`` for every vehicle: states (N, 13), record_x (N, n_sub, 13) into ``out`` (N, ``N_NAV``)."""
-    for v in range(states.shape[0]):
-        truth_row(states[v], record_x[v], cycle_s, out[v])
 
 
 @jit

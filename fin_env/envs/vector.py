@@ -1,4 +1,4 @@
-"""The native vector env: N vehicles of one FinUUV task stepped together, one compiled call per stage.
+"""The native vector env: N vehicles of one FinUUV task stepped together by a few batched compiled calls.
 
 ``FinUUVVectorEnv`` is registered as the ``vector_entry_point`` of the tasks whose reward and success condition are
 compiled kernels (Straight, Turn, Climb), so ``gym.make_vec("FinUUV-Straight-v0", num_envs=1024)`` returns it. Each
