@@ -57,7 +57,7 @@ from fin_env.envs.task_kernels import task_step_batch, task_step_row
 from fin_env.sensing.attitude_batch import attitude_row
 from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, BatchInertialNavigation, navigation_row, supports
 from fin_env.sensing.navigation import fin_model_speed_row
-from fin_env.sensing.suite import sense_row
+from fin_env.sensing.suite import sense_row, sense_scratch
 
 __all__ = ["FinUUVVectorEnv", "make_climb", "make_straight", "make_turn"]
 
@@ -128,8 +128,6 @@ def _post_plant_batch(
     record_x: np.ndarray,
     record_xdot: np.ndarray,
     cycle_s: float,
-    gravity: float,
-    with_ins: bool,
     max_attitude_rad: float,
     max_depth_m: float,
     skip: np.ndarray,
@@ -181,89 +179,83 @@ def _post_plant_batch(
     """Everything after the plant, vehicle by vehicle in one parallel loop (one thread wake-up, the record hot).
 
     Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors, attitude
-    EKF, fin-model speed and dead reckoning into its estimate row (``with_ins``; otherwise the truth is the estimate),
-    the task's reward terms and streak, and the error integrals. The row kernels of the staged path (and of the single
-    env), in the same order.
+    EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and the error
+    integrals. The row kernels of the staged path (and of the single env), in the same order; the truth observation
+    and the per-vehicle INS take the staged path.
     """
     n_sub = record_x.shape[1]
     n_sets, n_u = library.shape[0], library.shape[1]
     n_veh = states.shape[0]
     n_chunks = (n_veh + _CHUNK - 1) // _CHUNK
     for chunk in prange(n_chunks):
-        truth_buf, buf, scratch = np.empty((n_sub, 9)), np.empty(18 * max(1, n_samples)), np.empty(4 * n_sub + 1)
+        truth_buf, buf, scratch = sense_scratch(n_sub, n_samples)
         weights_buf, total_x = np.empty(n_sets), np.empty(n_u)
         for v in range(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)):
             truth_row(states[v], record_x[v], cycle_s, truth[v])
-            if not with_ins:
-                mean_specific_force(record_x[v], record_xdot[v], gravity, truth[v])
             failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
             if failure[v] == 0 and not skip[v]:
-                if with_ins:
-                    sense_row(
-                        record_x[v],
-                        record_xdot[v],
-                        sensor_params[v],
-                        sensor_state[v],
-                        keys[v],
-                        truth_buf,
-                        buf,
-                        scratch,
-                        aggregates[v],
-                    )
-                    attitude_row(
-                        aggregates[v],
-                        noise_params[v],
-                        n_samples,
-                        cycle_s,
-                        alignment,
-                        cycles[v] == 0,
-                        x[v],
-                        p[v],
-                        prev_half[v],
-                        attitude[v],
-                        covariance[v],
-                    )
-                    cycles[v] += 1
-                    end, mean = fin_model_speed_row(
-                        library,
-                        thrust[v],
-                        lift[v],
-                        issued_bias[v],
-                        ones[v],
-                        composition,
-                        speed_grid,
-                        cycle_s,
-                        FIN_MODEL_SUBSTEPS,
-                        surge_mass_kg,
-                        x_u,
-                        x_uu,
-                        speed[v],
-                        weights_buf,
-                        total_x,
-                    )
-                    speed[v] = end
-                    navigation_row(
-                        aggregates[v],
-                        attitude[v],
-                        raw_attitude,
-                        mean,
-                        cycle_s,
-                        False,
-                        dr,
-                        time_s[v],
-                        states[v],
-                        fix_noise,
-                        fix_count,
-                        depth_prev,
-                        position,
-                        variance,
-                        next_fix_s,
-                        v,
-                        est[v],
-                    )
-                else:
-                    for i in range(est.shape[1]):
-                        est[v, i] = truth[v, i]
+                sense_row(
+                    record_x[v],
+                    record_xdot[v],
+                    sensor_params[v],
+                    sensor_state[v],
+                    keys[v],
+                    truth_buf,
+                    buf,
+                    scratch,
+                    aggregates[v],
+                )
+                attitude_row(
+                    aggregates[v],
+                    noise_params[v],
+                    n_samples,
+                    cycle_s,
+                    alignment,
+                    cycles[v] == 0,
+                    x[v],
+                    p[v],
+                    prev_half[v],
+                    attitude[v],
+                    covariance[v],
+                )
+                cycles[v] += 1
+                end, mean = fin_model_speed_row(
+                    library,
+                    thrust[v],
+                    lift[v],
+                    issued_bias[v],
+                    ones[v],
+                    composition,
+                    speed_grid,
+                    cycle_s,
+                    FIN_MODEL_SUBSTEPS,
+                    surge_mass_kg,
+                    x_u,
+                    x_uu,
+                    speed[v],
+                    weights_buf,
+                    total_x,
+                )
+                speed[v] = end
+                navigation_row(
+                    aggregates[v],
+                    attitude[v],
+                    raw_attitude,
+                    mean,
+                    cycle_s,
+                    False,
+                    dr,
+                    time_s[v],
+                    states[v],
+                    fix_noise,
+                    fix_count,
+                    depth_prev,
+                    position,
+                    variance,
+                    next_fix_s,
+                    v,
+                    est[v],
+                )
                 streak[v] = task_step_row(task, truth[v], cmd[v], applied[v], weights, streak[v], terms[v])
                 integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
             else:
@@ -671,8 +663,6 @@ class FinUUVVectorEnv(VectorEnv):
             self.plant.record_x,
             self.plant.record_xdot,
             self.cycle_s,
-            self._gravity,
-            True,
             self.template.max_attitude_rad,
             self.template.max_depth_m,
             skip,

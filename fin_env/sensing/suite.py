@@ -543,6 +543,7 @@ def sense_cycle(
     _sense(record_x, record_xdot, params, state, keys, False, 0.0, truth, buf, scratch, aggregates_out)
 
 
+@jit
 def sense_scratch(n_sub: int, n_samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The scratch arrays (truth, buf, scratch) ``sense_row`` needs for ``n_sub`` substeps and ``n_samples`` samples."""
     return np.empty((n_sub, N_TRUTH)), np.empty(_B_AGG * max(1, n_samples)), np.empty(4 * n_sub + 1)
