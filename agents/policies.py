@@ -58,10 +58,16 @@ def load_trained_policy(name: str) -> Any:
 
 
 def _attach_normalizer(model: Any, path: Path) -> Any:
-    """Attach the VecNormalize statistics saved beside a model (``<stem>_vecnormalize.pkl`` or ``vecnormalize.pkl``)."""
-    stats = path.with_name(f"{path.stem}_vecnormalize.pkl")
-    if not stats.is_file():
-        stats = path.with_name("vecnormalize.pkl")
+    """Attach the VecNormalize statistics saved beside a model.
+
+    Looked for in order: ``<stem>_vecnormalize.pkl``, a checkpoint's own ``rl_model_vecnormalize_<n>_steps.pkl``
+    (SB3's CheckpointCallback, for ``rl_model_<n>_steps.zip``), then the run's ``vecnormalize.pkl``.
+    """
+    candidates = [path.with_name(f"{path.stem}_vecnormalize.pkl")]
+    if path.stem.startswith("rl_model_"):
+        candidates.append(path.with_name(path.stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl"))
+    candidates.append(path.with_name("vecnormalize.pkl"))
+    stats = next((c for c in candidates if c.is_file()), candidates[-1])
     if stats.is_file():
         import pickle
 

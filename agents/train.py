@@ -18,7 +18,7 @@ from pydantic import Field, ValidationError
 
 from fin_env.config import ConfigError, StrictModel, format_validation_error
 
-__all__ = ["Hyperparams", "TrainResult", "load_hyperparams", "train"]
+__all__ = ["Hyperparams", "LinearSchedule", "TrainResult", "load_hyperparams", "resolve_schedules", "train"]
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 ALGOS = ("ppo", "sac")
@@ -106,7 +106,49 @@ def load_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None
         raise ConfigError(format_validation_error(f"{path}: {env_id}", exc)) from None
     if isinstance(params.policy_kwargs, str):
         params = params.model_copy(update={"policy_kwargs": _parse_dict_call(params.policy_kwargs)})
+    resolve_schedules(params.algo_kwargs, f"{path}: {env_id}")  # a bad schedule fails here, before any training
     return params
+
+
+SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")  # algo kwargs that may be rl-zoo3's "lin_<value>"
+
+
+class LinearSchedule:
+    """rl-zoo3's ``lin_<value>``: ``value`` at the start of training, falling linearly to 0 at the end.
+
+    SB3 calls a schedule with the remaining progress (1 → 0); a class rather than a closure so saved models load.
+    """
+
+    def __init__(self, initial: float) -> None:
+        self.initial = initial
+
+    def __call__(self, progress_remaining: float) -> float:
+        """The value at ``progress_remaining`` (1 at the start of training, 0 at the end)."""
+        return progress_remaining * self.initial
+
+    def __repr__(self) -> str:
+        return f"LinearSchedule({self.initial!r})"
+
+
+def resolve_schedules(algo_kwargs: dict[str, Any], where: str = "algo_kwargs") -> dict[str, Any]:
+    """``algo_kwargs`` with every ``lin_<value>`` string of ``SCHEDULED`` replaced by a ``LinearSchedule``."""
+    resolved = dict(algo_kwargs)
+    for key in SCHEDULED:
+        value = resolved.get(key)
+        if not isinstance(value, str):
+            continue
+        try:
+            if not value.startswith("lin_"):
+                raise ValueError
+            initial = float(value[len("lin_") :])
+        except ValueError:
+            raise ConfigError(
+                f"{where}: {key} = {value!r}: a number or 'lin_<number>' (linear decay to 0) is allowed"
+            ) from None
+        if not initial > 0:
+            raise ConfigError(f"{where}: {key} = {value!r}: the initial value must be > 0")
+        resolved[key] = LinearSchedule(initial)
+    return resolved
 
 
 def resolve_wrapper(spec: str | dict[str, dict[str, Any]] | None) -> tuple[Any, dict[str, Any]]:
@@ -275,7 +317,7 @@ def train(
             device="cpu",
             policy_kwargs=params.policy_kwargs,
             tensorboard_log=str(tensorboard_log) if tensorboard_log else None,
-            **params.algo_kwargs,
+            **resolve_schedules(params.algo_kwargs),
         )
     per_env = max(1, params.n_envs)
     callbacks = [

@@ -243,7 +243,7 @@ def run_trial(setup: TrialSetup, values: dict[str, Any]) -> Generator[Evaluation
     from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
 
     import fin_env  # noqa: F401  (registers the IDs in a fresh worker)
-    from agents.train import TRAIN_SEED_LIMIT, resolve_wrapper
+    from agents.train import TRAIN_SEED_LIMIT, resolve_schedules, resolve_wrapper
 
     params = setup.hyperparams(values)
     wrapper, wrapper_kwargs = resolve_wrapper(params["env_wrapper"])
@@ -270,7 +270,7 @@ def run_trial(setup: TrialSetup, values: dict[str, Any]) -> Generator[Evaluation
             verbose=0,
             device="cpu",
             policy_kwargs=params["policy_kwargs"],
-            **params["algo_kwargs"],
+            **resolve_schedules(params["algo_kwargs"]),
         )
         model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<date> folder in /tmp per learn() call
         for step in range(1, setup.evaluations + 1):

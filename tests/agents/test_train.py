@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -15,7 +16,7 @@ import pytest
 import yaml
 
 from agents.policies import bundled_policies, load_trained_policy
-from agents.train import _parse_dict_call, load_hyperparams
+from agents.train import LinearSchedule, _parse_dict_call, load_hyperparams, resolve_schedules
 from fin_env.cli import main
 from fin_env.config import ConfigError
 
@@ -93,6 +94,13 @@ def test_resume_after_a_killed_run(tmp_path: Path) -> None:
     saved = sorted(ckpts.glob("rl_model_*_steps.zip"))
     assert saved, "the run was killed before its first checkpoint"
     assert not (logs / "ppo" / "FinUUV-Straight-v0_1" / "FinUUV-Straight-v0.zip").exists()  # it really died
+    # a checkpoint evaluates on its own VecNormalize statistics (the run's vecnormalize.pkl does not exist yet)
+    own_stats = saved[-1].with_name(saved[-1].stem.replace("rl_model_", "rl_model_vecnormalize_") + ".pkl")
+    with own_stats.open("rb") as handle:
+        expected = pickle.load(handle)
+    checkpoint_model = load_trained_policy(str(saved[-1]))
+    assert checkpoint_model.vec_normalize is not None
+    np.testing.assert_array_equal(checkpoint_model.vec_normalize.obs_rms.mean, expected.obs_rms.mean)
     out = subprocess.run(
         [
             *argv[:8],
@@ -140,6 +148,22 @@ def test_hyperparams_are_validated_and_never_evaluated(tmp_path: Path) -> None:
     bad.write_text("FinUUV-Straight-v0:\n  n_timesteps: 100\n  frame_stack: 4\n")
     with pytest.raises(ConfigError, match="frame_stack"):
         load_hyperparams("ppo", "FinUUV-Straight-v0", bad)
+
+
+def test_lin_schedules_decay_linearly_and_bad_ones_name_the_field(tmp_path: Path) -> None:
+    conf = tmp_path / "ppo.yml"
+    conf.write_text("FinUUV-Straight-v0:\n  n_timesteps: 100\n  learning_rate: lin_3e-4\n  clip_range: 0.2\n")
+    params = load_hyperparams("ppo", "FinUUV-Straight-v0", conf)
+    assert params.algo_kwargs["learning_rate"] == "lin_3e-4"  # config.yml keeps the zoo spelling
+    resolved = resolve_schedules(params.algo_kwargs)
+    schedule = resolved["learning_rate"]
+    assert isinstance(schedule, LinearSchedule) and resolved["clip_range"] == 0.2
+    assert schedule(1.0) == pytest.approx(3e-4) and schedule(0.25) == pytest.approx(7.5e-5) and schedule(0.0) == 0.0
+    assert pickle.loads(pickle.dumps(schedule))(0.5) == pytest.approx(1.5e-4)  # saved models keep it
+    for text, match in (("exp_3e-4", "'lin_<number>'"), ("lin_fast", "'lin_<number>'"), ("lin_-1", "must be > 0")):
+        conf.write_text(f"FinUUV-Straight-v0:\n  n_timesteps: 100\n  learning_rate: {text}\n")
+        with pytest.raises(ConfigError, match=rf"learning_rate = '{text}': .*{match}"):
+            load_hyperparams("ppo", "FinUUV-Straight-v0", conf)
 
 
 @pytest.mark.parametrize("name", bundled_policies())
