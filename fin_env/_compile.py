@@ -9,14 +9,17 @@ the NumPy scalars the Python reference computes with) rather than raising. Besid
 keeps the hot loop free of exception branches, which would otherwise stop numba from pruning the reference counting
 of the array arguments of every call (about half the cost of a substep).
 
-``jit(inline=True)`` inlines a small helper into its callers at numba's IR level; ``jit(parallel=True)`` enables
-``prange`` loops over vehicles (``prange`` is ``range`` in the Python reference); ``launch_parallel_threads`` starts
-their thread pool with sleeping rather than spinning idle workers.
+``jit(inline=True)`` inlines a small helper into its callers at numba's IR level; ``jit(parallel=True)`` compiles a
+kernel twice, with ``prange`` loops over vehicles run in parallel and run serially on the calling thread, and
+``threads_for(n_rows)`` picks the serial one for small batches (``prange`` is ``range`` in the Python reference);
+``launch_parallel_threads`` starts the thread pool with sleeping rather than spinning idle workers.
 """
 
 from __future__ import annotations
 
 import os
+import threading
+import types
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar, cast, overload
@@ -48,7 +51,7 @@ def jit(func: F | None = None, *, inline: bool = False, parallel: bool = False) 
     Args:
         func: the function, when used as a bare ``@jit``.
         inline: inline into every caller at numba's IR level (for small helpers that take arrays).
-        parallel: compile ``prange`` loops as parallel loops.
+        parallel: compile ``prange`` loops as parallel loops, and a serial twin for small batches (``ParallelKernel``).
 
     Returns:
         The compiled function, or a decorator when called with options only.
@@ -65,8 +68,42 @@ def _compile(func: F, inline: bool, parallel: bool) -> F:
     if inline:
         options["inline"] = "always"
     if parallel:
-        options["parallel"] = True
+        return cast(F, ParallelKernel(func, options))
     return cast(F, numba.njit(**options)(func))
+
+
+class _Serial(threading.local):
+    active = False  # inside threads_for of a small batch, on this thread
+
+
+_SERIAL = _Serial()
+
+
+class ParallelKernel:
+    """A kernel with ``prange`` loops, compiled parallel and serial (the serial one runs inside small ``threads_for``).
+
+    Even on one thread a parallel loop enters the threading layer (an OpenMP region, a few microseconds) and is
+    sandwiched by thread-count switches; the serial twin is a plain loop. It is compiled from a copy of the function
+    named ``<name>__serial`` so that the two keep separate on-disk cache entries. Like a numba dispatcher, a
+    ``ParallelKernel`` is called from Python, not from other compiled code.
+    """
+
+    def __init__(self, func: Callable[..., Any], options: dict[str, Any]) -> None:
+        self.py_func = func
+        self.parallel = numba.njit(parallel=True, **options)(func)
+        twin = types.FunctionType(func.__code__, func.__globals__, f"{func.__name__}__serial", func.__defaults__)
+        twin.__qualname__ = f"{func.__qualname__}__serial"
+        twin.__module__ = func.__module__
+        self.serial = numba.njit(**options)(twin)
+        self.__doc__ = func.__doc__
+        self.__name__ = func.__name__
+        self.__qualname__ = func.__qualname__
+        self.__module__ = func.__module__
+        self.__wrapped__ = func
+
+    def __call__(self, *args: Any) -> Any:
+        """Run the serial twin inside ``threads_for`` of a small batch, else the parallel kernel."""
+        return (self.serial if _SERIAL.active else self.parallel)(*args)
 
 
 def launch_parallel_threads() -> None:
@@ -91,22 +128,21 @@ def launch_parallel_threads() -> None:
         del os.environ["OMP_WAIT_POLICY"]
 
 
-SERIAL_BELOW = 128  # batches smaller than this run their parallel loops on the calling thread
+SERIAL_BELOW = 128  # batches smaller than this run their kernels' serial twins on the calling thread
 
 
 @contextmanager
 def threads_for(n_rows: int) -> Iterator[None]:
-    """Run the enclosed parallel kernels on one thread when the batch has fewer than ``SERIAL_BELOW`` rows.
+    """Run the enclosed ``ParallelKernel`` calls serially when the batch has fewer than ``SERIAL_BELOW`` rows.
 
     Waking numba's sleeping workers costs tens of microseconds per parallel loop, more than a small batch's work
     (a vector env of 8 vehicles steps 2.6× faster on one thread); large batches keep every thread.
     """
-    if not JIT_ENABLED or n_rows >= SERIAL_BELOW:
+    if not JIT_ENABLED or n_rows >= SERIAL_BELOW or _SERIAL.active:
         yield
         return
-    previous = numba.get_num_threads()
-    numba.set_num_threads(1)
+    _SERIAL.active = True
     try:
         yield
     finally:
-        numba.set_num_threads(previous)
+        _SERIAL.active = False

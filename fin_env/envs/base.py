@@ -21,6 +21,7 @@ from fin_env._compile import jit
 from fin_env.config import ConfigError, VehicleConfig, load_vehicle
 from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
 from fin_env.dynamics.plant import Plant
+from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
     CMD_DEPTH,
     CMD_HEADING,
@@ -53,11 +54,16 @@ from fin_env.envs.spaces import (
 )
 from fin_env.sensing.estimate import Estimate
 
-__all__ = ["Commands", "FinUUVEnv"]
+__all__ = ["SHARED_REWARD_WEIGHTS", "Commands", "FinUUVEnv"]
 
 ObsMode = Literal["ekf", "truth", "raw_sensors"]
 ActionMode = Literal["continuous", "discrete"]
 # discrete action: kinematics set (thrust, lift memberships) × bias bin, per fin
+# Reward terms every task has after its own (default weights): ``action_rate`` = −w·mean((a_t − a_{t−1})²) over the
+# applied (clipped) actions, a_{−1} = 0 at reset (the observation's previous action). Off by default; a weight of
+# order 0.5 smooths a learned policy's fin chatter.
+SHARED_REWARD_WEIGHTS: dict[str, float] = {"action_rate": 0.0}
+
 DISCRETE_SETS = ((1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (-1.0, 0.0), (0.0, 0.0))  # S_T, S_L+, S_L−, S_R, S_0
 DISCRETE_BIAS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 
@@ -127,12 +133,11 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self.fin_names = self.vehicle.fin_model.fin_names
         self.n_fins = len(self.fin_names)
         self.bias_limit_rad = math.radians(self.vehicle.fin_model.bias_limit_deg)
-        self.reward_weights = {**self.default_reward_weights(), **(reward_weights or {})}
-        unknown = sorted(set(self.reward_weights) - set(self.default_reward_weights()))
+        defaults = {**self.default_reward_weights(), **SHARED_REWARD_WEIGHTS}
+        self.reward_weights = {**defaults, **(reward_weights or {})}
+        unknown = sorted(set(self.reward_weights) - set(defaults))
         if unknown:
-            raise ConfigError(
-                f"reward_weights: unknown term(s) {unknown}; known: {sorted(self.default_reward_weights())}"
-            )
+            raise ConfigError(f"reward_weights: unknown term(s) {unknown}; known: {sorted(defaults)}")
         self._degradation_spec = parse_degradation(degradation, self.fin_names)
         self._sensor_overrides = sensors or {}
         self.plant = Plant(self.vehicle)
@@ -150,9 +155,10 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._truth_row = np.zeros(N_NAV)
         self._est_row = np.zeros(N_NAV)
         self._cmd_row = np.zeros(N_CMD)
-        self._term_names = tuple(self.default_reward_weights())
+        self._task_term_names = tuple(self.default_reward_weights())
+        self._term_names = (*self._task_term_names, *SHARED_REWARD_WEIGHTS)  # the task's terms, then the shared ones
         self._weights = np.array([self.reward_weights[k] for k in self._term_names], dtype=np.float64)
-        self._terms = np.zeros(len(self._term_names))
+        self._terms = np.zeros(len(self._task_term_names))  # the task kernel's terms
         self._streak = 0
         self._applied = np.zeros(3 * self.n_fins)
         self._thrust, self._lift, self._bias = np.zeros(self.n_fins), np.zeros(self.n_fins), np.zeros(self.n_fins)
@@ -186,9 +192,9 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     terminate_on_success: ClassVar[bool] = False
 
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
-        """Named reward terms for this step (summed into the reward)."""
+        """The task's named reward terms for this step (the ``SHARED_REWARD_WEIGHTS`` terms are added by ``step``)."""
         type(self).reward_kernel(self._truth_row, self._cmd_row, action, self._weights, self._terms)
-        return dict(zip(self._term_names, self._terms.tolist(), strict=True))
+        return dict(zip(self._task_term_names, self._terms.tolist(), strict=True))
 
     def _task_status(self) -> tuple[bool, bool]:
         """(is_success, terminate_on_success) after this step."""
@@ -321,8 +327,12 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             issued_bias = command[2::3] * self.bias_limit_rad
             estimate = self._ins.update(self.plant, self._thrust, self._lift, issued_bias)
             row_from_estimate(estimate, self._est_row)
-        self._prev_action = applied
-        terms = self._reward_terms(applied) if failure is None else dict.fromkeys(self._term_names, 0.0)
+        previous, self._prev_action = self._prev_action, applied
+        if failure is None:
+            terms = self._reward_terms(applied)
+            terms["action_rate"] = -self.reward_weights["action_rate"] * action_rate(applied, previous)
+        else:
+            terms = dict.fromkeys(self._term_names, 0.0)
         success, stop_on_success = self._task_status() if failure is None else (False, False)
         self._update_commands()
         if self._syncs_commands:

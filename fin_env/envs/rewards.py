@@ -6,7 +6,7 @@ import numpy as np
 
 from fin_env._compile import jit
 
-__all__ = ["bounded_square", "effort"]
+__all__ = ["action_rate", "bounded_square", "effort"]
 
 
 @jit
@@ -21,4 +21,14 @@ def effort(action: np.ndarray) -> float:
     total = 0.0
     for i in range(action.shape[0]):
         total += action[i] * action[i]
+    return total / action.shape[0]
+
+
+@jit
+def action_rate(action: np.ndarray, previous: np.ndarray) -> float:
+    """Mean squared change of the action since the previous cycle (fin chatter; the observation holds ``previous``)."""
+    total = 0.0
+    for i in range(action.shape[0]):
+        change = action[i] - previous[i]
+        total += change * change
     return total / action.shape[0]

@@ -37,7 +37,10 @@ class FinUUVSB3VecEnv(VecEnv):
         self.venv = FinUUVVectorEnv(env_id, num_envs=n_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
         self.render_mode = None
         super().__init__(n_envs, self.venv.single_observation_space, self.venv.single_action_space)
-        self._info_keys = None if info_keys is None else tuple(info_keys)
+        self._info_keys = None if info_keys is None else frozenset(info_keys)
+        dense = self.venv.dense_info_keys  # present for every vehicle at every step: copied without masks
+        self._dense_keys = tuple(k for k in dense if self._info_keys is None or k in self._info_keys)
+        self._dense_set = frozenset(dense)
         self._actions: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
@@ -57,17 +60,23 @@ class FinUUVSB3VecEnv(VecEnv):
         assert self._actions is not None, "step_async first"
         obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
-        keys = self._info_keys or tuple(k for k in info if not k.startswith(("_", "final")))
-        columns = {k: info[k].tolist() for k in keys if k in info}
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        for key, values in columns.items():
-            mask = info.get(f"_{key}")
-            for i, value in enumerate(values):
-                if mask is None or mask[i]:
-                    infos[i][key] = value
-        for i in np.flatnonzero(dones).tolist():  # the info arrays are the ending step's (reset comes after)
-            infos[i]["terminal_observation"] = info["final_obs"][i]
-            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        dense = self._dense_keys
+        infos: list[dict[str, Any]] = (
+            [dict(zip(dense, row, strict=True)) for row in zip(*(info[k].tolist() for k in dense), strict=True)]
+            if dense
+            else [{} for _ in range(self.num_envs)]
+        )
+        for key in info:  # keys set for some sub-envs only (``termination_reason``), by their masks
+            if key in self._dense_set or key.startswith(("_", "final")):
+                continue
+            if self._info_keys is not None and key not in self._info_keys:
+                continue
+            for i in np.flatnonzero(info[f"_{key}"]).tolist():
+                infos[i][key] = info[key][i]
+        if dones.any():
+            for i in np.flatnonzero(dones).tolist():  # the info arrays are the ending step's (reset comes after)
+                infos[i]["terminal_observation"] = info["final_obs"][i]
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:

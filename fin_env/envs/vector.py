@@ -35,6 +35,7 @@ from fin_env.config import ConfigError
 from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
 from fin_env.envs.base import FinUUVEnv, split_command
+from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
     CMD_HEADING,
     CMD_SPEED,
@@ -75,14 +76,17 @@ def _commands_batch(
     thrust: np.ndarray,
     lift: np.ndarray,
     bias_rad: np.ndarray,
-) -> None:
+) -> int:
     """Clip the actions into ``applied``, apply stuck fins into ``command``, split that into fin commands.
 
-    ``bad[v]`` is the first non-finite index of row v's action, or −1.
+    ``bad[v]`` is the first non-finite index of row v's action, or −1. Returns the first row with one, or −1.
     """
     n_fins = thrust.shape[1]
+    first_bad = -1
     for v in range(actions.shape[0]):
         bad[v] = clip_action(actions[v], applied[v])
+        if bad[v] >= 0 and first_bad < 0:
+            first_bad = v
         for i in range(applied.shape[1]):
             command[v, i] = applied[v, i]
         for f in range(n_fins):
@@ -90,6 +94,7 @@ def _commands_batch(
                 for k in range(3):
                     command[v, 3 * f + k] = stuck_action[v, f, k]
         split_command(command[v], bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
+    return first_bad
 
 
 @jit(parallel=True)
@@ -289,16 +294,26 @@ def _outcomes_batch(
     terminate_on_success: bool,
     max_episode_steps: int,
     cycle_s: float,
+    applied: np.ndarray,
+    prev_action: np.ndarray,
+    rate_weight: float,
     rewards: np.ndarray,
     terminated: np.ndarray,
     truncated: np.ndarray,
     success: np.ndarray,
     info: np.ndarray,
-) -> None:
-    """Rewards, flags and the ``INFO_COLUMNS`` of every vehicle after a step (a single env's ``step`` return)."""
+) -> tuple[int, int]:
+    """Rewards, flags and the ``INFO_COLUMNS`` of every vehicle after a step (a single env's ``step`` return).
+
+    The last reward term is the shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle,
+    as the task's terms are). Returns the numbers of vehicles that failed and that are done (terminated or truncated).
+    """
     deg = 180.0 / math.pi
+    n_failed = n_done = 0
+    last = terms.shape[1] - 1
     for v in range(truth.shape[0]):
         failed = failure[v] > 0
+        terms[v, last] = 0.0 if failed or skip[v] else -rate_weight * action_rate(applied[v], prev_action[v])
         success[v] = streak[v] >= success_window and not failed and not skip[v]
         terminated[v] = failed or (success[v] and terminate_on_success)
         truncated[v] = steps[v] >= max_episode_steps
@@ -312,6 +327,9 @@ def _outcomes_batch(
         info[v, 3] = deg * truth[v, NAV_ROLL]
         info[v, 4] = deg * truth[v, NAV_PITCH]
         info[v, 5] = deg * math.hypot(est[v, NAV_ROLL] - truth[v, NAV_ROLL], est[v, NAV_PITCH] - truth[v, NAV_PITCH])
+        n_failed += failed
+        n_done += terminated[v] or truncated[v]
+    return n_failed, n_done
 
 
 class _RowPlant:
@@ -457,6 +475,8 @@ class FinUUVVectorEnv(VectorEnv):
             )
         self._term_names = t._term_names
         self._weights = t._weights.copy()
+        assert self._term_names[-1] == "action_rate"  # the shared term _outcomes_batch computes
+        self._rate_weight = float(t.reward_weights["action_rate"])
         self._error_decay = t._error_decay
         self._truth = np.zeros((n, N_NAV))
         self._est = np.zeros((n, N_NAV))
@@ -483,6 +503,12 @@ class FinUUVVectorEnv(VectorEnv):
         self._obs = np.zeros((n, len(Obs) + 3 * nf), dtype=np.float32)
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
+        self.dense_info_keys: tuple[str, ...] = (
+            *(f"reward_{name}" for name in self._term_names),
+            "is_success",
+            *INFO_COLUMNS,
+        )  # the step info keys present for every sub-env (all-True masks), as arrays over sub-envs
+        self._dense_pairs = tuple((key, f"_{key}") for key in self.dense_info_keys)
 
     # ---------------------------------------------------------------------------------------------------------------
 
@@ -580,7 +606,7 @@ class FinUUVVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         a = np.ascontiguousarray(a)
         resetting = self._needs_reset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
-        _commands_batch(
+        first_bad = _commands_batch(
             a,
             self._applied,
             self._command,
@@ -593,10 +619,8 @@ class FinUUVVectorEnv(VectorEnv):
             self._lift,
             self._bias,
         )
-        bad_rows = np.flatnonzero(self._bad >= 0)
-        if bad_rows.size:
-            v = int(bad_rows[0])
-            check_action_finite(a[v], int(self._bad[v]))
+        if first_bad >= 0:
+            check_action_finite(a[first_bad], int(self._bad[first_bad]))
         command = self._command
         if self._has_delay:
             command = self._delayed_commands()
@@ -607,12 +631,11 @@ class FinUUVVectorEnv(VectorEnv):
             self._post_plant_fused(command, skip)
         else:
             self._post_plant_staged(command, skip)
-        self._prev_action[:] = self._applied
         n = self.num_envs
         rewards, success = np.empty(n), np.empty(n, dtype=np.bool_)
         terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
         columns = np.empty((n, len(INFO_COLUMNS)))
-        _outcomes_batch(
+        n_failed, n_done = _outcomes_batch(
             self._truth,
             self._est,
             self._cmd,
@@ -625,13 +648,17 @@ class FinUUVVectorEnv(VectorEnv):
             self.env_cls.terminate_on_success,
             self.max_episode_steps,
             self.cycle_s,
+            self._applied,
+            self._prev_action,
+            self._rate_weight,
             rewards,
             terminated,
             truncated,
             success,
             columns,
         )
-        info = self._step_info(success, columns)
+        self._prev_action[:] = self._applied
+        info = self._step_info(success, columns, n_failed)
         if resetting is not None and resetting.any():
             rows = np.flatnonzero(resetting)
             self._reset_rows(rows, [None] * self.num_envs, {})
@@ -641,8 +668,8 @@ class FinUUVVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._needs_reset = done
             return self._obs.copy(), rewards, terminated, truncated, info
-        rows = np.flatnonzero(done)
-        if rows.size:
+        if n_done:
+            rows = np.flatnonzero(done)
             final_obs = self._obs.copy()
             info["final_obs"] = np.full(self.num_envs, None, dtype=object)
             info["_final_obs"] = done.copy()
@@ -764,18 +791,18 @@ class FinUUVVectorEnv(VectorEnv):
             )
         return command
 
-    def _step_info(self, success: np.ndarray, columns: np.ndarray) -> dict[str, Any]:
-        """The step's info: arrays over sub-envs with all-True ``_key`` masks (``termination_reason`` where one)."""
+    def _step_info(self, success: np.ndarray, columns: np.ndarray, n_failed: int) -> dict[str, Any]:
+        """The step's info: arrays over sub-envs with all-True ``_key`` masks (``termination_reason`` where one).
+
+        The keys with all-True masks are ``dense_info_keys``, in that order.
+        """
         mask = self._all
-        terms = self._terms.copy()
         info: dict[str, Any] = {}
-        for k, name in enumerate(self._term_names):
-            info[f"reward_{name}"], info[f"_reward_{name}"] = terms[:, k], mask
-        info["is_success"], info["_is_success"] = success, mask
-        for k, name in enumerate(INFO_COLUMNS):
-            info[name], info[f"_{name}"] = columns[:, k], mask
-        failed = self._failure > 0
-        if failed.any():
+        dense = (*self._terms.copy().T, success, *columns.T)
+        for (key, mask_key), values in zip(self._dense_pairs, dense, strict=True):
+            info[key], info[mask_key] = values, mask
+        if n_failed:
+            failed = self._failure > 0
             reasons = np.full(self.num_envs, None, dtype=object)
             for v in np.flatnonzero(failed).tolist():
                 reasons[v] = FAILURES[int(self._failure[v])]

@@ -102,11 +102,32 @@ def test_reward_terms_sum_to_the_reward_and_info_reports_state() -> None:
     env.reset(seed=0)
     _, reward, _, _, info = env.step(env.action_space.sample())
     terms = {k: v for k, v in info.items() if k.startswith("reward_")}
-    assert set(terms) == {"reward_heading", "reward_speed", "reward_attitude", "reward_effort"}
+    assert set(terms) == {"reward_heading", "reward_speed", "reward_attitude", "reward_effort", "reward_action_rate"}
+    assert terms["reward_action_rate"] == 0.0  # the shared term is off by default
     assert reward == pytest.approx(sum(terms.values()))
     for key in ("is_success", "true_roll_deg", "est_roll_deg", "true_pitch_deg", "est_pitch_deg", "degradation"):
         assert key in info
     assert info["degradation"]["efficiency_left"] == 1.0
+
+
+@pytest.mark.parametrize("env_id", ["FinUUV-Straight-v0", "FinUUV-Hover-v0"])
+def test_action_rate_term_penalises_the_change_of_the_applied_action(env_id: str) -> None:
+    env = gym.make(env_id, reward_weights={"action_rate": 0.5})
+    env.reset(seed=0)
+    n = env.action_space.shape[0]
+    first = np.full(n, 0.5, dtype=np.float32)
+    second = np.linspace(-2.0, 2.0, n).astype(np.float32)  # partly out of range: the clipped action counts
+    _, reward, _, _, info = env.step(first)
+    assert info["reward_action_rate"] == pytest.approx(-0.5 * np.mean(first.astype(float) ** 2))  # from a_{-1} = 0
+    _, reward, _, _, info = env.step(second)
+    change = np.clip(second, -1.0, 1.0).astype(float) - first
+    assert info["reward_action_rate"] == pytest.approx(-0.5 * np.mean(change**2))
+    assert reward == pytest.approx(sum(v for k, v in info.items() if k.startswith("reward_")))
+    env.reset(seed=1)
+    _, _, _, _, info = env.step(first)  # reset forgets the previous action
+    assert info["reward_action_rate"] == pytest.approx(-0.5 * np.mean(first.astype(float) ** 2))
+    with pytest.raises(ConfigError, match=r"unknown term\(s\) \['action_rat'\]; known: .*'action_rate'"):
+        gym.make(env_id, reward_weights={"action_rat": 0.5})
 
 
 def test_bad_actions_raise_and_out_of_range_is_clipped() -> None:

@@ -82,6 +82,13 @@ def test_vector_env_reproduces_single_envs_in_other_observation_modes(obs_mode):
     _assert_reproduces(_rollout_pair("FinUUV-Straight-v0", n=2, steps=20, obs_mode=obs_mode))
 
 
+def test_vector_env_reproduces_the_shared_action_rate_term():
+    result = _rollout_pair(
+        "FinUUV-Straight-v0", 3, 80, degradation=MIXED_DEGRADATION, reward_weights={"action_rate": 0.5}
+    )
+    _assert_reproduces(result)
+
+
 def test_vector_env_reproduces_actuator_delay_and_the_per_vehicle_ins_fallback():
     delayed = [{"kind": "actuator_delay", "cycles": 2, "probability": 0.5}]
     _assert_reproduces(_rollout_pair("FinUUV-Straight-v0", n=3, steps=12, degradation=delayed))
@@ -179,3 +186,36 @@ def test_sb3_adapter_trains_ppo_and_follows_sb3_conventions():
     again = make_sb3_vec_env("FinUUV-Straight-v0", n_envs=2, seed=5)
     first = again.reset()
     np.testing.assert_array_equal(first, make_sb3_vec_env("FinUUV-Straight-v0", n_envs=2, seed=5).reset())
+
+
+def test_sb3_adapter_infos_carry_every_info_key_of_the_vector_env_per_sub_env():
+    from fin_env.envs.sb3 import FinUUVSB3VecEnv
+
+    kwargs = {"degradation": [{"kind": "mass_error", "buoyancy_offset_n": 1.0, "probability": 0.5}]}
+    adapter = FinUUVSB3VecEnv("FinUUV-Straight-v0", 6, **kwargs)
+    picked = FinUUVSB3VecEnv("FinUUV-Straight-v0", 6, info_keys=["is_success", "termination_reason"], **kwargs)
+    venv = FinUUVVectorEnv("FinUUV-Straight-v0", num_envs=6, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+    adapter.seed(3)
+    picked.seed(3)
+    adapter.reset()
+    picked.reset()
+    venv.reset(seed=3)
+    actions = np.zeros((6, 6), dtype=np.float32)
+    reasons = set()
+    for _ in range(40):
+        _, _, dones, infos = adapter.step(actions)
+        _, _, _, picked_infos = picked.step(actions)
+        _, _, terminated, truncated, info = venv.step(actions)
+        np.testing.assert_array_equal(dones, terminated | truncated)
+        for i in range(6):
+            expected = {k: info[k][i] for k in info if not k.startswith(("_", "final")) and info[f"_{k}"][i]}
+            got = {k: v for k, v in infos[i].items() if k not in ("terminal_observation", "TimeLimit.truncated")}
+            assert got == expected
+            assert picked_infos[i].keys() - {"terminal_observation", "TimeLimit.truncated"} == {
+                k for k in ("is_success", "termination_reason") if k in expected
+            }
+            if dones[i]:
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], info["final_obs"][i])
+                assert infos[i]["TimeLimit.truncated"] == bool(truncated[i] and not terminated[i])
+        reasons |= {x.get("termination_reason") for x in infos} - {None}
+    assert reasons == {"surfaced"}  # some vehicles failed, so the sparse key was exercised
