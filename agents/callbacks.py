@@ -1,4 +1,4 @@
-"""SB3 callbacks: the environment's named reward terms and estimation error as TensorBoard scalars."""
+"""SB3 callbacks: reward terms and estimation error as TensorBoard scalars, VecNormalize statistics of best models."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from collections import defaultdict
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["RewardTermsCallback"]
+__all__ = ["RewardTermsCallback", "SaveBestVecNormalize"]
 
 
 class RewardTermsCallback(BaseCallback):
@@ -35,3 +35,21 @@ class RewardTermsCallback(BaseCallback):
             if values:
                 self.logger.record(key, float(np.mean(values)))
         self._sums.clear()
+
+
+class SaveBestVecNormalize(BaseCallback):
+    """``EvalCallback(callback_on_new_best=...)``: save the training env's VecNormalize beside ``best_model.zip``.
+
+    Writes ``<folder>/best_model_vecnormalize.pkl`` each time the evaluation finds a new best model, so that the best
+    model is evaluated on the observation statistics it was trained with, not the run's final ones.
+    """
+
+    def __init__(self, folder: str, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.folder = folder
+
+    def _on_step(self) -> bool:
+        normalizer = self.model.get_vec_normalize_env()
+        if normalizer is not None:
+            normalizer.save(f"{self.folder}/best_model_vecnormalize.pkl")
+        return True

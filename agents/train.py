@@ -1,9 +1,10 @@
 """Train PPO or SAC on a FinUUV environment with rl-zoo3's config format, flags and log layout.
 
-``logs/<algo>/<env>_<n>/`` holds ``<env>.zip`` (final model), ``best_model.zip`` and ``evaluations.npz``
-(EvalCallback), ``checkpoints/`` (CheckpointCallback, with the VecNormalize statistics), ``vecnormalize.pkl``,
-``config.yml`` (the hyperparameters used) and ``args.yml``; TensorBoard runs go under ``-tb DIR``. ``--resume``
-continues the newest run of that algorithm and environment from its last checkpoint.
+``logs/<algo>/<env>_<n>/`` holds ``<env>.zip`` (final model), ``best_model.zip`` with its own
+``best_model_vecnormalize.pkl`` and ``evaluations.npz`` (EvalCallback), ``checkpoints/`` (CheckpointCallback, with
+the VecNormalize statistics), ``vecnormalize.pkl``, ``config.yml`` (the hyperparameters used) and ``args.yml``;
+TensorBoard runs go under ``-tb DIR``. ``--resume`` continues the newest run of that algorithm and environment from
+its last checkpoint.
 """
 
 from __future__ import annotations
@@ -257,7 +258,7 @@ def train(
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.callbacks import RewardTermsCallback
+    from agents.callbacks import RewardTermsCallback, SaveBestVecNormalize
 
     if algo not in ALGOS:
         raise ConfigError(f"--algo {algo!r}: use one of {list(ALGOS)}")
@@ -335,6 +336,7 @@ def train(
             n_eval_episodes=eval_episodes,
             deterministic=True,
             verbose=verbose,
+            callback_on_new_best=SaveBestVecNormalize(str(run_dir)) if params.normalize else None,
         ),
     ]
     start = time.perf_counter()

@@ -78,9 +78,11 @@ def task_docstring(
     history: str = "- v0: initial release.",
 ) -> str:
     """Assemble a task's Markdown docstring (Description … Version History)."""
-    shown = ", ".join(f"{k} {v:g}" for k, v in weights.items())
+    shown = ", ".join(f"{k} {v:g}" for k, v in {**weights, "action_rate": 0.0}.items())
     rewards_text = (
-        f'{rewards}\n\nEach named term is reported in `info["reward_<name>"]` and they are summed; they are '
+        f"{rewards} Every task also has `action_rate` = −w·mean((a_t − a_{{t−1}})²) over the applied (clipped) "
+        "actions, a_{−1} = 0 at reset, which smooths fin chatter (weight 0 by default)."
+        '\n\nEach named term is reported in `info["reward_<name>"]` and they are summed; they are '
         "computed on the true state. A physical failure costs −10."
     )
     return "\n".join(

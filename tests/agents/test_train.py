@@ -51,8 +51,13 @@ def test_train_2048_steps_writes_the_zoo_layout(
     result = json.loads(capsys.readouterr().out)
     run = Path(result["run_dir"])
     assert run == tmp_path / "logs" / "ppo" / "FinUUV-Straight-v0_1" and result["timesteps"] >= 2048
-    for name in ("FinUUV-Straight-v0.zip", "best_model.zip", "evaluations.npz", "vecnormalize.pkl", "config.yml"):
+    names = ("FinUUV-Straight-v0.zip", "best_model.zip", "best_model_vecnormalize.pkl", "vecnormalize.pkl")
+    for name in (*names, "config.yml", "evaluations.npz"):
         assert (run / name).is_file(), name
+    with (run / "best_model_vecnormalize.pkl").open("rb") as handle:
+        best_stats = pickle.load(handle)
+    best = load_trained_policy(str(run / "best_model.zip"))  # evaluated on the statistics it was saved with
+    np.testing.assert_array_equal(best.vec_normalize.obs_rms.mean, best_stats.obs_rms.mean)
     evaluations = np.load(run / "evaluations.npz")
     assert list(evaluations["timesteps"]) == [1024, 2048]
     config = yaml.safe_load((run / "config.yml").read_text())
