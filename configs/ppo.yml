@@ -21,12 +21,22 @@ default: &default
 
 FinUUV-Straight-v0:                # the bundled ppo-straight: `fin-env train --algo ppo --env FinUUV-Straight-v0`
   <<: *default
-  n_timesteps: !!float 4e5
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  n_steps: 256
+  batch_size: 512
+  learning_rate: lin_3e-4          # linear decay to 0: without it the policy degraded after ~1 M steps
+  policy_kwargs:
+    net_arch: [128, 128]
+    log_std_init: -1.0
   env_kwargs:
+    # action_rate penalises the change of the action between cycles: without it PPO's heading chattered ±3-6 deg
+    # around the command (nominal heading RMS 1.8 deg against the controller's 1.4)
+    reward_weights: {heading: 1.0, speed: 1.0, attitude: 0.5, effort: 0.05, action_rate: 0.5}
     degradation:
       - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.5}
 
-FinUUV-Turn-v0:                    # the bundled ppo-turn: `fin-env train --algo ppo --env FinUUV-Turn-v0`
+FinUUV-Turn-v0:                    # the bundled ppo-turn: `fin-env train --algo ppo --env FinUUV-Turn-v0 --vec-env dummy`
   <<: *default
   env_kwargs:
     degradation:
