@@ -3,7 +3,7 @@
 ``step_cycles_batch`` and ``integrate_cycles_batch`` run, for each vehicle ``v`` in a ``prange`` loop, exactly the
 single-vehicle path of ``Plant`` (``kernel.command_and_integrate`` on row ``v`` of every array), so they reproduce a
 ``Plant`` given the same parameters and commands to the last bit. ``BatchPlant.step_cycle`` with N > 1 runs the
-SIMD kernel ``lanes.lane_cycles`` instead (``lanes.lane_width(N)`` vehicles per vector block, blocks in parallel): about
+SIMD kernel ``lanes.lane_cycles`` instead (``lanes.LANES`` vehicles per vector block, blocks in parallel): about
 2–3× the vehicle cycles per second, equal to ``Plant`` to rounding (fused multiply-adds; the tests hold it to 1e-9
 over a 15 s run and observe about 1e-14). With N = 1 it runs ``Plant``'s kernel on the calling thread (bit-identical).
 Vehicles share the design (fins, kinematics library, cycle and ``n_sub``) but each has its own packed parameters
@@ -32,7 +32,7 @@ from fin_env.dynamics.kernel import (
     phase_basis_table,
     rk4_cycle,
 )
-from fin_env.dynamics.lanes import lane_cycles, lane_width
+from fin_env.dynamics.lanes import LANES, lane_cycles
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, STATE_DIM, PlantModifiers, pack_params
 from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
 
@@ -269,11 +269,10 @@ class BatchPlant:
         self._update_block_diagonal()
 
     def _update_block_diagonal(self) -> None:
-        width = lane_width(self.n_vehicles)
-        n_blocks = -(-self.n_vehicles // width)
-        padded = np.ones(n_blocks * width, dtype=np.bool_)
+        n_blocks = -(-self.n_vehicles // LANES)
+        padded = np.ones(n_blocks * LANES, dtype=np.bool_)
         padded[: self.n_vehicles] = self._diagonal
-        self._block_diagonal = np.asarray(padded.reshape(n_blocks, width).all(axis=1), dtype=np.bool_)
+        self._block_diagonal = np.asarray(padded.reshape(n_blocks, LANES).all(axis=1), dtype=np.bool_)
 
     def reset(
         self,
@@ -345,7 +344,7 @@ class BatchPlant:
                 self.record_xdot[0],
                 self._work[0],
             )
-        else:  # the SIMD kernel: lane_width(N) vehicles per vector block, blocks in parallel
+        else:  # the SIMD kernel: LANES vehicles per vector block, blocks in parallel
             lane_cycles(
                 self.library.tables,
                 thrust,

@@ -1,8 +1,7 @@
 """The batched RK4 fin cycle across vehicles: the arithmetic of ``kernel``, laid out so the compiler vectorises it.
 
 ``kernel.tabulated_derivative`` evaluates ẋ of one vehicle with every intermediate in a scalar register; here the
-same expressions run for a block of ``lane_width(N)`` vehicles at once (``LANES``, or ``NARROW_LANES`` for small
-batches), one vehicle per SIMD lane. Every per-vehicle number
+same expressions run for a block of ``LANES`` vehicles at once, one vehicle per SIMD lane. Every per-vehicle number
 (state, stage derivatives, packed parameters, fin force tables) is transposed once per cycle into a structure of
 arrays whose innermost (fastest) index is the lane, and ẋ is one loop over the lanes with no inner loop of unknown
 length and no branch, so LLVM turns it into vector instructions (AVX2/AVX-512 on x86). What it takes:
@@ -23,7 +22,7 @@ last bit (up to the sign of zeros); the tests hold it to 1e-9 against ``Plant`` 
 
 Layout of a block's work arrays (flat, row-major, the lane last): state ``x`` and stage input (13, L), stage
 derivatives (4, 13, L), lane parameters (P, L), lane fin tables (n_fins, n_U, 2, n_coef, L). A block whose
-vehicles run out (N not a multiple of the width) fills its idle lanes with copies of its first vehicle and writes
+vehicles run out (N not a multiple of ``LANES``) fills its idle lanes with copies of its first vehicle and writes
 nothing back from them.
 """
 
@@ -66,12 +65,9 @@ from fin_env.dynamics.packing import (
 )
 from fin_env.dynamics.rigid_body import gravity_direction_body, quaternion_rate, rotate_body_to_ned, rotate_ned_to_body
 
-__all__ = ["LANES", "LANE_SHAPES", "NARROW_LANES", "lane_cycles", "lane_width"]
+__all__ = ["LANES", "LANE_SHAPES", "lane_cycles"]
 
 LANES = 16  # vehicles per block: one lane each (4 AVX2 / 2 AVX-512 vectors of float64)
-NARROW_LANES = 8  # the block width of batches of at most 8 vehicles (no idle half-block)
-# the block width as a compile-time constant: numba types a tuple by its length (see ``_lane_derivative``'s dims)
-_WIDE, _NARROW = (0,) * LANES, (0,) * NARROW_LANES
 # (n_fins, n_U, n_coef) of the fin tables the lane kernel is compiled for (the bundled two- and four-fin designs);
 # any other design runs the scalar ``kernel.rk4_cycle`` per vehicle inside the same parallel loop
 LANE_SHAPES = ((2, 3, 5), (4, 3, 5))
@@ -94,17 +90,13 @@ def _jit_contract(func: F) -> F:
     return cast(F, numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})(func))
 
 
-@jit
-def lane_width(n_vehicles: int) -> int:
-    """Vehicles per SIMD block for a batch of ``n_vehicles``: ``NARROW_LANES`` up to that many, else ``LANES``."""
-    return NARROW_LANES if n_vehicles <= NARROW_LANES else LANES
+_X = STATE_DIM * LANES  # floats in one (13, L) state block
 
 
 @jit
-def _row(
-    lp: np.ndarray, row: int, ln: int, L: int, u: float, v: float, w: float, p: float, q: float, r: float
-) -> float:
-    """Lane ``ln`` (of ``L``) of the matrix row at parameter offset ``row`` times [u, v, w, p, q, r] (``_row_dot``)."""
+def _row(lp: np.ndarray, row: int, ln: int, u: float, v: float, w: float, p: float, q: float, r: float) -> float:
+    """Lane ``ln`` of the matrix row at parameter offset ``row`` times [u, v, w, p, q, r], as ``kernel._row_dot``."""
+    L = LANES
     acc = 0.0
     acc += lp[row * L + ln] * u
     acc += lp[(row + 1) * L + ln] * v
@@ -125,7 +117,7 @@ def _lane_derivative(
     s: int,
     stage: int,
     diagonal: bool,
-    dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...], tuple[int, ...]],
+    dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
     hw: np.ndarray,
     dst: np.ndarray,
 ) -> None:
@@ -142,13 +134,14 @@ def _lane_derivative(
         s: substep index.
         stage: 0, 1 or 2 (stage time t, t + dt/2, t + dt).
         diagonal: every lane's mass matrices are diagonal (a compile-time constant).
-        dims: four tuples of zeros whose lengths are (n_fins, n_U, n_coef, L): numba types a tuple by its length, so
+        dims: three tuples of zeros whose lengths are (n_fins, n_U, n_coef): numba types a tuple by its length, so
             the compiled code sees the sizes as constants and unrolls the loops over fins, grid points and
-            coefficients (which would otherwise stop the lane loop from vectorising), and the block width L.
+            coefficients (which would otherwise stop the lane loop from vectorising).
         hw: (7·L,) scratch: the wrench τ (6, L) and u_r (L,) between the hull, fin and output loops.
         dst: (13·L,) receives ẋ, lane last.
     """
-    n_fins, n_u, n_coef, L = len(dims[0]), len(dims[1]), len(dims[2]), len(dims[3])
+    L = LANES
+    n_fins, n_u, n_coef = len(dims[0]), len(dims[1]), len(dims[2])
     g_first = grid[0]
     g_last = grid[n_u - 1]
     for ln in range(L):
@@ -182,18 +175,18 @@ def _lane_derivative(
             b2y = lp[(P_MA + 28) * L + ln] * q
             b2z = lp[(P_MA + 35) * L + ln] * r
         else:
-            a1x = _row(lp, P_MRB, ln, L, u, v, w, p, q, r)
-            a1y = _row(lp, P_MRB + 6, ln, L, u, v, w, p, q, r)
-            a1z = _row(lp, P_MRB + 12, ln, L, u, v, w, p, q, r)
-            a2x = _row(lp, P_MRB + 18, ln, L, u, v, w, p, q, r)
-            a2y = _row(lp, P_MRB + 24, ln, L, u, v, w, p, q, r)
-            a2z = _row(lp, P_MRB + 30, ln, L, u, v, w, p, q, r)
-            b1x = _row(lp, P_MA, ln, L, ur, vr, wr, p, q, r)
-            b1y = _row(lp, P_MA + 6, ln, L, ur, vr, wr, p, q, r)
-            b1z = _row(lp, P_MA + 12, ln, L, ur, vr, wr, p, q, r)
-            b2x = _row(lp, P_MA + 18, ln, L, ur, vr, wr, p, q, r)
-            b2y = _row(lp, P_MA + 24, ln, L, ur, vr, wr, p, q, r)
-            b2z = _row(lp, P_MA + 30, ln, L, ur, vr, wr, p, q, r)
+            a1x = _row(lp, P_MRB, ln, u, v, w, p, q, r)
+            a1y = _row(lp, P_MRB + 6, ln, u, v, w, p, q, r)
+            a1z = _row(lp, P_MRB + 12, ln, u, v, w, p, q, r)
+            a2x = _row(lp, P_MRB + 18, ln, u, v, w, p, q, r)
+            a2y = _row(lp, P_MRB + 24, ln, u, v, w, p, q, r)
+            a2z = _row(lp, P_MRB + 30, ln, u, v, w, p, q, r)
+            b1x = _row(lp, P_MA, ln, ur, vr, wr, p, q, r)
+            b1y = _row(lp, P_MA + 6, ln, ur, vr, wr, p, q, r)
+            b1z = _row(lp, P_MA + 12, ln, ur, vr, wr, p, q, r)
+            b2x = _row(lp, P_MA + 18, ln, ur, vr, wr, p, q, r)
+            b2y = _row(lp, P_MA + 24, ln, ur, vr, wr, p, q, r)
+            b2z = _row(lp, P_MA + 30, ln, ur, vr, wr, p, q, r)
         munk = lp[P_MUNK * L + ln]
         t0 = (a1y * r - a1z * q) + (b1y * r - b1z * q)
         t1 = (a1z * p - a1x * r) + (b1z * p - b1x * r)
@@ -340,12 +333,12 @@ def _lane_derivative(
             n4 = lp[(P_MINV + 28) * L + ln] * t4
             n5 = lp[(P_MINV + 35) * L + ln] * t5
         else:
-            n0 = _row(lp, P_MINV, ln, L, t0, t1, t2, t3, t4, t5)
-            n1 = _row(lp, P_MINV + 6, ln, L, t0, t1, t2, t3, t4, t5)
-            n2 = _row(lp, P_MINV + 12, ln, L, t0, t1, t2, t3, t4, t5)
-            n3 = _row(lp, P_MINV + 18, ln, L, t0, t1, t2, t3, t4, t5)
-            n4 = _row(lp, P_MINV + 24, ln, L, t0, t1, t2, t3, t4, t5)
-            n5 = _row(lp, P_MINV + 30, ln, L, t0, t1, t2, t3, t4, t5)
+            n0 = _row(lp, P_MINV, ln, t0, t1, t2, t3, t4, t5)
+            n1 = _row(lp, P_MINV + 6, ln, t0, t1, t2, t3, t4, t5)
+            n2 = _row(lp, P_MINV + 12, ln, t0, t1, t2, t3, t4, t5)
+            n3 = _row(lp, P_MINV + 18, ln, t0, t1, t2, t3, t4, t5)
+            n4 = _row(lp, P_MINV + 24, ln, t0, t1, t2, t3, t4, t5)
+            n5 = _row(lp, P_MINV + 30, ln, t0, t1, t2, t3, t4, t5)
         dst[I_NU * L + ln] = n0
         dst[(I_NU + 1) * L + ln] = n1
         dst[(I_NU + 2) * L + ln] = n2
@@ -364,7 +357,7 @@ def _block_rk4(
     v0: int,
     n_valid: int,
     diagonal: bool,
-    dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...], tuple[int, ...]],
+    dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
     record_x: np.ndarray,
     record_xdot: np.ndarray,
 ) -> None:
@@ -375,13 +368,13 @@ def _block_rk4(
     Transposes their states, parameters and fin tables into lane-last work arrays, runs the RK4 substeps over
     ``_lane_derivative`` and writes the states and records of the valid lanes back.
     """
-    n_fins, n_u, n_coef, L = len(dims[0]), len(dims[1]), len(dims[2]), len(dims[3])
-    X = STATE_DIM * L  # floats in one (13, L) state block
+    L = LANES
+    n_fins, n_u, n_coef = len(dims[0]), len(dims[1]), len(dims[2])
     n_par = params.shape[1]
     n_tab = n_fins * n_u * 2 * n_coef
-    x = np.empty(X)
-    stage_x = np.empty(X)
-    k = np.empty((4, X))
+    x = np.empty(_X)
+    stage_x = np.empty(_X)
+    k = np.empty((4, _X))
     hw = np.empty(7 * L)
     lp = np.empty(n_par * L)
     lt = np.empty(n_tab * L)
@@ -400,19 +393,19 @@ def _block_rk4(
         for i in range(STATE_DIM):
             for ln in range(n_valid):
                 record_x[v0 + ln, s, i] = x[i * L + ln]
-        for i in range(X):
+        for i in range(_X):
             stage_x[i] = x[i]
         for j in range(4):
             stage_time = (j + 1) // 2  # stages at t, t + dt/2, t + dt/2, t + dt
             _lane_derivative(stage_x, lp, lt, grid, basis, s, stage_time, diagonal, dims, hw, k[j])
             if j < 3:
                 h = 0.5 * dt if j < 2 else dt
-                for i in range(X):
+                for i in range(_X):
                     stage_x[i] = x[i] + h * k[j, i]
         for i in range(STATE_DIM):
             for ln in range(n_valid):
                 record_xdot[v0 + ln, s, i] = k[0, i * L + ln]
-        for i in range(X):
+        for i in range(_X):
             x[i] += dt / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
         for ln in range(L):
             a = x[I_QUAT * L + ln]
@@ -444,24 +437,20 @@ def _block_cycle(
     n_coef: int,
     record_x: np.ndarray,
     record_xdot: np.ndarray,
-    lanes: tuple[int, ...],
 ) -> None:
-    """``_block_rk4`` specialised on the table shape (``LANE_SHAPES``), ``diagonal`` and width, else the scalar kernel.
-
-    The block width is the length of ``lanes`` (``_NARROW`` or ``_WIDE``), a compile-time constant inside.
-    """
+    """``_block_rk4`` specialised on the table shape (``LANE_SHAPES``) and ``diagonal``, else the scalar kernel."""
     # literal tuples and True/False: compile-time sizes and flag inside (one specialisation each)
     args = (states, params, tables, grid, basis, v0, n_valid)
     if n_u == 3 and n_coef == 5 and n_fins == 2:
         if diagonal:
-            _block_rk4(*args, True, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0), lanes), record_x, record_xdot)
+            _block_rk4(*args, True, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
         else:
-            _block_rk4(*args, False, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0), lanes), record_x, record_xdot)
+            _block_rk4(*args, False, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
     elif n_u == 3 and n_coef == 5 and n_fins == 4:
         if diagonal:
-            _block_rk4(*args, True, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0), lanes), record_x, record_xdot)
+            _block_rk4(*args, True, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
         else:
-            _block_rk4(*args, False, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0), lanes), record_x, record_xdot)
+            _block_rk4(*args, False, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
     else:
         work = np.empty((WORK_ROWS, STATE_DIM))
         for v in range(v0, v0 + n_valid):
@@ -476,6 +465,17 @@ def _block_cycle(
                 record_xdot[v],
                 work,
             )
+
+
+@jit
+def _blocks_are_diagonal(diagonal: np.ndarray, out: np.ndarray) -> None:
+    """``out[b]`` = every vehicle of lane block b has diagonal mass matrices (``diagonal`` per vehicle, (N,))."""
+    n = diagonal.shape[0]
+    for b in range(out.shape[0]):
+        flag = True
+        for v in range(b * LANES, min(n, (b + 1) * LANES)):
+            flag = flag and diagonal[v]
+        out[b] = flag
 
 
 @jit(parallel=True)
@@ -498,7 +498,7 @@ def lane_cycles(
     n_u: int,
     n_coef: int,
 ) -> None:
-    """``kernel.command_and_integrate`` for every vehicle, ``lane_width(N)`` vehicles per SIMD block, in parallel.
+    """``kernel.command_and_integrate`` for every vehicle, ``LANES`` vehicles per SIMD block, blocks in parallel.
 
     Every per-vehicle array has the vehicle first, as in ``batch.step_cycles_batch``; the results equal that
     kernel's (see the module docstring).
@@ -515,7 +515,7 @@ def lane_cycles(
         params: (N, P) packed parameters, all with the same cycle duration.
         speed_grid: the library's inflow-speed grid (n_U,).
         basis: ``kernel.phase_basis_table`` of the cycle, (n_sub, 3, n_coef).
-        diagonal: (n_blocks,) per block of ``lane_width(N)`` vehicles: all have diagonal mass matrices.
+        diagonal: (n_blocks,) per block of ``LANES`` vehicles: all have diagonal mass matrices.
         record_x: (N, ≥ n_sub, 13) out: each vehicle's state at the start of each substep.
         record_xdot: (N, ≥ n_sub, 13) out: its derivative.
         n_fins: ``tables.shape[1]``.
@@ -524,11 +524,10 @@ def lane_cycles(
             the scalar ``kernel.rk4_cycle`` per vehicle (bit-identical to ``Plant``, slower).
     """
     n = states.shape[0]
-    width = lane_width(n)
-    n_blocks = (n + width - 1) // width
+    n_blocks = (n + LANES - 1) // LANES
     for b in prange(n_blocks):
-        v0 = b * width
-        n_valid = min(width, n - v0)
+        v0 = b * LANES
+        n_valid = min(LANES, n - v0)
         for v in range(v0, v0 + n_valid):
             build_command_table(
                 library,
@@ -539,8 +538,18 @@ def lane_cycles(
                 composition,
                 tables[v],
             )
-        args = (states, params, tables, speed_grid, basis, v0, n_valid, diagonal[b], n_fins, n_u, n_coef)
-        if width == NARROW_LANES:
-            _block_cycle(*args, record_x, record_xdot, _NARROW)
-        else:
-            _block_cycle(*args, record_x, record_xdot, _WIDE)
+        _block_cycle(
+            states,
+            params,
+            tables,
+            speed_grid,
+            basis,
+            v0,
+            n_valid,
+            diagonal[b],
+            n_fins,
+            n_u,
+            n_coef,
+            record_x,
+            record_xdot,
+        )

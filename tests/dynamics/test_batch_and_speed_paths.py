@@ -24,7 +24,7 @@ from fin_env.dynamics.batch import BatchPlant, build_command_tables, integrate_c
 from fin_env.dynamics.fins import build_command_table, harmonic_basis
 from fin_env.dynamics.integrate import integrate_cycle, integrate_cycle_reference
 from fin_env.dynamics.kernel import mass_matrices_are_diagonal, phase_basis_table
-from fin_env.dynamics.lanes import LANE_SHAPES, LANES, NARROW_LANES, lane_width
+from fin_env.dynamics.lanes import LANE_SHAPES, LANES
 from fin_env.dynamics.packing import (
     I_NU,
     I_QUAT,
@@ -370,7 +370,7 @@ def varied_modifiers(n: int) -> list[PlantModifiers]:
 
 
 @pytest.mark.parametrize("vehicle_name", ["two_fin", "four_fin"])
-@pytest.mark.parametrize("n", [1, 7, 9, 64])
+@pytest.mark.parametrize("n", [1, 7, 64])
 def test_simd_batch_matches_single_plants_over_15_s(vehicle_name: str, n: int, rng: np.random.Generator) -> None:
     """Vehicle v of the (SIMD for N > 1) batch equals a Plant with its parameters and commands, 15 s, to 1e-9."""
     vehicle = load_vehicle(vehicle_name)
@@ -389,13 +389,9 @@ def test_simd_batch_matches_single_plants_over_15_s(vehicle_name: str, n: int, r
         assert np.ptp(batch.states[:, I_NU]) > 0.05 and np.ptp(batch.states[:, 0]) > 0.1
 
 
-@pytest.mark.parametrize("n", [NARROW_LANES, LANES + 3])
-def test_simd_batch_with_a_dense_vehicle_in_a_block(n: int, two_fin: VehicleConfig, rng: np.random.Generator) -> None:
-    """One vehicle with dense mass matrices sends its lane block down the dense products; all still match.
-
-    Eight vehicles fill one narrow block (``NARROW_LANES``); LANES + 3 take a full wide block and a partial one.
-    """
-    assert lane_width(n) == (NARROW_LANES if n <= NARROW_LANES else LANES)
+def test_simd_batch_with_a_dense_vehicle_in_a_block(two_fin: VehicleConfig, rng: np.random.Generator) -> None:
+    """One vehicle with dense mass matrices sends its lane block down the dense products; all still match."""
+    n = LANES + 3
     modifiers = varied_modifiers(n)
     batch = BatchPlant(two_fin, n, modifiers)
     singles = [Plant(two_fin, m) for m in modifiers]
@@ -404,8 +400,7 @@ def test_simd_batch_with_a_dense_vehicle_in_a_block(n: int, two_fin: VehicleConf
     params[2] = dense
     batch.params = params
     singles[2].params = dense
-    assert batch._block_diagonal.shape == (-(-n // lane_width(n)),)
-    assert not batch._block_diagonal[0] and batch._block_diagonal[1:].all()
+    assert not batch._block_diagonal[0] and batch._block_diagonal[1]
     for i, plant in enumerate(singles):
         batch.states[i] = plant.state[:] = STARTS[i % len(STARTS)]
     assert assert_batch_tracks_plants(batch, singles, rng, seconds=6.0) <= SIMD_TOL
