@@ -157,8 +157,12 @@ def bench_vector_env(env_id: str, num_envs: int, env_steps: int = 20_000, repeat
     return rate
 
 
-def bench_ppo(make_envs: dict[str, Callable[[], Any]], steps: int = PPO_STEPS, repeats: int = 3) -> dict[str, float]:
+def bench_ppo(
+    make_envs: dict[str, Callable[[], Any]], steps: int = PPO_STEPS, repeats: int = 3
+) -> dict[str, float | list[float]]:
     """Environment steps per second of SB3 PPO ``learn(steps)`` on each env of ``make_envs``, median of ``repeats``.
+
+    Also ``<name>_runs``: every timed run's rate, in run order (run i of each env belongs to round i).
 
     Rollouts of 1024 steps (``n_steps`` × n_envs), batch 256, CPU, one torch thread. Each env gets a warm-up run,
     then the timed runs alternate between the envs (A, B, A, B, ...), each on a fresh model, so a slow spell of the
@@ -187,7 +191,9 @@ def bench_ppo(make_envs: dict[str, Callable[[], Any]], steps: int = PPO_STEPS, r
         torch.set_num_threads(threads)
         for env in envs.values():
             env.close()
-    return {name: statistics.median(values) for name, values in rates.items()}
+    result: dict[str, float | list[float]] = {name: statistics.median(values) for name, values in rates.items()}
+    result.update({f"{name}_runs": values for name, values in rates.items()})
+    return result
 
 
 def bench_envs(
@@ -204,7 +210,9 @@ def bench_envs(
 
     Returns:
         ``pendulum_steps_per_s``, ``single_steps_per_s``, ``vector_steps_per_s`` (keyed by num_envs),
-        ``ppo_pendulum_steps_per_s``, ``ppo_fin_steps_per_s``, ``ppo_fin_over_pendulum``, ``single_over_pendulum``,
+        ``ppo_pendulum_steps_per_s``, ``ppo_fin_steps_per_s``, ``ppo_fin_over_pendulum`` (ratio of the medians),
+        ``ppo_fin_over_pendulum_paired`` (median over rounds of the ratio of a round's two runs, which a slow
+        spell of the machine shifts less), ``ppo_rounds`` (every round's two rates), ``single_over_pendulum``,
         ``sim_seconds_per_wall_second`` (single env), ``vector_sim_seconds_per_wall_second``, ``cycle_s``,
         ``ppo_n_envs``, ``ppo_steps``, ``repeats``.
     """
@@ -234,6 +242,9 @@ def bench_envs(
         repeats=repeats,
     )
     result["ppo_pendulum_steps_per_s"], result["ppo_fin_steps_per_s"] = ppo["pendulum"], ppo["fin"]
+    rounds = list(zip(ppo["pendulum_runs"], ppo["fin_runs"], strict=True))  # type: ignore[arg-type]
+    result["ppo_rounds"] = [{"pendulum": p, "fin": f} for p, f in rounds]
+    result["ppo_fin_over_pendulum_paired"] = statistics.median(f / p for p, f in rounds)
     cycle_s = _cycle_s(env_id)
     result["cycle_s"] = cycle_s
     result["sim_seconds_per_wall_second"] = result["single_steps_per_s"] * cycle_s

@@ -55,6 +55,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number > 0, got {text}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number > 0, got {text}")
+    return value
+
+
 def _membership(text: str) -> float:
     value = float(text)
     if not -1.0 <= value <= 1.0:
@@ -129,8 +139,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
         _emit(args, result, f"plant speed ({vehicle.name}, median of {args.repeats} runs of {args.cycles} cycles)")
         return 0
     progress = None if args.json else (lambda what: print(f"  timing {what} ...", file=sys.stderr, flush=True))
-    result = bench_envs(args.env, repeats=args.repeats, progress=progress)
-    _emit(args, result, f"env speed ({args.env}, medians of {args.repeats} runs; PPO {result['ppo_steps']} steps)")
+    result = bench_envs(args.env, repeats=args.repeats, progress=progress, ppo_n_envs=args.ppo_n_envs)
+    _emit(
+        args,
+        result,
+        f"env speed ({args.env}, medians of {args.repeats} runs; PPO {result['ppo_steps']} steps, "
+        f"n_envs {result['ppo_n_envs']})",
+    )
     return 0
 
 
@@ -387,6 +402,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cycles", type=int, default=2000, help="fin cycles per timed run (default 2000)")
     p.add_argument("--repeats", type=int, default=3, help="timed runs; the median is reported (default 3)")
     p.add_argument("--env", default="FinUUV-Straight-v0", help="FinUUV ID to time (default FinUUV-Straight-v0)")
+    p.add_argument(
+        "--ppo-n-envs", type=_positive_int, default=8, help="envs of both PPO runs (default 8; the SIMD block is 16)"
+    )
     p = parsers["maneuver"]
     p.add_argument("name", choices=["straight", "yaw", "climb", "hover"], help="the maneuver")
     p.add_argument("--vehicle", default=None, help="vehicle (default: the maneuver's own; two_fin, four_fin or a YAML)")

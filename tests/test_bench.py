@@ -24,3 +24,7 @@ def test_bench_envs_reports_every_key_of_the_contract() -> None:
     assert result["ppo_fin_over_pendulum"] == pytest.approx(
         result["ppo_fin_steps_per_s"] / result["ppo_pendulum_steps_per_s"]
     )
+    (only,) = result["ppo_rounds"]  # one round: the paired ratio is that round's
+    assert only["pendulum"] == result["ppo_pendulum_steps_per_s"] and only["fin"] == result["ppo_fin_steps_per_s"]
+    assert result["ppo_fin_over_pendulum_paired"] == pytest.approx(only["fin"] / only["pendulum"])
+    assert result["ppo_n_envs"] == 2
