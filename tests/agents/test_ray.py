@@ -174,7 +174,7 @@ def test_search_space_starts_from_the_zoo_entry_and_fits_the_budget() -> None:
     names = [p.name for p in SEARCH_SPACE]
     for name in ("learning_rate", "n_steps", "batch_size", "gamma", "gae_lambda", "ent_coef", "net_width"):
         assert name in names
-    base = load_hyperparams("ppo", STRAIGHT).model_dump()
+    base = load_hyperparams("ppo", "FinUUV-Climb-v0").model_dump()  # the shipped default entry
     full = SearchSpace.for_budget(4, 10_000)
     assert full.start_point(base) == {
         "learning_rate": 3e-4,
@@ -186,6 +186,9 @@ def test_search_space_starts_from_the_zoo_entry_and_fits_the_budget() -> None:
         "clip_range": 0.2,
         "net_width": 64,
     }
+    scheduled = load_hyperparams("ppo", STRAIGHT).model_dump()  # learning_rate: lin_3e-4, a schedule, not a point
+    assert scheduled["algo_kwargs"]["learning_rate"] == "lin_3e-4"
+    assert "learning_rate" not in full.start_point(scheduled)
     tiny = SearchSpace.for_budget(4, 1024)  # rollouts of 4 envs must fit 1024 steps between evaluations
     n_steps = next(p for p in tiny.params if p.name == "n_steps")
     assert n_steps.choices == (128, 256) and "n_steps" not in tiny.start_point(base)

@@ -139,7 +139,9 @@ def test_resume_without_a_run_is_one_error(tmp_path: Path, capsys: pytest.Captur
 
 def test_hyperparams_are_validated_and_never_evaluated(tmp_path: Path) -> None:
     params = load_hyperparams("ppo", "FinUUV-Straight-v0")
-    assert params.n_envs == 4 and params.normalize is True and params.algo_kwargs["gamma"] == 0.98
+    assert params.n_envs == 8 and params.normalize is True and params.algo_kwargs["gamma"] == 0.98
+    assert params.env_kwargs["reward_weights"]["action_rate"] == 0.5 and params.policy_kwargs["net_arch"] == [128, 128]
+    assert load_hyperparams("ppo", "FinUUV-Climb-v0").n_envs == 4  # the default entry
     assert _parse_dict_call("dict(net_arch=dict(pi=[64], vf=[32]), log_std_init=-1)") == {
         "net_arch": {"pi": [64], "vf": [32]},
         "log_std_init": -1,
