@@ -21,7 +21,7 @@ from fin_env._compile import jit
 from fin_env.config import ConfigError, VehicleConfig, load_vehicle
 from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
 from fin_env.dynamics.plant import Plant
-from fin_env.envs.rewards import action_rate
+from fin_env.envs.rewards import SHARED_REWARD_WEIGHTS, action_rate
 from fin_env.envs.rows import (
     CMD_DEPTH,
     CMD_HEADING,
@@ -54,16 +54,11 @@ from fin_env.envs.spaces import (
 )
 from fin_env.sensing.estimate import Estimate
 
-__all__ = ["SHARED_REWARD_WEIGHTS", "Commands", "FinUUVEnv"]
+__all__ = ["Commands", "FinUUVEnv"]
 
 ObsMode = Literal["ekf", "truth", "raw_sensors"]
 ActionMode = Literal["continuous", "discrete"]
 # discrete action: kinematics set (thrust, lift memberships) × bias bin, per fin
-# Reward terms every task has after its own (default weights): ``action_rate`` = −w·mean((a_t − a_{t−1})²) over the
-# applied (clipped) actions, a_{−1} = 0 at reset (the observation's previous action). Off by default; a weight of
-# order 0.5 smooths a learned policy's fin chatter.
-SHARED_REWARD_WEIGHTS: dict[str, float] = {"action_rate": 0.0}
-
 DISCRETE_SETS = ((1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (-1.0, 0.0), (0.0, 0.0))  # S_T, S_L+, S_L−, S_R, S_0
 DISCRETE_BIAS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 

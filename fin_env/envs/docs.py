@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from fin_env.envs.rewards import SHARED_REWARD_WEIGHTS
+
 __all__ = ["task_docstring"]
 
 _ACTION = """## Action Space
@@ -78,7 +80,7 @@ def task_docstring(
     history: str = "- v0: initial release.",
 ) -> str:
     """Assemble a task's Markdown docstring (Description … Version History)."""
-    shown = ", ".join(f"{k} {v:g}" for k, v in {**weights, "action_rate": 0.0}.items())
+    shown = ", ".join(f"{k} {v:g}" for k, v in {**weights, **SHARED_REWARD_WEIGHTS}.items())
     rewards_text = (
         f"{rewards} Every task also has `action_rate` = −w·mean((a_t − a_{{t−1}})²) over the applied (clipped) "
         "actions, a_{−1} = 0 at reset, which smooths fin chatter (weight 0 by default)."

@@ -6,7 +6,12 @@ import numpy as np
 
 from fin_env._compile import jit
 
-__all__ = ["action_rate", "bounded_square", "effort"]
+__all__ = ["SHARED_REWARD_WEIGHTS", "action_rate", "bounded_square", "effort"]
+
+# Reward terms every task has after its own (default weights): ``action_rate`` = −w·mean((a_t − a_{t−1})²) over the
+# applied (clipped) actions, a_{−1} = 0 at reset (the observation's previous action). Off by default; a weight of
+# order 0.5 smooths a learned policy's fin chatter.
+SHARED_REWARD_WEIGHTS: dict[str, float] = {"action_rate": 0.0}
 
 
 @jit
