@@ -36,9 +36,18 @@ FinUUV-Straight-v0:                # the bundled ppo-straight: `fin-env train --
     degradation:
       - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.5}
 
-FinUUV-Turn-v0:                    # the bundled ppo-turn: `fin-env train --algo ppo --env FinUUV-Turn-v0 --vec-env dummy`
+FinUUV-Turn-v0:                    # the bundled ppo-turn: `fin-env train --algo ppo --env FinUUV-Turn-v0`
   <<: *default
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  n_steps: 256
+  batch_size: 512
+  learning_rate: lin_3e-4
+  policy_kwargs:
+    net_arch: [128, 128]
+    log_std_init: -1.0
   env_kwargs:
+    reward_weights: {action_rate: 0.5}
     degradation:
       - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.8}
 
