@@ -302,9 +302,13 @@ def _tune_and_train(backend: str, tmp_path: Path) -> dict[str, Any]:
     assert result["complete"] >= 1
     trials = list(csv.DictReader(io.StringIO((out / "trials.csv").read_text())))
     assert len(trials) == 4
-    first = trials[0]  # trial 0 is configs/ppo.yml's entry (its n_steps 512 does not fit this budget)
-    assert (float(first["learning_rate"]), float(first["gamma"]), float(first["gae_lambda"])) == (3e-4, 0.98, 0.95)
-    assert (int(first["batch_size"]), int(first["net_width"]), float(first["ent_coef"])) == (256, 64, 0.0)
+    # trial 0 is configs/ppo.yml's entry where it lies in the space: its learning_rate is a schedule (lin_3e-4),
+    # not a point of the float range, and its n_steps 256 × 8 envs does not fit 1024 steps between evaluations (only
+    # 128 does), so those two are sampled
+    first = trials[0]
+    assert (float(first["gamma"]), float(first["gae_lambda"]), float(first["ent_coef"])) == (0.98, 0.95, 0.0)
+    assert (int(first["n_steps"]), int(first["batch_size"]), int(first["net_width"])) == (128, 512, 128)
+    assert 1e-5 <= float(first["learning_rate"]) <= 1e-3
     best = max((t for t in trials if t["state"] == "complete"), key=lambda t: float(t["mean_reward"]))
     assert int(best["trial"]) == result["best_trial"]
     # the YAML: rl-zoo3 format keyed by env ID, the zoo entry with the best values
