@@ -7,7 +7,7 @@ from typing import Any
 
 from fin_env.config import ConfigError, load_vehicle
 
-__all__ = ["bundled_policies", "load_trained_policy"]
+__all__ = ["bundled_policies", "checkpoint_vecnormalize_path", "load_trained_policy"]
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 
@@ -57,6 +57,11 @@ def load_trained_policy(name: str) -> Any:
     return model
 
 
+def checkpoint_vecnormalize_path(checkpoint: Path) -> Path:
+    """SB3 CheckpointCallback's VecNormalize file of `rl_model_<n>_steps.zip`: `rl_model_vecnormalize_<n>_steps.pkl`."""
+    return checkpoint.with_name(checkpoint.stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl")
+
+
 def _attach_normalizer(model: Any, path: Path) -> Any:
     """Attach the VecNormalize statistics saved beside a model.
 
@@ -65,7 +70,7 @@ def _attach_normalizer(model: Any, path: Path) -> Any:
     """
     candidates = [path.with_name(f"{path.stem}_vecnormalize.pkl")]
     if path.stem.startswith("rl_model_"):
-        candidates.append(path.with_name(path.stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl"))
+        candidates.append(checkpoint_vecnormalize_path(path))
     candidates.append(path.with_name("vecnormalize.pkl"))
     stats = next((c for c in candidates if c.is_file()), candidates[-1])
     if stats.is_file():

@@ -259,6 +259,7 @@ def train(
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.callbacks import RewardTermsCallback, SaveBestVecNormalize
+    from agents.policies import checkpoint_vecnormalize_path
 
     if algo not in ALGOS:
         raise ConfigError(f"--algo {algo!r}: use one of {list(ALGOS)}")
@@ -297,10 +298,7 @@ def train(
     norm_kwargs = params.normalize if isinstance(params.normalize, dict) else {}
     if params.normalize:
         if checkpoint is not None:
-            stats = checkpoint.with_name(
-                checkpoint.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
-            )
-            env = VecNormalize.load(str(stats), env)
+            env = VecNormalize.load(str(checkpoint_vecnormalize_path(checkpoint)), env)
         else:
             env = VecNormalize(env, **norm_kwargs)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False, **norm_kwargs)
