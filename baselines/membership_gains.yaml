@@ -15,8 +15,11 @@ hover:                       # four-fin station keeping (§12.3), retuned for th
   heave:   {kp: 4.0, ki: 1.0, kd: 8.0, low: -1.0, high: 1.0}    # common lift from the depth error, kd on ḋ
   pitch:   {kp: 1.5, ki: 0.5, kd: 0.8, low: -1.0, high: 1.0}    # fore/aft lift; §12.3 5/2/1.5 limit-cycles on cycle-mean rates (4.8× the two-fin authority)
   roll:    {kp: 0.3, ki: 0.1, kd: 0.2, low: -0.3, high: 0.3}    # port/starboard lift; §12.3 1.0/0.8/0.5 limit-cycles on cycle-mean rates
-  surge:   {kp: 2.0, ki: 0.2, kd: 10.0, low: -0.5, high: 0.5}   # common thrust from the body-x position error; kd 10 (§12.3: 6)
+  surge:   {kp: 4.0, ki: 0.2, kd: 14.0, low: -0.5, high: 0.5}   # common thrust from the body-x position error (§12.3: kd 6); see below
   yaw:     {kp: 0.8, ki: 0.1, kd: 0.3, low: -0.3, high: 0.3}    # port/starboard thrust; §12.3 1.25/0.6/0.2 jitters on compass noise
+# Surge 4/0.2/14 (was 2/0.2/10): the softer loop let the vehicle creep aft (the fin-model speed the dead reckoning
+# integrates reads about 2 mm/s high in hover), so the along-track drift had a sign; in 40 held-out seeds (20-59) the
+# 30 s max drift fell from median 0.054 / max 0.095 m to 0.049 / 0.092 m, and seeds 0-19 went from 1 miss to none.
 # The rates the controller sees are fin-cycle means (the EKF and gyro run on cycle-averaged data), half a cycle
 # old, and the command is held for the next cycle. With the §12.3 roll gains (3/1, tuned on instantaneous true
 # rates) that lag makes the lightly damped roll mode (period 3.3 s) a ±7° limit cycle in the yaw turn. Extrapolating

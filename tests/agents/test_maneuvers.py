@@ -68,30 +68,28 @@ def test_controller_acts_on_the_observation_only() -> None:
     assert max(gaps) > 1e-4  # the EKF attitude differs from the true attitude
 
 
-# Target 11 (four-fin hover drift < 0.1 m over 30 s) is set by the noise realisation: the INS holds position on dead
-# reckoning with a position fix (σ = 5 cm per axis) every 10 s. It is judged over seeded runs below; in 40 seeds,
-# 39 were below 0.1 m (median 0.058 m) and seed 0 gave 0.108 m.
-NOISE_DRIVEN_TARGETS = {11}
+# Target 11 (four-fin hover drift < 0.1 m over 30 s) has the thinnest margin: the INS holds position on dead
+# reckoning with a position fix (σ = 5 cm per axis) every 10 s, and lateral drift is unobservable. With the hover
+# surge gains of membership_gains.yaml, seeds 0-59 all stayed below 0.1 m (largest 0.092 m, median about 0.05 m).
 
 
 def test_paper_table_passes_every_target() -> None:
     rows, _ = paper_table(seed=0)
     assert len(rows) == 11
-    failed = [(r.id, r.name, r.value, r.band) for r in rows if not r.passed and r.id not in NOISE_DRIVEN_TARGETS]
-    assert failed == []
+    assert [(r.id, r.name, r.value, r.band) for r in rows if not r.passed] == []
 
 
 def test_hover_drift_target_holds_over_seeded_runs() -> None:
     drifts = np.array([run_maneuver("hover", seed=seed).metrics["position_drift_m"] for seed in range(10)])
-    assert np.median(drifts) < 0.1
-    assert (drifts < 0.1).sum() >= 9, drifts
+    assert (drifts < 0.1).all(), drifts
+    assert np.median(drifts) < 0.075, drifts
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", range(1, 10))
 def test_paper_table_passes_for_other_seeds(seed: int) -> None:
     rows, _ = paper_table(seed=seed)
-    assert [(r.id, r.value) for r in rows if not r.passed and r.id not in NOISE_DRIVEN_TARGETS] == []
+    assert [(r.id, r.value) for r in rows if not r.passed] == []
 
 
 def test_maneuver_cli_json_files_and_errors(capsys: pytest.CaptureFixture[str], tmp_path) -> None:
@@ -118,8 +116,7 @@ def test_paper_cli_json_contract(capsys: pytest.CaptureFixture[str], tmp_path) -
     assert main(["paper", "--json", "--out", str(tmp_path)]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["total"] == 11
-    assert result["passed"] == sum(t["pass"] for t in result["targets"]) >= 10
-    assert all(t["pass"] for t in result["targets"] if t["id"] not in NOISE_DRIVEN_TARGETS)
+    assert result["passed"] == sum(t["pass"] for t in result["targets"]) == 11
     assert all({"id", "name", "value", "band", "pass"} <= set(t) for t in result["targets"])
     report = (tmp_path / "paper_report.md").read_text()
     assert f"{result['passed']} of 11 targets pass" in report
