@@ -19,6 +19,7 @@ machine, ``NUMBA_NUM_THREADS`` for fewer threads. GNU OpenMP is not fork-safe: s
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -317,15 +318,7 @@ class BatchPlant:
             bias_rad: per-fin rotation bias β (rad).
             efficiency: per-fin thrust efficiency η ≥ 0 multiplying all of that fin's forces.
         """
-        thrust, lift, bias, eta = (
-            self._command(name, values)
-            for name, values in (
-                ("thrust_membership", thrust_membership),
-                ("lift_membership", lift_membership),
-                ("bias_rad", bias_rad),
-                ("efficiency", efficiency),
-            )
-        )
+        thrust, lift, bias, eta = self._commands(thrust_membership, lift_membership, bias_rad, efficiency)
         if self.n_vehicles == 1:  # the same per-vehicle kernel, without launching threads
             command_and_integrate(
                 self.library.tables,
@@ -345,26 +338,60 @@ class BatchPlant:
                 self._work[0],
             )
         else:  # the SIMD kernel: LANES vehicles per vector block, blocks in parallel
-            lane_cycles(
-                self.library.tables,
-                thrust,
-                lift,
-                bias,
-                eta,
-                self.composition,
-                self.tables,
-                self.states,
-                self._params,
-                self.library.speed_grid,
-                self.basis,
-                self._block_diagonal,
-                self.record_x,
-                self.record_xdot,
-                self.n_fins,
-                self.tables.shape[2],
-                self.tables.shape[4],
-            )
+            lane_cycles(*self._lane_arguments(thrust, lift, bias, eta))
+        self.advance_clock()
+
+    def lane_arguments(
+        self,
+        thrust_membership: np.ndarray,
+        lift_membership: np.ndarray,
+        bias_rad: np.ndarray,
+        efficiency: np.ndarray,
+    ) -> tuple[Any, ...]:
+        """The arguments of ``lanes.lane_cycles`` (and ``lanes.lane_block`` after the block index) for this command.
+
+        The command is validated as ``step_cycle`` validates it. For a caller that runs ``lane_block`` inside its own
+        parallel loop over ``lanes.n_lane_blocks(N)`` blocks (more per-vehicle work while the record is in cache); it
+        calls ``advance_clock`` afterwards, as ``step_cycle`` does.
+        """
+        return self._lane_arguments(*self._commands(thrust_membership, lift_membership, bias_rad, efficiency))
+
+    def advance_clock(self) -> None:
+        """Count one fin cycle on every vehicle's clock (``time_s``)."""
         self.time_s += self.cycle_s
+
+    def _lane_arguments(
+        self, thrust: np.ndarray, lift: np.ndarray, bias: np.ndarray, eta: np.ndarray
+    ) -> tuple[Any, ...]:
+        return (
+            self.library.tables,
+            thrust,
+            lift,
+            bias,
+            eta,
+            self.composition,
+            self.tables,
+            self.states,
+            self._params,
+            self.library.speed_grid,
+            self.basis,
+            self._block_diagonal,
+            self.record_x,
+            self.record_xdot,
+            self.n_fins,
+            self.tables.shape[2],
+            self.tables.shape[4],
+        )
+
+    def _commands(
+        self, thrust: np.ndarray, lift: np.ndarray, bias: np.ndarray, efficiency: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return (
+            self._command("thrust_membership", thrust),
+            self._command("lift_membership", lift),
+            self._command("bias_rad", bias),
+            self._command("efficiency", efficiency),
+        )
 
     def _command(self, name: str, values: np.ndarray) -> np.ndarray:
         if type(values) is np.ndarray and values.dtype == np.float64 and values.flags.c_contiguous:

@@ -65,7 +65,7 @@ from fin_env.dynamics.packing import (
 )
 from fin_env.dynamics.rigid_body import gravity_direction_body, quaternion_rate, rotate_body_to_ned, rotate_ned_to_body
 
-__all__ = ["LANES", "LANE_SHAPES", "lane_cycles"]
+__all__ = ["LANES", "LANE_SHAPES", "lane_block", "lane_cycles", "n_lane_blocks"]
 
 LANES = 16  # vehicles per block: one lane each (4 AVX2 / 2 AVX-512 vectors of float64)
 # (n_fins, n_U, n_coef) of the fin tables the lane kernel is compiled for (the bundled two- and four-fin designs);
@@ -523,33 +523,88 @@ def lane_cycles(
         n_coef: ``tables.shape[4]``; a (n_fins, n_u, n_coef) in ``LANE_SHAPES`` runs the lane kernel, any other
             the scalar ``kernel.rk4_cycle`` per vehicle (bit-identical to ``Plant``, slower).
     """
-    n = states.shape[0]
-    n_blocks = (n + LANES - 1) // LANES
-    for b in prange(n_blocks):
-        v0 = b * LANES
-        n_valid = min(LANES, n - v0)
-        for v in range(v0, v0 + n_valid):
-            build_command_table(
-                library,
-                thrust_membership[v],
-                lift_membership[v],
-                bias_rad[v],
-                efficiency[v],
-                composition,
-                tables[v],
-            )
-        _block_cycle(
+    for b in prange(n_lane_blocks(states.shape[0])):
+        lane_block(
+            b,
+            library,
+            thrust_membership,
+            lift_membership,
+            bias_rad,
+            efficiency,
+            composition,
+            tables,
             states,
             params,
-            tables,
             speed_grid,
             basis,
-            v0,
-            n_valid,
-            diagonal[b],
+            diagonal,
+            record_x,
+            record_xdot,
             n_fins,
             n_u,
             n_coef,
-            record_x,
-            record_xdot,
         )
+
+
+@jit(inline=True)
+def n_lane_blocks(n_vehicles: int) -> int:
+    """How many blocks of ``LANES`` vehicles ``lane_cycles`` steps (the last one may be partly idle)."""
+    return (n_vehicles + LANES - 1) // LANES
+
+
+@jit
+def lane_block(
+    b: int,
+    library: np.ndarray,
+    thrust_membership: np.ndarray,
+    lift_membership: np.ndarray,
+    bias_rad: np.ndarray,
+    efficiency: np.ndarray,
+    composition: int,
+    tables: np.ndarray,
+    states: np.ndarray,
+    params: np.ndarray,
+    speed_grid: np.ndarray,
+    basis: np.ndarray,
+    diagonal: np.ndarray,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+    n_fins: int,
+    n_u: int,
+    n_coef: int,
+) -> tuple[int, int]:
+    """Block ``b`` of ``lane_cycles`` (its arguments, in its order): latch the tables, integrate the cycle.
+
+    For a caller that fuses more per-vehicle work into the same parallel loop while the block's record is in cache.
+
+    Returns:
+        (first vehicle, number of vehicles) of the block.
+    """
+    v0 = b * LANES
+    n_valid = min(LANES, states.shape[0] - v0)
+    for v in range(v0, v0 + n_valid):
+        build_command_table(
+            library,
+            thrust_membership[v],
+            lift_membership[v],
+            bias_rad[v],
+            efficiency[v],
+            composition,
+            tables[v],
+        )
+    _block_cycle(
+        states,
+        params,
+        tables,
+        speed_grid,
+        basis,
+        v0,
+        n_valid,
+        diagonal[b],
+        n_fins,
+        n_u,
+        n_coef,
+        record_x,
+        record_xdot,
+    )
+    return v0, n_valid

@@ -34,6 +34,7 @@ from fin_env._compile import jit, prange, threads_for
 from fin_env.config import ConfigError
 from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
+from fin_env.dynamics.lanes import lane_block, n_lane_blocks
 from fin_env.envs.base import FinUUVEnv, split_command
 from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
@@ -127,8 +128,10 @@ def _integrate_errors_batch(
             integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
 
 
-@jit(parallel=True)
-def _post_plant_batch(
+@jit
+def _post_plant_rows(
+    v_start: int,
+    v_stop: int,
     states: np.ndarray,
     record_x: np.ndarray,
     record_xdot: np.ndarray,
@@ -181,91 +184,111 @@ def _post_plant_batch(
     terms: np.ndarray,
     integrals: np.ndarray,
 ) -> None:
-    """Everything after the plant, vehicle by vehicle in one parallel loop (one thread wake-up, the record hot).
+    """Everything after the plant for vehicles ``v_start`` … ``v_stop − 1`` (the rest: the step's arrays).
 
-    Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors, attitude
-    EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and the error
-    integrals. The row kernels of the staged path (and of the single env), in the same order; the truth observation
-    and the per-vehicle INS take the staged path.
+    Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
+    attitude EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and
+    the error integrals. The row kernels of the staged path (and of the single env), in the same order. One call per
+    block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
     """
-    n_sub = record_x.shape[1]
-    n_sets, n_u = library.shape[0], library.shape[1]
-    n_veh = states.shape[0]
-    n_chunks = (n_veh + _CHUNK - 1) // _CHUNK
-    for chunk in prange(n_chunks):
-        truth_buf, buf, scratch = sense_scratch(n_sub, n_samples)
-        weights_buf, total_x = np.empty(n_sets), np.empty(n_u)
-        for v in range(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)):
-            truth_row(states[v], record_x[v], cycle_s, truth[v])
-            failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
-            if failure[v] == 0 and not skip[v]:
-                sense_row(
-                    record_x[v],
-                    record_xdot[v],
-                    sensor_params[v],
-                    sensor_state[v],
-                    keys[v],
-                    truth_buf,
-                    buf,
-                    scratch,
-                    aggregates[v],
-                )
-                attitude_row(
-                    aggregates[v],
-                    noise_params[v],
-                    n_samples,
-                    cycle_s,
-                    alignment,
-                    cycles[v] == 0,
-                    x[v],
-                    p[v],
-                    prev_half[v],
-                    attitude[v],
-                    covariance[v],
-                )
-                cycles[v] += 1
-                end, mean = fin_model_speed_row(
-                    library,
-                    thrust[v],
-                    lift[v],
-                    issued_bias[v],
-                    ones[v],
-                    composition,
-                    speed_grid,
-                    cycle_s,
-                    FIN_MODEL_SUBSTEPS,
-                    surge_mass_kg,
-                    x_u,
-                    x_uu,
-                    speed[v],
-                    weights_buf,
-                    total_x,
-                )
-                speed[v] = end
-                navigation_row(
-                    aggregates[v],
-                    attitude[v],
-                    raw_attitude,
-                    mean,
-                    cycle_s,
-                    False,
-                    dr,
-                    time_s[v],
-                    states[v],
-                    fix_noise,
-                    fix_count,
-                    depth_prev,
-                    position,
-                    variance,
-                    next_fix_s,
-                    v,
-                    est[v],
-                )
-                streak[v] = task_step_row(task, truth[v], cmd[v], applied[v], weights, streak[v], terms[v])
-                integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
-            else:
-                for k in range(terms.shape[1]):
-                    terms[v, k] = 0.0
+    truth_buf, buf, scratch = sense_scratch(record_x.shape[1], n_samples)
+    weights_buf, total_x = np.empty(library.shape[0]), np.empty(library.shape[1])
+    for v in range(v_start, v_stop):
+        truth_row(states[v], record_x[v], cycle_s, truth[v])
+        failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
+        if failure[v] == 0 and not skip[v]:
+            sense_row(
+                record_x[v],
+                record_xdot[v],
+                sensor_params[v],
+                sensor_state[v],
+                keys[v],
+                truth_buf,
+                buf,
+                scratch,
+                aggregates[v],
+            )
+            attitude_row(
+                aggregates[v],
+                noise_params[v],
+                n_samples,
+                cycle_s,
+                alignment,
+                cycles[v] == 0,
+                x[v],
+                p[v],
+                prev_half[v],
+                attitude[v],
+                covariance[v],
+            )
+            cycles[v] += 1
+            end, mean = fin_model_speed_row(
+                library,
+                thrust[v],
+                lift[v],
+                issued_bias[v],
+                ones[v],
+                composition,
+                speed_grid,
+                cycle_s,
+                FIN_MODEL_SUBSTEPS,
+                surge_mass_kg,
+                x_u,
+                x_uu,
+                speed[v],
+                weights_buf,
+                total_x,
+            )
+            speed[v] = end
+            navigation_row(
+                aggregates[v],
+                attitude[v],
+                raw_attitude,
+                mean,
+                cycle_s,
+                False,
+                dr,
+                time_s[v],
+                states[v],
+                fix_noise,
+                fix_count,
+                depth_prev,
+                position,
+                variance,
+                next_fix_s,
+                v,
+                est[v],
+            )
+            streak[v] = task_step_row(task, truth[v], cmd[v], applied[v], weights, streak[v], terms[v])
+            integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
+        else:
+            for k in range(terms.shape[1]):
+                terms[v, k] = 0.0
+
+
+@jit(parallel=True)
+def _post_plant_batch(post: tuple[Any, ...]) -> None:
+    """``_post_plant_rows`` over every vehicle, in chunks, in one parallel loop (one thread wake-up).
+
+    ``post`` is ``_post_plant_rows``'s arguments after the vehicle range (``FinUUVVectorEnv._post_plant_arguments``).
+    The truth observation and the per-vehicle INS take the staged path.
+    """
+    n_veh = post[0].shape[0]
+    for chunk in prange((n_veh + _CHUNK - 1) // _CHUNK):
+        _post_plant_rows(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK), *post)
+
+
+@jit(parallel=True)
+def _cycle_batch(plant: tuple[Any, ...], post: tuple[Any, ...]) -> None:
+    """The plant cycle and ``_post_plant_rows`` of each block's vehicles in one parallel loop, the record in cache.
+
+    ``plant`` is ``lanes.lane_cycles``'s arguments (``BatchPlant.lane_arguments``), ``post`` as for
+    ``_post_plant_batch``. Each block of ``lanes.LANES`` vehicles is integrated (``lanes.lane_block``) and then
+    sensed, filtered and scored while its substep record is still in cache.
+    """
+    for b in prange(n_lane_blocks(post[0].shape[0])):
+        v0, n_valid = lane_block(b, *plant)
+        _post_plant_rows(v0, v0 + n_valid, *post)
 
 
 _CHUNK = 16  # vehicles per parallel task (one scratch allocation each)
@@ -624,13 +647,19 @@ class FinUUVVectorEnv(VectorEnv):
         command = self._command
         if self._has_delay:
             command = self._delayed_commands()
-        self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
         self._steps += 1
         skip = resetting if resetting is not None else self._none
-        if isinstance(self._ins, BatchInertialNavigation):
-            self._post_plant_fused(command, skip)
+        if isinstance(self._ins, BatchInertialNavigation) and self.num_envs > 1:
+            # the plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
+            plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
+            self.plant.advance_clock()  # the clock first: dead reckoning reads the cycle-end time
+            _cycle_batch(plant_args, self._post_plant_arguments(command, skip))
         else:
-            self._post_plant_staged(command, skip)
+            self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
+            if isinstance(self._ins, BatchInertialNavigation):
+                _post_plant_batch(self._post_plant_arguments(command, skip))
+            else:
+                self._post_plant_staged(command, skip)
         n = self.num_envs
         rewards, success = np.empty(n), np.empty(n, dtype=np.bool_)
         terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
@@ -681,11 +710,12 @@ class FinUUVVectorEnv(VectorEnv):
             fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return self._obs.copy(), rewards, terminated, truncated, info
 
-    def _post_plant_fused(self, command: np.ndarray, skip: np.ndarray) -> None:
+    def _post_plant_arguments(self, command: np.ndarray, skip: np.ndarray) -> tuple[Any, ...]:
+        """``_post_plant_rows``'s arguments after the vehicle range, for this step (``post`` of the batch kernels)."""
         ins = self._ins
         assert isinstance(ins, BatchInertialNavigation)
         issued_bias = np.ascontiguousarray(command[:, 2::3]) * self.template.bias_limit_rad
-        _post_plant_batch(
+        return (
             self.plant.states,
             self.plant.record_x,
             self.plant.record_xdot,

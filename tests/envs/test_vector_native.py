@@ -22,27 +22,32 @@ MIXED_DEGRADATION = [
 ]
 
 
-def _rollout_pair(env_id: str, n: int, steps: int, seed: int = 7, **kwargs):
-    """Step a native vector env and n gym.make envs (NEXT_STEP autoreset by hand) with the same random actions."""
+def _rollout_pair(env_id: str, n: int, steps: int, seed: int = 7, rows: list[int] | None = None, **kwargs):
+    """Step a native vector env and gym.make envs (NEXT_STEP autoreset by hand) with the same random actions.
+
+    ``rows``: the sub-envs that get a single env to compare with (default all n); sub-env i's has seed ``seed + i``.
+    """
     venv = gym.make_vec(env_id, num_envs=n, **kwargs)
-    singles = [gym.make(env_id, **kwargs) for _ in range(n)]
+    rows = list(range(n)) if rows is None else rows
+    singles = [gym.make(env_id, **kwargs) for _ in rows]
     obs_v, _ = venv.reset(seed=seed)
-    obs_s = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
-    records = [(obs_v, obs_s)]
+    obs_s = np.stack([e.reset(seed=seed + i)[0] for i, e in zip(rows, singles, strict=True)])
+    records = [(obs_v[rows], obs_s)]
     rng = np.random.default_rng(seed)
-    done = [False] * n
+    done = [False] * len(rows)
     rewards_v, rewards_s, flags_v, flags_s, success_v, success_s = [], [], [], [], [], []
     for _ in range(steps):
         actions = rng.uniform(-1.0, 1.0, venv.action_space.shape).astype(np.float32)
         actions[:, 0::3] = np.abs(actions[:, 0::3])  # mostly forward thrust, so episodes move and end variously
         o, r, te, tr, info = venv.step(actions)
+        o, r, te, tr = o[rows], r[rows], te[rows], tr[rows]
         row_obs, row_r, row_flags, row_success = [], [], [], []
         for i, env in enumerate(singles):
             if done[i]:
                 oi, _ = env.reset()
                 ri, tei, tri, succ = 0.0, False, False, False
             else:
-                oi, ri, tei, tri, inf = env.step(actions[i])
+                oi, ri, tei, tri, inf = env.step(actions[rows[i]])
                 succ = inf["is_success"]
             done[i] = tei or tri
             row_obs.append(oi)
@@ -54,7 +59,7 @@ def _rollout_pair(env_id: str, n: int, steps: int, seed: int = 7, **kwargs):
         rewards_s.append(row_r)
         flags_v.append(list(zip(te.tolist(), tr.tolist(), strict=True)))
         flags_s.append(row_flags)
-        success_v.append(info["is_success"].tolist())
+        success_v.append(info["is_success"][rows].tolist())
         success_s.append(row_success)
     venv.close()
     return records, np.array(rewards_v), np.array(rewards_s), flags_v, flags_s, success_v, success_s
@@ -75,6 +80,14 @@ def test_vector_env_reproduces_single_envs_with_seeds_s_to_s_plus_n(env_id):
     _assert_reproduces(result)
     flags = [f for step in result[3] for f in step]
     assert any(te or tr for te, tr in flags), "the rollout must cross at least one autoreset"
+
+
+@pytest.mark.parametrize(("n", "rows"), [(1, [0]), (130, [0, 15, 16, 129])])
+def test_vector_env_reproduces_single_envs_at_one_env_and_across_parallel_lane_blocks(n, rows):
+    """N = 1 takes the plant's per-vehicle kernel; 130 envs run the fused plant + INS kernel in parallel over blocks
+    of 16 vehicles (rows 15/16 straddle a block edge, 129 is alone in the last, partly idle block)."""
+    result = _rollout_pair("FinUUV-Straight-v0", n=n, steps=25, rows=rows, degradation=MIXED_DEGRADATION)
+    _assert_reproduces(result)
 
 
 @pytest.mark.parametrize("obs_mode", ["truth", "raw_sensors"])
