@@ -525,7 +525,10 @@ class FinUUVVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._obs = np.zeros((n, len(Obs) + 3 * nf), dtype=np.float32)
         self._all = np.ones(n, dtype=np.bool_)
-        self._none = np.zeros(n, dtype=np.bool_)
+        self._skip = np.zeros(n, dtype=np.bool_)  # the rows this step leaves out (NEXT_STEP: the ones resetting)
+        self._issued_bias = np.zeros((n, nf))
+        self._post_args: tuple[Any, ...] | None = None
+        self._post_args_samples = -1
         self.dense_info_keys: tuple[str, ...] = (
             *(f"reward_{name}" for name in self._term_names),
             "is_success",
@@ -648,16 +651,17 @@ class FinUUVVectorEnv(VectorEnv):
         if self._has_delay:
             command = self._delayed_commands()
         self._steps += 1
-        skip = resetting if resetting is not None else self._none
+        skip = self._skip
+        skip[:] = resetting if resetting is not None else False
         if isinstance(self._ins, BatchInertialNavigation) and self.num_envs > 1:
             # the plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
             plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
             self.plant.advance_clock()  # the clock first: dead reckoning reads the cycle-end time
-            _cycle_batch(plant_args, self._post_plant_arguments(command, skip))
+            _cycle_batch(plant_args, self._post_plant_arguments(command))
         else:
             self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
             if isinstance(self._ins, BatchInertialNavigation):
-                _post_plant_batch(self._post_plant_arguments(command, skip))
+                _post_plant_batch(self._post_plant_arguments(command))
             else:
                 self._post_plant_staged(command, skip)
         n = self.num_envs
@@ -710,11 +714,22 @@ class FinUUVVectorEnv(VectorEnv):
             fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return self._obs.copy(), rewards, terminated, truncated, info
 
-    def _post_plant_arguments(self, command: np.ndarray, skip: np.ndarray) -> tuple[Any, ...]:
-        """``_post_plant_rows``'s arguments after the vehicle range, for this step (``post`` of the batch kernels)."""
+    def _post_plant_arguments(self, command: np.ndarray) -> tuple[Any, ...]:
+        """``_post_plant_rows``'s arguments after the vehicle range (``post`` of the batch kernels), for this step.
+
+        Every array is one the env owns and updates in place (this step's issued bias is written into its buffer,
+        the rows to skip are ``self._skip``), so the tuple is built once and again only when the sensors' samples
+        per cycle change (a reset).
+        """
         ins = self._ins
         assert isinstance(ins, BatchInertialNavigation)
-        issued_bias = np.ascontiguousarray(command[:, 2::3]) * self.template.bias_limit_rad
+        np.multiply(command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
+        if self._post_args is None or self._post_args_samples != ins._n_samples:
+            self._post_args, self._post_args_samples = self._build_post_plant_arguments(ins), ins._n_samples
+        return self._post_args
+
+    def _build_post_plant_arguments(self, ins: BatchInertialNavigation) -> tuple[Any, ...]:
+        skip, issued_bias = self._skip, self._issued_bias
         return (
             self.plant.states,
             self.plant.record_x,
