@@ -523,27 +523,27 @@ def lane_cycles(
         n_coef: ``tables.shape[4]``; a (n_fins, n_u, n_coef) in ``LANE_SHAPES`` runs the lane kernel, any other
             the scalar ``kernel.rk4_cycle`` per vehicle (bit-identical to ``Plant``, slower).
     """
+    plant = (
+        library,
+        thrust_membership,
+        lift_membership,
+        bias_rad,
+        efficiency,
+        composition,
+        tables,
+        states,
+        params,
+        speed_grid,
+        basis,
+        diagonal,
+        record_x,
+        record_xdot,
+        n_fins,
+        n_u,
+        n_coef,
+    )
     for b in prange(n_lane_blocks(states.shape[0])):
-        lane_block(
-            b,
-            library,
-            thrust_membership,
-            lift_membership,
-            bias_rad,
-            efficiency,
-            composition,
-            tables,
-            states,
-            params,
-            speed_grid,
-            basis,
-            diagonal,
-            record_x,
-            record_xdot,
-            n_fins,
-            n_u,
-            n_coef,
-        )
+        lane_block(b, plant)
 
 
 @jit(inline=True)
@@ -553,33 +553,34 @@ def n_lane_blocks(n_vehicles: int) -> int:
 
 
 @jit
-def lane_block(
-    b: int,
-    library: np.ndarray,
-    thrust_membership: np.ndarray,
-    lift_membership: np.ndarray,
-    bias_rad: np.ndarray,
-    efficiency: np.ndarray,
-    composition: int,
-    tables: np.ndarray,
-    states: np.ndarray,
-    params: np.ndarray,
-    speed_grid: np.ndarray,
-    basis: np.ndarray,
-    diagonal: np.ndarray,
-    record_x: np.ndarray,
-    record_xdot: np.ndarray,
-    n_fins: int,
-    n_u: int,
-    n_coef: int,
-) -> tuple[int, int]:
-    """Block ``b`` of ``lane_cycles`` (its arguments, in its order): latch the tables, integrate the cycle.
+def lane_block(b: int, plant: tuple[Any, ...]) -> tuple[int, int]:
+    """Block ``b`` of ``lane_cycles``: latch the tables, integrate the cycle.
 
-    For a caller that fuses more per-vehicle work into the same parallel loop while the block's record is in cache.
+    ``plant`` is ``lane_cycles``'s arguments in its order (``BatchPlant.lane_arguments``). For a caller that fuses
+    more per-vehicle work into the same parallel loop while the block's record is in cache.
 
     Returns:
         (first vehicle, number of vehicles) of the block.
     """
+    (
+        library,
+        thrust_membership,
+        lift_membership,
+        bias_rad,
+        efficiency,
+        composition,
+        tables,
+        states,
+        params,
+        speed_grid,
+        basis,
+        diagonal,
+        record_x,
+        record_xdot,
+        n_fins,
+        n_u,
+        n_coef,
+    ) = plant
     v0 = b * LANES
     n_valid = min(LANES, states.shape[0] - v0)
     for v in range(v0, v0 + n_valid):

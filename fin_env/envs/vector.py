@@ -287,7 +287,7 @@ def _cycle_batch(plant: tuple[Any, ...], post: tuple[Any, ...]) -> None:
     sensed, filtered and scored while its substep record is still in cache.
     """
     for b in prange(n_lane_blocks(post[0].shape[0])):
-        v0, n_valid = lane_block(b, *plant)
+        v0, n_valid = lane_block(b, plant)
         _post_plant_rows(v0, v0 + n_valid, *post)
 
 
