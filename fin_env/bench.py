@@ -6,11 +6,17 @@ FinUUV env through ``gym.make`` (default wrappers, filterpy EKF in the loop), th
 and SB3 PPO training on Pendulum-v1 (``make_vec_env``, ``DummyVecEnv``) and on the FinUUV env (the native vector env
 through its SB3 adapter) with the same ``n_envs`` and PPO settings. Actions are drawn once, up front, from a seeded
 generator, so drawing them is not timed.
+
+``bench_runs`` repeats that in separate processes (``fin-env bench --runs N``) and reports each run and the median
+of every figure over the runs, with the issue's speed targets (``TARGETS``) judged on those medians.
 """
 
 from __future__ import annotations
 
+import json
 import statistics
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -25,18 +31,29 @@ __all__ = [
     "BATCH_SIZES",
     "PPO_N_ENVS",
     "PPO_STEPS",
+    "TARGETS",
+    "bench_runs",
     "bench_batch_plant",
     "bench_envs",
     "bench_plant",
     "bench_ppo",
     "bench_single_env",
     "bench_vector_env",
+    "median_of_runs",
     "median_rate",
 ]
 
 BATCH_SIZES = (1, 64, 1024)
 PPO_STEPS = 8192
 PPO_N_ENVS = 8
+# the speed targets, judged on the medians of several runs: key (``vector_steps_per_s`` at 1 024 as
+# ``vector_steps_per_s.1024``) → least value
+TARGETS = {
+    "single_steps_per_s": 10_000.0,
+    "sim_seconds_per_wall_second": 4_000.0,
+    "vector_steps_per_s.1024": 200_000.0,
+    "ppo_fin_over_pendulum": 0.9,
+}
 
 
 def median_rate(run: Callable[[], int], repeats: int = 5) -> float:
@@ -262,3 +279,59 @@ def _cycle_s(env_id: str) -> float:
     cycle = float(env.unwrapped.plant.cycle_s)  # type: ignore[attr-defined]
     env.close()
     return cycle
+
+
+def median_of_runs(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One result with every numeric figure of ``runs`` (``bench_envs`` results) replaced by its median.
+
+    ``vector_steps_per_s`` and ``vector_sim_seconds_per_wall_second`` are medians per size; a ratio is the median of
+    the runs' ratios (not the ratio of medians); non-numeric and per-round entries (``ppo_rounds``) are dropped.
+    Adds ``runs`` (every run, in order), ``n_runs`` and ``targets``: for each ``TARGETS`` key, the median, the target
+    and whether the median meets it (keys missing from the runs, e.g. a vector size not timed, are left out).
+    """
+    if not runs:
+        raise ValueError("median_of_runs needs at least one run")
+    result: dict[str, Any] = {}
+    for key, first in runs[0].items():
+        if isinstance(first, bool) or key == "ppo_rounds":
+            continue
+        if isinstance(first, int | float):
+            result[key] = statistics.median(float(r[key]) for r in runs)
+        elif isinstance(first, dict) and all(isinstance(v, int | float) for v in first.values()):
+            result[key] = {k: statistics.median(float(r[key][k]) for r in runs) for k in first}
+        elif isinstance(first, str):
+            result[key] = first
+    for key in ("repeats", "ppo_n_envs", "ppo_steps"):
+        if key in result:
+            result[key] = int(result[key])
+    targets: dict[str, Any] = {}
+    for key, least in TARGETS.items():
+        name, _, size = key.partition(".")
+        value = result.get(name)
+        if size and isinstance(value, dict):
+            value = value.get(size)
+        if isinstance(value, float):
+            targets[key] = {"median": value, "target": least, "met": value >= least}
+    result.update({"n_runs": len(runs), "targets": targets, "runs": runs})
+    return result
+
+
+def bench_runs(n_runs: int, bench_args: list[str], progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """``n_runs`` runs of ``fin-env bench --json <bench_args>``, each in a fresh process, and their medians.
+
+    Separate processes, as the targets' "medians of 3 runs" mean: no run inherits another's warm caches, loaded
+    kernels or heap. Returns ``median_of_runs`` of their results.
+
+    Raises:
+        RuntimeError: if a run fails (its standard error is in the message).
+    """
+    say = progress or (lambda _: None)
+    command = [sys.executable, "-c", "from fin_env.cli import main; raise SystemExit(main())", "bench", "--json"]
+    runs = []
+    for i in range(n_runs):
+        say(f"run {i + 1} of {n_runs}")
+        done = subprocess.run([*command, *bench_args], capture_output=True, text=True, check=False)
+        if done.returncode != 0:
+            raise RuntimeError(f"bench run {i + 1} of {n_runs} failed ({done.returncode}): {done.stderr.strip()}")
+        runs.append(json.loads(done.stdout))
+    return median_of_runs(runs)

@@ -133,12 +133,28 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Speed of the envs against Pendulum-v1 and PPO on both; --plant times the plant alone."""
     from fin_env.bench import bench_envs, bench_plant
 
+    if args.plant and args.runs > 1:
+        print("error: --runs applies to the env bench, not to --plant (use --repeats)", file=sys.stderr)
+        return 2
     if args.plant:
         vehicle = _vehicle(args)
         result: dict[str, Any] = bench_plant(vehicle, cycles=args.cycles, repeats=args.repeats)
         _emit(args, result, f"plant speed ({vehicle.name}, median of {args.repeats} runs of {args.cycles} cycles)")
         return 0
     progress = None if args.json else (lambda what: print(f"  timing {what} ...", file=sys.stderr, flush=True))
+    if args.runs > 1:
+        from fin_env.bench import bench_runs
+
+        forwarded = ["--env", args.env, "--repeats", str(args.repeats), "--ppo-n-envs", str(args.ppo_n_envs)]
+        try:
+            result = bench_runs(args.runs, forwarded, progress=progress)
+        except RuntimeError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        if not args.json:
+            result = {k: v for k, v in result.items() if k != "runs"}
+        _emit(args, result, f"env speed ({args.env}): medians of {args.runs} runs, each in its own process")
+        return 0
     result = bench_envs(args.env, repeats=args.repeats, progress=progress, ppo_n_envs=args.ppo_n_envs)
     _emit(
         args,
@@ -404,6 +420,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", default="FinUUV-Straight-v0", help="FinUUV ID to time (default FinUUV-Straight-v0)")
     p.add_argument(
         "--ppo-n-envs", type=_positive_int, default=8, help="envs of both PPO runs (default 8; the SIMD block is 16)"
+    )
+    p.add_argument(
+        "--runs",
+        type=_positive_int,
+        default=1,
+        help="whole bench runs, each in its own process; > 1 reports every run, the medians and the targets",
     )
     p = parsers["maneuver"]
     p.add_argument("name", choices=["straight", "yaw", "climb", "hover"], help="the maneuver")

@@ -28,3 +28,67 @@ def test_bench_envs_reports_every_key_of_the_contract() -> None:
     assert only["pendulum"] == result["ppo_pendulum_steps_per_s"] and only["fin"] == result["ppo_fin_steps_per_s"]
     assert result["ppo_fin_over_pendulum_paired"] == pytest.approx(only["fin"] / only["pendulum"])
     assert result["ppo_n_envs"] == 2
+
+
+def _run(pendulum: float, single: float, v1024: float, ppo_ratio: float) -> dict:
+    return {
+        "env_id": "FinUUV-Straight-v0",
+        "repeats": 3,
+        "pendulum_steps_per_s": pendulum,
+        "single_steps_per_s": single,
+        "vector_steps_per_s": {"1": single * 2, "1024": v1024},
+        "ppo_rounds": [{"pendulum": 1.0, "fin": ppo_ratio}],
+        "ppo_fin_over_pendulum": ppo_ratio,
+        "sim_seconds_per_wall_second": single * 0.4,
+        "ppo_n_envs": 8,
+    }
+
+
+def test_median_of_runs_takes_medians_per_key_and_size_and_judges_the_targets_on_them() -> None:
+    from fin_env.bench import median_of_runs
+
+    runs = [_run(90e3, 9e3, 150e3, 0.95), _run(100e3, 12e3, 250e3, 0.80), _run(80e3, 11e3, 210e3, 0.85)]
+    result = median_of_runs(runs)
+    assert result["pendulum_steps_per_s"] == 90e3 and result["single_steps_per_s"] == 11e3
+    assert result["vector_steps_per_s"] == {"1": 22e3, "1024": 210e3}
+    assert result["ppo_fin_over_pendulum"] == 0.85  # the median of the runs' ratios
+    assert result["env_id"] == "FinUUV-Straight-v0" and result["ppo_n_envs"] == 8 and "ppo_rounds" not in result
+    assert result["n_runs"] == 3 and result["runs"] == runs
+    targets = result["targets"]
+    assert targets["single_steps_per_s"] == {"median": 11e3, "target": 10_000.0, "met": True}
+    assert targets["sim_seconds_per_wall_second"]["met"] is True  # 4 400 ≥ 4 000
+    assert targets["vector_steps_per_s.1024"] == {"median": 210e3, "target": 200_000.0, "met": True}
+    assert targets["ppo_fin_over_pendulum"]["met"] is False
+    with pytest.raises(ValueError, match="at least one run"):
+        median_of_runs([])
+
+
+def test_bench_cli_runs_each_run_in_its_own_process_and_forwards_the_options(monkeypatch, capsys) -> None:
+    import json
+    import subprocess
+    from types import SimpleNamespace
+
+    from fin_env.cli import main
+
+    calls = []
+    outputs = iter([_run(90e3, 9e3, 150e3, 0.95), _run(100e3, 12e3, 250e3, 0.80)])
+
+    def fake_run(command, **kwargs):
+        calls.append(command)
+        return SimpleNamespace(returncode=0, stdout=json.dumps(next(outputs)), stderr="")
+
+    monkeypatch.setattr(subprocess, "run", fake_run)
+    assert main(["bench", "--json", "--runs", "2", "--ppo-n-envs", "16", "--repeats", "5"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert len(calls) == 2 and all(c[c.index("--ppo-n-envs") + 1] == "16" for c in calls)
+    assert all(c[c.index("--repeats") + 1] == "5" and "--json" in c and "--runs" not in c for c in calls)
+    assert result["single_steps_per_s"] == 10.5e3 and len(result["runs"]) == 2
+
+    def failing(command, **kwargs):
+        return SimpleNamespace(returncode=1, stdout="", stderr="boom")
+
+    monkeypatch.setattr(subprocess, "run", failing)
+    assert main(["bench", "--json", "--runs", "2"]) == 1
+    assert "bench run 1 of 2 failed (1): boom" in capsys.readouterr().err
+    assert main(["bench", "--plant", "--runs", "2"]) == 2
+    assert "--runs applies to the env bench" in capsys.readouterr().err
