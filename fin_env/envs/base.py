@@ -371,6 +371,8 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         return info
 
     def _record_history(self) -> None:
+        if self.render_mode is None:  # the history is what render() draws; nothing reads it otherwise
+            return
         h, t, e = self._history, self._truth_row, self._est_row
         h["t"].append(self._steps * self.plant.cycle_s)
         h["position"].append(t[NAV_POS : NAV_POS + 3].copy())

@@ -200,7 +200,12 @@ def test_rgb_array_render() -> None:
     env.step(env.action_space.sample())
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 5
+    assert len(env.unwrapped._history["t"]) == 2  # reset and one step drawn
     env.close()
+    quiet = gym.make("FinUUV-Hover-v0")  # without a render mode no step keeps a history
+    quiet.reset(seed=0)
+    quiet.step(quiet.action_space.sample())
+    assert all(len(v) == 0 for v in quiet.unwrapped._history.values())
 
 
 def test_discrete_action_mode() -> None:
