@@ -338,7 +338,7 @@ class BatchPlant:
                 self._work[0],
             )
         else:  # the SIMD kernel: LANES vehicles per vector block, blocks in parallel
-            lane_cycles(*self._lane_arguments(thrust, lift, bias, eta))
+            lane_cycles(self._lane_arguments(thrust, lift, bias, eta))
         self.advance_clock()
 
     def lane_arguments(
@@ -348,7 +348,7 @@ class BatchPlant:
         bias_rad: np.ndarray,
         efficiency: np.ndarray,
     ) -> tuple[Any, ...]:
-        """The arguments of ``lanes.lane_cycles`` (the ``plant`` tuple of ``lanes.lane_block``) for this command.
+        """The ``plant`` tuple of ``lanes.lane_cycles`` and ``lanes.lane_block`` for this command.
 
         The command is validated as ``step_cycle`` validates it. For a caller that runs ``lane_block`` inside its own
         parallel loop over ``lanes.n_lane_blocks(N)`` blocks (more per-vehicle work while the record is in cache); it

@@ -479,31 +479,30 @@ def _blocks_are_diagonal(diagonal: np.ndarray, out: np.ndarray) -> None:
 
 
 @jit(parallel=True)
-def lane_cycles(
-    library: np.ndarray,
-    thrust_membership: np.ndarray,
-    lift_membership: np.ndarray,
-    bias_rad: np.ndarray,
-    efficiency: np.ndarray,
-    composition: int,
-    tables: np.ndarray,
-    states: np.ndarray,
-    params: np.ndarray,
-    speed_grid: np.ndarray,
-    basis: np.ndarray,
-    diagonal: np.ndarray,
-    record_x: np.ndarray,
-    record_xdot: np.ndarray,
-    n_fins: int,
-    n_u: int,
-    n_coef: int,
-) -> None:
+def lane_cycles(plant: tuple[Any, ...]) -> None:
     """``kernel.command_and_integrate`` for every vehicle, ``LANES`` vehicles per SIMD block, blocks in parallel.
 
-    Every per-vehicle array has the vehicle first, as in ``batch.step_cycles_batch``; the results equal that
-    kernel's (see the module docstring).
+    ``plant`` is the tuple ``lane_block`` takes (``BatchPlant.lane_arguments``). Every per-vehicle array has the
+    vehicle first, as in ``batch.step_cycles_batch``; the results equal that kernel's (see the module docstring).
+    """
+    for b in prange(n_lane_blocks(plant[7].shape[0])):  # plant[7]: the (N, 13) states
+        lane_block(b, plant)
 
-    Args:
+
+@jit(inline=True)
+def n_lane_blocks(n_vehicles: int) -> int:
+    """How many blocks of ``LANES`` vehicles ``lane_cycles`` steps (the last one may be partly idle)."""
+    return (n_vehicles + LANES - 1) // LANES
+
+
+@jit
+def lane_block(b: int, plant: tuple[Any, ...]) -> tuple[int, int]:
+    """Block ``b`` of ``lane_cycles``: latch the tables, integrate the cycle.
+
+    For ``lane_cycles`` and for a caller that fuses more per-vehicle work into the same parallel loop while the
+    block's record is in cache. ``plant`` is the tuple below, in this order (``BatchPlant.lane_arguments``).
+
+    Args (the entries of ``plant``):
         library: the kinematics library's tables (n_sets, n_U, 2, n_coef).
         thrust_membership: (N, n_fins) signed thrust memberships.
         lift_membership: (N, n_fins) signed lift memberships.
@@ -522,42 +521,6 @@ def lane_cycles(
         n_u: ``tables.shape[2]``.
         n_coef: ``tables.shape[4]``; a (n_fins, n_u, n_coef) in ``LANE_SHAPES`` runs the lane kernel, any other
             the scalar ``kernel.rk4_cycle`` per vehicle (bit-identical to ``Plant``, slower).
-    """
-    plant = (
-        library,
-        thrust_membership,
-        lift_membership,
-        bias_rad,
-        efficiency,
-        composition,
-        tables,
-        states,
-        params,
-        speed_grid,
-        basis,
-        diagonal,
-        record_x,
-        record_xdot,
-        n_fins,
-        n_u,
-        n_coef,
-    )
-    for b in prange(n_lane_blocks(states.shape[0])):
-        lane_block(b, plant)
-
-
-@jit(inline=True)
-def n_lane_blocks(n_vehicles: int) -> int:
-    """How many blocks of ``LANES`` vehicles ``lane_cycles`` steps (the last one may be partly idle)."""
-    return (n_vehicles + LANES - 1) // LANES
-
-
-@jit
-def lane_block(b: int, plant: tuple[Any, ...]) -> tuple[int, int]:
-    """Block ``b`` of ``lane_cycles``: latch the tables, integrate the cycle.
-
-    ``plant`` is ``lane_cycles``'s arguments in its order (``BatchPlant.lane_arguments``). For a caller that fuses
-    more per-vehicle work into the same parallel loop while the block's record is in cache.
 
     Returns:
         (first vehicle, number of vehicles) of the block.
