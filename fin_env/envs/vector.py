@@ -631,7 +631,7 @@ class FinUUVVectorEnv(VectorEnv):
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         a = np.ascontiguousarray(a)
-        resetting = self._needs_reset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
+        next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
         first_bad = _commands_batch(
             a,
             self._applied,
@@ -651,8 +651,8 @@ class FinUUVVectorEnv(VectorEnv):
         if self._has_delay:
             command = self._delayed_commands()
         self._steps += 1
-        skip = self._skip
-        skip[:] = resetting if resetting is not None else False
+        skip = self._skip  # NEXT_STEP: the sub-envs this step resets instead of stepping
+        skip[:] = self._needs_reset if next_step else False
         if isinstance(self._ins, BatchInertialNavigation) and self.num_envs > 1:
             # the plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
             plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
@@ -692,13 +692,13 @@ class FinUUVVectorEnv(VectorEnv):
         )
         self._prev_action[:] = self._applied
         info = self._step_info(success, columns, n_failed)
-        if resetting is not None and resetting.any():
-            rows = np.flatnonzero(resetting)
+        if next_step and skip.any():
+            rows = np.flatnonzero(skip)
             self._reset_rows(rows, [None] * self.num_envs, {})
             rewards[rows], terminated[rows], truncated[rows] = 0.0, False, False
         fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         done = terminated | truncated
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+        if next_step:
             self._needs_reset = done
             return self._obs.copy(), rewards, terminated, truncated, info
         if n_done:
