@@ -8,17 +8,19 @@ length and no branch, so LLVM turns it into vector instructions (AVX2/AVX-512 on
 
 - The loop bounds inside the lane loop (fins, speed-grid points, harmonic coefficients) are compile-time constants:
   the kernel is specialised on (n_fins, n_U, n_coef) (``static_dims``), and LLVM unrolls those loops.
-- Branches become arithmetic that gives the same numbers. The current's rotation is always applied (in still water
-  it subtracts ±0, which leaves ν unchanged); a tail of zero area is always evaluated (it adds ±0); the speed-grid
-  interpolation picks its segment by comparisons and weights each grid point (1 − f at the segment's start, f at its
-  end, 0 elsewhere): adding the zero-weighted points adds ±0, so the sum equals the reference's
-  (1 − f)·T[i0] + f·T[i1] exactly.
-- ``diagonal`` mass matrices are a compile-time specialisation, as in ``kernel``; a block with any dense vehicle
-  takes the dense products, which equal the diagonal ones on a diagonal vehicle (the skipped terms are ±0).
-- No fused multiply-add and no reassociation (no ``fastmath``): every sum is accumulated in ``kernel``'s order.
+- Branches become arithmetic that gives the same numbers, or one flag per block. A block whose vehicles are all in
+  still water skips the current's rotation, as the reference does; in a block with any current every lane rotates
+  its own (a zero current subtracts ±0, which leaves ν unchanged). A tail of zero area is always evaluated (it adds
+  ±0). The speed-grid interpolation picks its segment by comparisons and weights each grid point (1 − f at the
+  segment's start, f at its end, 0 elsewhere): adding the zero-weighted points adds ±0, so the sum equals the
+  reference's (1 − f)·T[i0] + f·T[i1].
+- ``diagonal`` mass matrices are a flag per block, as in ``kernel``; a block with any dense vehicle takes the dense
+  products, which equal the diagonal ones on a diagonal vehicle (the skipped terms are ±0).
+- No reassociation: every sum is accumulated in ``kernel``'s order. Fused multiply-add is allowed
+  (``_jit_contract``), so products and sums round once where the scalar kernel rounds twice.
 
-So for finite states vehicle v of ``lane_cycles`` equals ``kernel.command_and_integrate`` on the same inputs to the
-last bit (up to the sign of zeros); the tests hold it to 1e-9 against ``Plant`` and observe 0.
+So for finite states vehicle v of ``lane_cycles`` equals ``kernel.command_and_integrate`` on the same inputs up to
+the fused roundings (about 1e-16 relative per operation); the tests hold it to 1e-9 against ``Plant``.
 
 Layout of a block's work arrays (flat, row-major, the lane last): state ``x`` and stage input (13, L), stage
 derivatives (4, 13, L), lane parameters (P, L), lane fin tables (n_fins, n_U, 2, n_coef, L). A block whose
@@ -117,6 +119,7 @@ def _lane_derivative(
     s: int,
     stage: int,
     diagonal: bool,
+    still: bool,
     dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
     hw: np.ndarray,
     dst: np.ndarray,
@@ -133,7 +136,8 @@ def _lane_derivative(
         basis: the shared ``kernel.phase_basis_table`` (n_sub, 3, n_coef).
         s: substep index.
         stage: 0, 1 or 2 (stage time t, t + dt/2, t + dt).
-        diagonal: every lane's mass matrices are diagonal (a compile-time constant).
+        diagonal: every lane's mass matrices are diagonal.
+        still: every lane's water current is zero (ν_r = ν, the current's rotation skipped, as ``kernel`` does).
         dims: three tuples of zeros whose lengths are (n_fins, n_U, n_coef): numba types a tuple by its length, so
             the compiled code sees the sizes as constants and unrolls the loops over fins, grid points and
             coefficients (which would otherwise stop the lane loop from vectorising).
@@ -155,11 +159,14 @@ def _lane_derivative(
         p = src[(I_NU + 3) * L + ln]
         q = src[(I_NU + 4) * L + ln]
         r = src[(I_NU + 5) * L + ln]
-        # ν_r (in still water the rotated current is ±0 and ν − (±0) = ν: kernel's branch, without the branch)
-        cu, cv, cw = rotate_ned_to_body(
-            q0, q1, q2, q3, lp[P_CURRENT * L + ln], lp[(P_CURRENT + 1) * L + ln], lp[(P_CURRENT + 2) * L + ln]
-        )
-        ur, vr, wr = u - cu, v - cv, w - cw
+        # ν_r: relative to the water current (a block with any current rotates every lane's; a zero one gives ±0)
+        if still:
+            ur, vr, wr = u, v, w
+        else:
+            cu, cv, cw = rotate_ned_to_body(
+                q0, q1, q2, q3, lp[P_CURRENT * L + ln], lp[(P_CURRENT + 1) * L + ln], lp[(P_CURRENT + 2) * L + ln]
+            )
+            ur, vr, wr = u - cu, v - cv, w - cw
         # −C_RB(ν)ν and −C_A(ν_r)ν_r (Fossen m2c, Munk block × k_munk), as kernel._coriolis
         if diagonal:
             a1x = lp[P_MRB * L + ln] * u
@@ -363,7 +370,8 @@ def _block_rk4(
 ) -> None:
     """One fin cycle of the vehicles ``v0 .. v0 + n_valid − 1`` (one block of lanes), as ``kernel._rk4_cycle``.
 
-    ``dims`` as in ``_lane_derivative``; ``diagonal``: every vehicle of the block has diagonal mass matrices.
+    ``dims`` as in ``_lane_derivative``; ``diagonal``: every vehicle of the block has diagonal mass matrices. A block
+    whose vehicles are all in still water skips the current's rotation (``_lane_derivative``'s ``still``).
 
     Transposes their states, parameters and fin tables into lane-last work arrays, runs the RK4 substeps over
     ``_lane_derivative`` and writes the states and records of the valid lanes back.
@@ -387,6 +395,10 @@ def _block_rk4(
         flat = tables[v].ravel()
         for i in range(n_tab):
             lt[i * L + ln] = flat[i]
+    still = True
+    for ln in range(n_valid):
+        for i in range(3):
+            still = still and params[v0 + ln, P_CURRENT + i] == 0.0
     n_sub = basis.shape[0]
     dt = params[v0, P_CYCLE] / n_sub
     for s in range(n_sub):
@@ -397,7 +409,7 @@ def _block_rk4(
             stage_x[i] = x[i]
         for j in range(4):
             stage_time = (j + 1) // 2  # stages at t, t + dt/2, t + dt/2, t + dt
-            _lane_derivative(stage_x, lp, lt, grid, basis, s, stage_time, diagonal, dims, hw, k[j])
+            _lane_derivative(stage_x, lp, lt, grid, basis, s, stage_time, diagonal, still, dims, hw, k[j])
             if j < 3:
                 h = 0.5 * dt if j < 2 else dt
                 for i in range(_X):

@@ -53,6 +53,8 @@ __all__ = [
     "estimate_from_row",
     "fill_observation",
     "fill_observation_batch",
+    "fill_observation_into",
+    "fill_observation_rows",
     "integrate_errors",
     "mean_specific_force",
     "physical_failure",
@@ -163,8 +165,15 @@ def fill_observation(
     The target position is rotated into body axes with the estimated attitude. A non-finite value anywhere zeroes the
     whole observation (it never reaches a policy); every slot is clipped to ±``OBS_BOUND``.
     """
+    fill_observation_into(est, cmd, integrals, prev_action, np.empty(out.shape[0]), out)
+
+
+@jit
+def fill_observation_into(
+    est: np.ndarray, cmd: np.ndarray, integrals: np.ndarray, prev_action: np.ndarray, buf: np.ndarray, out: np.ndarray
+) -> None:
+    """``fill_observation`` with the caller's float64 scratch ``buf`` (at least ``out``'s length), for row loops."""
     heading_error = cmd[CMD_HEADING] - est[NAV_HEADING]
-    buf = np.empty(out.shape[0])
     buf[Obs.ROLL], buf[Obs.PITCH] = est[NAV_ROLL], est[NAV_PITCH]
     buf[Obs.SIN_HEADING_ERROR], buf[Obs.COS_HEADING_ERROR] = math.sin(heading_error), math.cos(heading_error)
     buf[Obs.ROLL_RATE], buf[Obs.PITCH_RATE], buf[Obs.YAW_RATE] = est[NAV_P], est[NAV_Q], est[NAV_R]
@@ -192,10 +201,10 @@ def fill_observation(
     for i in range(prev_action.shape[0]):
         buf[N_SLOTS + i] = prev_action[i]
     finite = True
-    for i in range(buf.shape[0]):
+    for i in range(out.shape[0]):
         if not math.isfinite(buf[i]):
             finite = False
-    for i in range(buf.shape[0]):
+    for i in range(out.shape[0]):
         out[i] = min(OBS_BOUND, max(-OBS_BOUND, buf[i])) if finite else 0.0
 
 
@@ -206,6 +215,16 @@ def fill_observation_batch(
     """``fill_observation`` for every row: est (N, ``N_NAV``), cmd (N, ``N_CMD``), integrals (N, 2), actions (N, A)."""
     for v in prange(est.shape[0]):
         fill_observation(est[v], cmd[v], integrals[v], prev_action[v], out[v])
+
+
+@jit
+def fill_observation_rows(
+    rows: np.ndarray, est: np.ndarray, cmd: np.ndarray, integrals: np.ndarray, prev_action: np.ndarray, out: np.ndarray
+) -> None:
+    """``fill_observation`` for the rows ``rows`` (indices) only, arrays as in ``fill_observation_batch``."""
+    buf = np.empty(out.shape[1])
+    for v in rows:
+        fill_observation_into(est[v], cmd[v], integrals[v], prev_action[v], buf, out[v])
 
 
 def estimate_from_row(row: np.ndarray, with_accel: bool = True) -> Estimate:

@@ -48,6 +48,8 @@ from fin_env.envs.rows import (
     NAV_ROLL,
     NAV_SPEED,
     fill_observation_batch,
+    fill_observation_into,
+    fill_observation_rows,
     integrate_errors,
     mean_specific_force,
     physical_failure,
@@ -183,15 +185,18 @@ def _post_plant_rows(
     streak: np.ndarray,
     terms: np.ndarray,
     integrals: np.ndarray,
+    obs: np.ndarray,
 ) -> None:
     """Everything after the plant for vehicles ``v_start`` … ``v_stop − 1`` (the rest: the step's arrays).
 
     Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
     attitude EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and
-    the error integrals. The row kernels of the staged path (and of the single env), in the same order. One call per
-    block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
+    the error integrals; then its observation (``obs``, with ``applied`` as the previous action, as the step leaves
+    it). The row kernels of the staged path (and of the single env), in the same order. One call per block of
+    vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
     """
     truth_buf, buf, scratch = sense_scratch(record_x.shape[1], n_samples)
+    obs_buf = np.empty(obs.shape[1])
     weights_buf, total_x = np.empty(library.shape[0]), np.empty(library.shape[1])
     for v in range(v_start, v_stop):
         truth_row(states[v], record_x[v], cycle_s, truth[v])
@@ -264,6 +269,7 @@ def _post_plant_rows(
         else:
             for k in range(terms.shape[1]):
                 terms[v, k] = 0.0
+        fill_observation_into(est[v], cmd[v], integrals[v], applied[v], obs_buf, obs[v])
 
 
 @jit(parallel=True)
@@ -664,6 +670,8 @@ class FinUUVVectorEnv(VectorEnv):
                 _post_plant_batch(self._post_plant_arguments(command))
             else:
                 self._post_plant_staged(command, skip)
+        # the batched INS kernels fill the observations (previous action = applied); the staged path fills them below
+        fused_obs = isinstance(self._ins, BatchInertialNavigation)
         n = self.num_envs
         rewards, success = np.empty(n), np.empty(n, dtype=np.bool_)
         terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
@@ -692,11 +700,13 @@ class FinUUVVectorEnv(VectorEnv):
         )
         self._prev_action[:] = self._applied
         info = self._step_info(success, columns, n_failed)
+        if not fused_obs:
+            fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         if next_step and skip.any():
             rows = np.flatnonzero(skip)
             self._reset_rows(rows, [None] * self.num_envs, {})
             rewards[rows], terminated[rows], truncated[rows] = 0.0, False, False
-        fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+            fill_observation_rows(rows, self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         done = terminated | truncated
         if next_step:
             self._needs_reset = done
@@ -711,7 +721,7 @@ class FinUUVVectorEnv(VectorEnv):
             info["final_info"] = {k: val for k, val in info.items() if not k.startswith(("final", "_final"))}
             info["_final_info"] = done.copy()
             self._reset_rows(rows, [None] * self.num_envs, {})
-            fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+            fill_observation_rows(rows, self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return self._obs.copy(), rewards, terminated, truncated, info
 
     def _post_plant_arguments(self, command: np.ndarray) -> tuple[Any, ...]:
@@ -782,6 +792,7 @@ class FinUUVVectorEnv(VectorEnv):
             self._streak,
             self._terms,
             self._integrals,
+            self._obs,
         )
 
     def _post_plant_staged(self, command: np.ndarray, skip: np.ndarray) -> None:
