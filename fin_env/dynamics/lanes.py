@@ -70,6 +70,7 @@ from fin_env.dynamics.rigid_body import gravity_direction_body, quaternion_rate,
 __all__ = ["LANES", "LANE_SHAPES", "lane_block", "lane_cycles", "n_lane_blocks"]
 
 LANES = 16  # vehicles per block: one lane each (4 AVX2 / 2 AVX-512 vectors of float64)
+NARROW_LANES = 8  # a block of at most this many vehicles runs a kernel of this many lanes (half the work)
 # (n_fins, n_U, n_coef) of the fin tables the lane kernel is compiled for (the bundled two- and four-fin designs);
 # any other design runs the scalar ``kernel.rk4_cycle`` per vehicle inside the same parallel loop
 LANE_SHAPES = ((2, 3, 5), (4, 3, 5))
@@ -92,13 +93,17 @@ def _jit_contract(func: F) -> F:
     return cast(F, numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})(func))
 
 
-_X = STATE_DIM * LANES  # floats in one (13, L) state block
+# the lane counts as tuples of that length: numba types a tuple by its length, so ``len(lanes)`` is a
+# compile-time constant of the kernel it is passed to (one specialisation per width)
+_WIDE = (0,) * LANES
+_NARROW = (0,) * NARROW_LANES
 
 
 @jit
-def _row(lp: np.ndarray, row: int, ln: int, u: float, v: float, w: float, p: float, q: float, r: float) -> float:
-    """Lane ``ln`` of the matrix row at parameter offset ``row`` times [u, v, w, p, q, r], as ``kernel._row_dot``."""
-    L = LANES
+def _row(
+    lp: np.ndarray, row: int, ln: int, L: int, u: float, v: float, w: float, p: float, q: float, r: float
+) -> float:
+    """Lane ``ln`` of ``L``: the matrix row at parameter offset ``row`` times [u, v, w, p, q, r] (``_row_dot``)."""
     acc = 0.0
     acc += lp[row * L + ln] * u
     acc += lp[(row + 1) * L + ln] * v
@@ -121,6 +126,7 @@ def _lane_derivative(
     diagonal: bool,
     still: bool,
     dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
+    lanes: tuple[int, ...],
     hw: np.ndarray,
     dst: np.ndarray,
 ) -> None:
@@ -141,14 +147,18 @@ def _lane_derivative(
         dims: three tuples of zeros whose lengths are (n_fins, n_U, n_coef): numba types a tuple by its length, so
             the compiled code sees the sizes as constants and unrolls the loops over fins, grid points and
             coefficients (which would otherwise stop the lane loop from vectorising).
+        lanes: a tuple of zeros whose length is the block's lane count L (``_WIDE`` or ``_NARROW``).
         hw: (7·L,) scratch: the wrench τ (6, L) and u_r (L,) between the hull, fin and output loops.
         dst: (13·L,) receives ẋ, lane last.
     """
-    L = LANES
+    L = len(lanes)
+    # the lane loops' trip count: LANES as a constant; in a narrow block the same number read at run time, since
+    # LLVM unrolls a loop of a known count below 16 instead of vectorising it (measured: 1.2× slower than 16 lanes)
+    n_ln = L if L == LANES else hw.shape[0] // 7
     n_fins, n_u, n_coef = len(dims[0]), len(dims[1]), len(dims[2])
     g_first = grid[0]
     g_last = grid[n_u - 1]
-    for ln in range(L):
+    for ln in range(n_ln):
         q0 = src[I_QUAT * L + ln]
         q1 = src[(I_QUAT + 1) * L + ln]
         q2 = src[(I_QUAT + 2) * L + ln]
@@ -182,18 +192,18 @@ def _lane_derivative(
             b2y = lp[(P_MA + 28) * L + ln] * q
             b2z = lp[(P_MA + 35) * L + ln] * r
         else:
-            a1x = _row(lp, P_MRB, ln, u, v, w, p, q, r)
-            a1y = _row(lp, P_MRB + 6, ln, u, v, w, p, q, r)
-            a1z = _row(lp, P_MRB + 12, ln, u, v, w, p, q, r)
-            a2x = _row(lp, P_MRB + 18, ln, u, v, w, p, q, r)
-            a2y = _row(lp, P_MRB + 24, ln, u, v, w, p, q, r)
-            a2z = _row(lp, P_MRB + 30, ln, u, v, w, p, q, r)
-            b1x = _row(lp, P_MA, ln, ur, vr, wr, p, q, r)
-            b1y = _row(lp, P_MA + 6, ln, ur, vr, wr, p, q, r)
-            b1z = _row(lp, P_MA + 12, ln, ur, vr, wr, p, q, r)
-            b2x = _row(lp, P_MA + 18, ln, ur, vr, wr, p, q, r)
-            b2y = _row(lp, P_MA + 24, ln, ur, vr, wr, p, q, r)
-            b2z = _row(lp, P_MA + 30, ln, ur, vr, wr, p, q, r)
+            a1x = _row(lp, P_MRB, ln, L, u, v, w, p, q, r)
+            a1y = _row(lp, P_MRB + 6, ln, L, u, v, w, p, q, r)
+            a1z = _row(lp, P_MRB + 12, ln, L, u, v, w, p, q, r)
+            a2x = _row(lp, P_MRB + 18, ln, L, u, v, w, p, q, r)
+            a2y = _row(lp, P_MRB + 24, ln, L, u, v, w, p, q, r)
+            a2z = _row(lp, P_MRB + 30, ln, L, u, v, w, p, q, r)
+            b1x = _row(lp, P_MA, ln, L, ur, vr, wr, p, q, r)
+            b1y = _row(lp, P_MA + 6, ln, L, ur, vr, wr, p, q, r)
+            b1z = _row(lp, P_MA + 12, ln, L, ur, vr, wr, p, q, r)
+            b2x = _row(lp, P_MA + 18, ln, L, ur, vr, wr, p, q, r)
+            b2y = _row(lp, P_MA + 24, ln, L, ur, vr, wr, p, q, r)
+            b2z = _row(lp, P_MA + 30, ln, L, ur, vr, wr, p, q, r)
         munk = lp[P_MUNK * L + ln]
         t0 = (a1y * r - a1z * q) + (b1y * r - b1z * q)
         t1 = (a1z * p - a1x * r) + (b1z * p - b1x * r)
@@ -261,7 +271,7 @@ def _lane_derivative(
     # fins: local inflow U_i = u_r + q·z_i − r·y_i, force (X, 0, Z) at r_i; one lane loop per fin (a loop over the
     # fins inside would be too long for LLVM to unroll, and an inner loop stops the lanes from vectorising)
     for f in range(n_fins):
-        for ln in range(L):
+        for ln in range(n_ln):
             ur = hw[6 * L + ln]
             q = src[(I_NU + 4) * L + ln]
             r = src[(I_NU + 5) * L + ln]
@@ -306,7 +316,7 @@ def _lane_derivative(
             hw[4 * L + ln] += rz * fx - rx * fz
             hw[5 * L + ln] += -ry * fx
     # kinematics, then ν̇ = M⁻¹ τ
-    for ln in range(L):
+    for ln in range(n_ln):
         q0 = src[I_QUAT * L + ln]
         q1 = src[(I_QUAT + 1) * L + ln]
         q2 = src[(I_QUAT + 2) * L + ln]
@@ -340,12 +350,12 @@ def _lane_derivative(
             n4 = lp[(P_MINV + 28) * L + ln] * t4
             n5 = lp[(P_MINV + 35) * L + ln] * t5
         else:
-            n0 = _row(lp, P_MINV, ln, t0, t1, t2, t3, t4, t5)
-            n1 = _row(lp, P_MINV + 6, ln, t0, t1, t2, t3, t4, t5)
-            n2 = _row(lp, P_MINV + 12, ln, t0, t1, t2, t3, t4, t5)
-            n3 = _row(lp, P_MINV + 18, ln, t0, t1, t2, t3, t4, t5)
-            n4 = _row(lp, P_MINV + 24, ln, t0, t1, t2, t3, t4, t5)
-            n5 = _row(lp, P_MINV + 30, ln, t0, t1, t2, t3, t4, t5)
+            n0 = _row(lp, P_MINV, ln, L, t0, t1, t2, t3, t4, t5)
+            n1 = _row(lp, P_MINV + 6, ln, L, t0, t1, t2, t3, t4, t5)
+            n2 = _row(lp, P_MINV + 12, ln, L, t0, t1, t2, t3, t4, t5)
+            n3 = _row(lp, P_MINV + 18, ln, L, t0, t1, t2, t3, t4, t5)
+            n4 = _row(lp, P_MINV + 24, ln, L, t0, t1, t2, t3, t4, t5)
+            n5 = _row(lp, P_MINV + 30, ln, L, t0, t1, t2, t3, t4, t5)
         dst[I_NU * L + ln] = n0
         dst[(I_NU + 1) * L + ln] = n1
         dst[(I_NU + 2) * L + ln] = n2
@@ -365,10 +375,11 @@ def _block_rk4(
     n_valid: int,
     diagonal: bool,
     dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
+    lanes: tuple[int, ...],
     record_x: np.ndarray,
     record_xdot: np.ndarray,
 ) -> None:
-    """One fin cycle of the vehicles ``v0 .. v0 + n_valid − 1`` (one block of lanes), as ``kernel._rk4_cycle``.
+    """One fin cycle of the vehicles ``v0 .. v0 + n_valid − 1`` (a block of ``len(lanes)`` lanes), as ``rk4_cycle``.
 
     ``dims`` as in ``_lane_derivative``; ``diagonal``: every vehicle of the block has diagonal mass matrices. A block
     whose vehicles are all in still water skips the current's rotation (``_lane_derivative``'s ``still``).
@@ -376,13 +387,14 @@ def _block_rk4(
     Transposes their states, parameters and fin tables into lane-last work arrays, runs the RK4 substeps over
     ``_lane_derivative`` and writes the states and records of the valid lanes back.
     """
-    L = LANES
+    L = len(lanes)
+    X = STATE_DIM * L  # floats in one (13, L) state block
     n_fins, n_u, n_coef = len(dims[0]), len(dims[1]), len(dims[2])
     n_par = params.shape[1]
     n_tab = n_fins * n_u * 2 * n_coef
-    x = np.empty(_X)
-    stage_x = np.empty(_X)
-    k = np.empty((4, _X))
+    x = np.empty(X)
+    stage_x = np.empty(X)
+    k = np.empty((4, X))
     hw = np.empty(7 * L)
     lp = np.empty(n_par * L)
     lt = np.empty(n_tab * L)
@@ -405,19 +417,19 @@ def _block_rk4(
         for i in range(STATE_DIM):
             for ln in range(n_valid):
                 record_x[v0 + ln, s, i] = x[i * L + ln]
-        for i in range(_X):
+        for i in range(X):
             stage_x[i] = x[i]
         for j in range(4):
             stage_time = (j + 1) // 2  # stages at t, t + dt/2, t + dt/2, t + dt
-            _lane_derivative(stage_x, lp, lt, grid, basis, s, stage_time, diagonal, still, dims, hw, k[j])
+            _lane_derivative(stage_x, lp, lt, grid, basis, s, stage_time, diagonal, still, dims, lanes, hw, k[j])
             if j < 3:
                 h = 0.5 * dt if j < 2 else dt
-                for i in range(_X):
+                for i in range(X):
                     stage_x[i] = x[i] + h * k[j, i]
         for i in range(STATE_DIM):
             for ln in range(n_valid):
                 record_xdot[v0 + ln, s, i] = k[0, i * L + ln]
-        for i in range(_X):
+        for i in range(X):
             x[i] += dt / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
         for ln in range(L):
             a = x[I_QUAT * L + ln]
@@ -450,19 +462,23 @@ def _block_cycle(
     record_x: np.ndarray,
     record_xdot: np.ndarray,
 ) -> None:
-    """``_block_rk4`` specialised on the table shape (``LANE_SHAPES``) and ``diagonal``, else the scalar kernel."""
-    # literal tuples and True/False: compile-time sizes and flag inside (one specialisation each)
-    args = (states, params, tables, grid, basis, v0, n_valid)
+    """``_block_rk4`` specialised on the table shape (``LANE_SHAPES``) and the lane width, else the scalar kernel.
+
+    A block of at most ``NARROW_LANES`` vehicles (a small batch, or the last block of a large one) runs the narrow
+    kernel: about 0.85× the time of a wide block with the same vehicles (measured at 8 vehicles).
+    """
+    # literal tuples: compile-time sizes inside (one specialisation per table shape and lane width)
+    args = (states, params, tables, grid, basis, v0, n_valid, diagonal)
     if n_u == 3 and n_coef == 5 and n_fins == 2:
-        if diagonal:
-            _block_rk4(*args, True, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
+        if n_valid <= NARROW_LANES:
+            _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _NARROW, record_x, record_xdot)
         else:
-            _block_rk4(*args, False, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
+            _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _WIDE, record_x, record_xdot)
     elif n_u == 3 and n_coef == 5 and n_fins == 4:
-        if diagonal:
-            _block_rk4(*args, True, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
+        if n_valid <= NARROW_LANES:
+            _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _NARROW, record_x, record_xdot)
         else:
-            _block_rk4(*args, False, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
+            _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _WIDE, record_x, record_xdot)
     else:
         work = np.empty((WORK_ROWS, STATE_DIM))
         for v in range(v0, v0 + n_valid):

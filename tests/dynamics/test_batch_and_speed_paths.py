@@ -13,6 +13,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -24,10 +25,11 @@ from fin_env.dynamics.batch import BatchPlant, build_command_tables, integrate_c
 from fin_env.dynamics.fins import build_command_table, harmonic_basis
 from fin_env.dynamics.integrate import integrate_cycle, integrate_cycle_reference
 from fin_env.dynamics.kernel import mass_matrices_are_diagonal, phase_basis_table
-from fin_env.dynamics.lanes import LANE_SHAPES, LANES
+from fin_env.dynamics.lanes import LANE_SHAPES, LANES, NARROW_LANES
 from fin_env.dynamics.packing import (
     I_NU,
     I_QUAT,
+    P_CURRENT,
     P_CYCLE,
     P_MA,
     P_MINV,
@@ -401,6 +403,29 @@ def test_simd_batch_with_a_dense_vehicle_in_a_block(two_fin: VehicleConfig, rng:
     batch.params = params
     singles[2].params = dense
     assert not batch._block_diagonal[0] and batch._block_diagonal[1]
+    for i, plant in enumerate(singles):
+        batch.states[i] = plant.state[:] = STARTS[i % len(STARTS)]
+    assert assert_batch_tracks_plants(batch, singles, rng, seconds=6.0) <= SIMD_TOL
+
+
+@pytest.mark.parametrize("vehicle_name", ["two_fin", "four_fin"])
+def test_simd_blocks_in_still_water_and_narrow_blocks_match_plants(
+    vehicle_name: str, rng: np.random.Generator
+) -> None:
+    """Blocks whose vehicles are all in still water skip the current's rotation; a block of ≤ NARROW_LANES vehicles
+    runs the narrow kernel (here with a dense vehicle in it): both still match Plant over 6 s."""
+    vehicle = load_vehicle(vehicle_name)
+    n = LANES + NARROW_LANES - 2  # one wide block, one narrow block of 6
+    modifiers = [replace(m, current_ned_mps=(0.0, 0.0, 0.0)) for m in varied_modifiers(n)]
+    batch = BatchPlant(vehicle, n, modifiers)
+    singles = [Plant(vehicle, m) for m in modifiers]
+    dense = cg_offset_params(singles[LANES + 1], (0.01, -0.004, 0.006), cross_added_mass=-0.002)
+    params = batch.params.copy()
+    params[LANES + 1] = dense
+    batch.params = params
+    singles[LANES + 1].params = dense
+    assert batch._block_diagonal[0] and not batch._block_diagonal[1]
+    assert not np.any(batch.params[:, P_CURRENT : P_CURRENT + 3])
     for i, plant in enumerate(singles):
         batch.states[i] = plant.state[:] = STARTS[i % len(STARTS)]
     assert assert_batch_tracks_plants(batch, singles, rng, seconds=6.0) <= SIMD_TOL

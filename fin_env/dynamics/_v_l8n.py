@@ -1,0 +1,587 @@
+"""The batched RK4 fin cycle across vehicles: the arithmetic of ``kernel``, laid out so the compiler vectorises it.
+
+``kernel.tabulated_derivative`` evaluates ẋ of one vehicle with every intermediate in a scalar register; here the
+same expressions run for a block of ``LANES`` vehicles at once, one vehicle per SIMD lane. Every per-vehicle number
+(state, stage derivatives, packed parameters, fin force tables) is transposed once per cycle into a structure of
+arrays whose innermost (fastest) index is the lane, and ẋ is one loop over the lanes with no inner loop of unknown
+length and no branch, so LLVM turns it into vector instructions (AVX2/AVX-512 on x86). What it takes:
+
+- The loop bounds inside the lane loop (fins, speed-grid points, harmonic coefficients) are compile-time constants:
+  the kernel is specialised on (n_fins, n_U, n_coef) (``static_dims``), and LLVM unrolls those loops.
+- Branches become arithmetic that gives the same numbers, or one flag per block. A block whose vehicles are all in
+  still water skips the current's rotation, as the reference does; in a block with any current every lane rotates
+  its own (a zero current subtracts ±0, which leaves ν unchanged). A tail of zero area is always evaluated (it adds
+  ±0). The speed-grid interpolation picks its segment by comparisons and weights each grid point (1 − f at the
+  segment's start, f at its end, 0 elsewhere): adding the zero-weighted points adds ±0, so the sum equals the
+  reference's (1 − f)·T[i0] + f·T[i1].
+- ``diagonal`` mass matrices are a flag per block, as in ``kernel``; a block with any dense vehicle takes the dense
+  products, which equal the diagonal ones on a diagonal vehicle (the skipped terms are ±0).
+- No reassociation: every sum is accumulated in ``kernel``'s order. Fused multiply-add is allowed
+  (``_jit_contract``), so products and sums round once where the scalar kernel rounds twice.
+
+So for finite states vehicle v of ``lane_cycles`` equals ``kernel.command_and_integrate`` on the same inputs up to
+the fused roundings (about 1e-16 relative per operation); the tests hold it to 1e-9 against ``Plant``.
+
+Layout of a block's work arrays (flat, row-major, the lane last): state ``x`` and stage input (13, L), stage
+derivatives (4, 13, L), lane parameters (P, L), lane fin tables (n_fins, n_U, 2, n_coef, L). A block whose
+vehicles run out (N not a multiple of ``LANES``) fills its idle lanes with copies of its first vehicle and writes
+nothing back from them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numpy as np
+
+from fin_env._compile import JIT_ENABLED, jit, prange
+from fin_env.dynamics.fins import build_command_table
+from fin_env.dynamics.kernel import WORK_ROWS, mass_matrices_are_diagonal, rk4_cycle
+from fin_env.dynamics.packing import (
+    I_NU,
+    I_POS,
+    I_QUAT,
+    P_B,
+    P_CDC,
+    P_CLA,
+    P_CURRENT,
+    P_CYCLE,
+    P_DLIN,
+    P_DQUAD,
+    P_FINPOS,
+    P_MA,
+    P_MINV,
+    P_MRB,
+    P_MUNK,
+    P_RB,
+    P_RG,
+    P_RH,
+    P_RHO,
+    P_RV,
+    P_SH,
+    P_SV,
+    P_W,
+    STATE_DIM,
+)
+from fin_env.dynamics.rigid_body import gravity_direction_body, quaternion_rate, rotate_body_to_ned, rotate_ned_to_body
+
+__all__ = ["LANES", "LANE_SHAPES", "lane_block", "lane_cycles", "n_lane_blocks"]
+
+LANES = 8  # vehicles per block: one lane each (4 AVX2 / 2 AVX-512 vectors of float64)
+# (n_fins, n_U, n_coef) of the fin tables the lane kernel is compiled for (the bundled two- and four-fin designs);
+# any other design runs the scalar ``kernel.rk4_cycle`` per vehicle inside the same parallel loop
+LANE_SHAPES = ((2, 3, 5), (4, 3, 5))
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _jit_contract(func: F) -> F:
+    """``_compile.jit`` with fused multiply-add allowed (numba ``fastmath={"contract"}``), for the lane arithmetic.
+
+    FMA halves the time of the lane derivative; it rounds a·b + c once instead of twice, so the results differ from
+    the scalar kernel's in the last bits (the tests hold vehicles to 1e-9 against ``Plant``). The Python reference
+    (``FIN_ENV_JIT=0``) rounds twice, as the scalar kernel does.
+    """
+    if not JIT_ENABLED:
+        return func
+    import numba
+
+    return cast(F, numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})(func))
+
+
+_X = STATE_DIM * LANES  # floats in one (13, L) state block
+
+
+@jit
+def _row(lp: np.ndarray, row: int, ln: int, u: float, v: float, w: float, p: float, q: float, r: float) -> float:
+    """Lane ``ln`` of the matrix row at parameter offset ``row`` times [u, v, w, p, q, r], as ``kernel._row_dot``."""
+    L = LANES
+    acc = 0.0
+    acc += lp[row * L + ln] * u
+    acc += lp[(row + 1) * L + ln] * v
+    acc += lp[(row + 2) * L + ln] * w
+    acc += lp[(row + 3) * L + ln] * p
+    acc += lp[(row + 4) * L + ln] * q
+    acc += lp[(row + 5) * L + ln] * r
+    return acc
+
+
+@_jit_contract
+def _lane_derivative(
+    src: np.ndarray,
+    lp: np.ndarray,
+    lt: np.ndarray,
+    grid: np.ndarray,
+    basis: np.ndarray,
+    s: int,
+    stage: int,
+    diagonal: bool,
+    still: bool,
+    dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
+    hw: np.ndarray,
+    dst: np.ndarray,
+) -> None:
+    """ẋ of the (13, L) block state ``src`` at stage ``stage`` of substep ``s``, into ``dst`` (13·L,).
+
+    Lane ln equals ``kernel.tabulated_derivative`` of vehicle ln (same expressions, same order).
+
+    Args:
+        src: (13·L,) the block's stage state, lane last.
+        lp: (P·L,) the lanes' packed parameters, lane last.
+        lt: (n_fins·n_U·2·n_coef·L,) the lanes' fin force tables, lane last.
+        grid: the shared inflow-speed grid (n_U,).
+        basis: the shared ``kernel.phase_basis_table`` (n_sub, 3, n_coef).
+        s: substep index.
+        stage: 0, 1 or 2 (stage time t, t + dt/2, t + dt).
+        diagonal: every lane's mass matrices are diagonal.
+        still: every lane's water current is zero (ν_r = ν, the current's rotation skipped, as ``kernel`` does).
+        dims: three tuples of zeros whose lengths are (n_fins, n_U, n_coef): numba types a tuple by its length, so
+            the compiled code sees the sizes as constants and unrolls the loops over fins, grid points and
+            coefficients (which would otherwise stop the lane loop from vectorising).
+        hw: (7·L,) scratch: the wrench τ (6, L) and u_r (L,) between the hull, fin and output loops.
+        dst: (13·L,) receives ẋ, lane last.
+    """
+    L = LANES
+    nl = hw.shape[0] // 7
+    n_fins, n_u, n_coef = len(dims[0]), len(dims[1]), len(dims[2])
+    g_first = grid[0]
+    g_last = grid[n_u - 1]
+    for ln in range(nl):
+        q0 = src[I_QUAT * L + ln]
+        q1 = src[(I_QUAT + 1) * L + ln]
+        q2 = src[(I_QUAT + 2) * L + ln]
+        q3 = src[(I_QUAT + 3) * L + ln]
+        u = src[I_NU * L + ln]
+        v = src[(I_NU + 1) * L + ln]
+        w = src[(I_NU + 2) * L + ln]
+        p = src[(I_NU + 3) * L + ln]
+        q = src[(I_NU + 4) * L + ln]
+        r = src[(I_NU + 5) * L + ln]
+        # ν_r: relative to the water current (a block with any current rotates every lane's; a zero one gives ±0)
+        if still:
+            ur, vr, wr = u, v, w
+        else:
+            cu, cv, cw = rotate_ned_to_body(
+                q0, q1, q2, q3, lp[P_CURRENT * L + ln], lp[(P_CURRENT + 1) * L + ln], lp[(P_CURRENT + 2) * L + ln]
+            )
+            ur, vr, wr = u - cu, v - cv, w - cw
+        # −C_RB(ν)ν and −C_A(ν_r)ν_r (Fossen m2c, Munk block × k_munk), as kernel._coriolis
+        if diagonal:
+            a1x = lp[P_MRB * L + ln] * u
+            a1y = lp[(P_MRB + 7) * L + ln] * v
+            a1z = lp[(P_MRB + 14) * L + ln] * w
+            a2x = lp[(P_MRB + 21) * L + ln] * p
+            a2y = lp[(P_MRB + 28) * L + ln] * q
+            a2z = lp[(P_MRB + 35) * L + ln] * r
+            b1x = lp[P_MA * L + ln] * ur
+            b1y = lp[(P_MA + 7) * L + ln] * vr
+            b1z = lp[(P_MA + 14) * L + ln] * wr
+            b2x = lp[(P_MA + 21) * L + ln] * p
+            b2y = lp[(P_MA + 28) * L + ln] * q
+            b2z = lp[(P_MA + 35) * L + ln] * r
+        else:
+            a1x = _row(lp, P_MRB, ln, u, v, w, p, q, r)
+            a1y = _row(lp, P_MRB + 6, ln, u, v, w, p, q, r)
+            a1z = _row(lp, P_MRB + 12, ln, u, v, w, p, q, r)
+            a2x = _row(lp, P_MRB + 18, ln, u, v, w, p, q, r)
+            a2y = _row(lp, P_MRB + 24, ln, u, v, w, p, q, r)
+            a2z = _row(lp, P_MRB + 30, ln, u, v, w, p, q, r)
+            b1x = _row(lp, P_MA, ln, ur, vr, wr, p, q, r)
+            b1y = _row(lp, P_MA + 6, ln, ur, vr, wr, p, q, r)
+            b1z = _row(lp, P_MA + 12, ln, ur, vr, wr, p, q, r)
+            b2x = _row(lp, P_MA + 18, ln, ur, vr, wr, p, q, r)
+            b2y = _row(lp, P_MA + 24, ln, ur, vr, wr, p, q, r)
+            b2z = _row(lp, P_MA + 30, ln, ur, vr, wr, p, q, r)
+        munk = lp[P_MUNK * L + ln]
+        t0 = (a1y * r - a1z * q) + (b1y * r - b1z * q)
+        t1 = (a1z * p - a1x * r) + (b1z * p - b1x * r)
+        t2 = (a1x * q - a1y * p) + (b1x * q - b1y * p)
+        t3 = (1.0 * (a1y * w - a1z * v) + (a2y * r - a2z * q)) + (munk * (b1y * wr - b1z * vr) + (b2y * r - b2z * q))
+        t4 = (1.0 * (a1z * u - a1x * w) + (a2z * p - a2x * r)) + (munk * (b1z * ur - b1x * wr) + (b2z * p - b2x * r))
+        t5 = (1.0 * (a1x * v - a1y * u) + (a2x * q - a2y * p)) + (munk * (b1x * vr - b1y * ur) + (b2x * q - b2y * p))
+        # −D(ν_r)ν_r
+        t0 += (lp[P_DLIN * L + ln] + lp[P_DQUAD * L + ln] * abs(ur)) * ur
+        t1 += (lp[(P_DLIN + 1) * L + ln] + lp[(P_DQUAD + 1) * L + ln] * abs(vr)) * vr
+        t2 += (lp[(P_DLIN + 2) * L + ln] + lp[(P_DQUAD + 2) * L + ln] * abs(wr)) * wr
+        t3 += (lp[(P_DLIN + 3) * L + ln] + lp[(P_DQUAD + 3) * L + ln] * abs(p)) * p
+        t4 += (lp[(P_DLIN + 4) * L + ln] + lp[(P_DQUAD + 4) * L + ln] * abs(q)) * q
+        t5 += (lp[(P_DLIN + 5) * L + ln] + lp[(P_DQUAD + 5) * L + ln] * abs(r)) * r
+        # −g(η): weight W at r_g, buoyancy B at r_b
+        dx, dy, dz = gravity_direction_body(q0, q1, q2, q3)
+        weight = lp[P_W * L + ln]
+        buoyancy = lp[P_B * L + ln]
+        w_net = weight - buoyancy
+        t0 += w_net * dx
+        t1 += w_net * dy
+        t2 += w_net * dz
+        rx, ry, rz = lp[P_RG * L + ln], lp[(P_RG + 1) * L + ln], lp[(P_RG + 2) * L + ln]
+        fx, fy, fz = weight * dx, weight * dy, weight * dz
+        t3 += ry * fz - rz * fy
+        t4 += rz * fx - rx * fz
+        t5 += rx * fy - ry * fx
+        rx, ry, rz = lp[P_RB * L + ln], lp[(P_RB + 1) * L + ln], lp[(P_RB + 2) * L + ln]
+        mag = -buoyancy
+        fx, fy, fz = mag * dx, mag * dy, mag * dz
+        t3 += ry * fz - rz * fy
+        t4 += rz * fx - rx * fz
+        t5 += rx * fy - ry * fx
+        # tails (a zero area adds ±0), as kernel._tail
+        rho = lp[P_RHO * L + ln]
+        cla = lp[P_CLA * L + ln]
+        cdc = lp[P_CDC * L + ln]
+        rx, ry, rz = lp[P_RV * L + ln], lp[(P_RV + 1) * L + ln], lp[(P_RV + 2) * L + ln]
+        half_rho_s = 0.5 * rho * lp[P_SV * L + ln]
+        vel = vr + r * rx - p * rz
+        fy = -half_rho_s * (cla * abs(ur) * vel + cdc * abs(vel) * vel)
+        fz = 0.0
+        t1 += fy
+        t2 += fz
+        t3 += ry * fz - rz * fy
+        t4 += -rx * fz
+        t5 += rx * fy
+        rx, ry, rz = lp[P_RH * L + ln], lp[(P_RH + 1) * L + ln], lp[(P_RH + 2) * L + ln]
+        half_rho_s = 0.5 * rho * lp[P_SH * L + ln]
+        vel = wr + p * ry - q * rx
+        fy = 0.0
+        fz = -half_rho_s * (cla * abs(ur) * vel + cdc * abs(vel) * vel)
+        t1 += fy
+        t2 += fz
+        t3 += ry * fz - rz * fy
+        t4 += -rx * fz
+        t5 += rx * fy
+        hw[ln] = t0
+        hw[L + ln] = t1
+        hw[2 * L + ln] = t2
+        hw[3 * L + ln] = t3
+        hw[4 * L + ln] = t4
+        hw[5 * L + ln] = t5
+        hw[6 * L + ln] = ur
+    # fins: local inflow U_i = u_r + q·z_i − r·y_i, force (X, 0, Z) at r_i; one lane loop per fin (a loop over the
+    # fins inside would be too long for LLVM to unroll, and an inner loop stops the lanes from vectorising)
+    for f in range(n_fins):
+        for ln in range(nl):
+            ur = hw[6 * L + ln]
+            q = src[(I_NU + 4) * L + ln]
+            r = src[(I_NU + 5) * L + ln]
+            rx = lp[(P_FINPOS + 3 * f) * L + ln]
+            ry = lp[(P_FINPOS + 3 * f + 1) * L + ln]
+            rz = lp[(P_FINPOS + 3 * f + 2) * L + ln]
+            inflow = ur + q * rz - r * ry
+            # the reference's segment [i0, i1] and fraction, by comparisons
+            i0 = 0
+            g_lo = grid[0]
+            g_hi = grid[1]
+            for j in range(1, n_u - 1):
+                if grid[j] < inflow:
+                    i0 = j
+                    g_lo = grid[j]
+                    g_hi = grid[j + 1]
+            i1 = i0 + 1
+            frac = (inflow - g_lo) / (g_hi - g_lo)
+            if inflow <= g_first:
+                i1 = 0
+                frac = 0.0
+            if inflow >= g_last:
+                i0 = n_u - 1
+                i1 = n_u - 1
+                frac = 0.0
+            fx = 0.0
+            fz = 0.0
+            for k in range(n_coef):
+                cx = 0.0
+                cz = 0.0
+                for j in range(n_u):
+                    wj = ((1.0 - frac) if j == i0 else 0.0) + (frac if j == i1 else 0.0)
+                    row = ((f * n_u + j) * 2 * n_coef + k) * L + ln
+                    cx += wj * lt[row]
+                    cz += wj * lt[row + n_coef * L]
+                b = basis[s, stage, k]
+                fx += cx * b
+                fz += cz * b
+            hw[ln] += fx
+            hw[2 * L + ln] += fz
+            hw[3 * L + ln] += ry * fz
+            hw[4 * L + ln] += rz * fx - rx * fz
+            hw[5 * L + ln] += -ry * fx
+    # kinematics, then ν̇ = M⁻¹ τ
+    for ln in range(nl):
+        q0 = src[I_QUAT * L + ln]
+        q1 = src[(I_QUAT + 1) * L + ln]
+        q2 = src[(I_QUAT + 2) * L + ln]
+        q3 = src[(I_QUAT + 3) * L + ln]
+        u = src[I_NU * L + ln]
+        v = src[(I_NU + 1) * L + ln]
+        w = src[(I_NU + 2) * L + ln]
+        p = src[(I_NU + 3) * L + ln]
+        q = src[(I_NU + 4) * L + ln]
+        r = src[(I_NU + 5) * L + ln]
+        t0 = hw[ln]
+        t1 = hw[L + ln]
+        t2 = hw[2 * L + ln]
+        t3 = hw[3 * L + ln]
+        t4 = hw[4 * L + ln]
+        t5 = hw[5 * L + ln]
+        e0, e1, e2 = rotate_body_to_ned(q0, q1, q2, q3, u, v, w)
+        dst[I_POS * L + ln] = e0
+        dst[(I_POS + 1) * L + ln] = e1
+        dst[(I_POS + 2) * L + ln] = e2
+        dq0, dq1, dq2, dq3 = quaternion_rate(q0, q1, q2, q3, p, q, r)
+        dst[I_QUAT * L + ln] = dq0
+        dst[(I_QUAT + 1) * L + ln] = dq1
+        dst[(I_QUAT + 2) * L + ln] = dq2
+        dst[(I_QUAT + 3) * L + ln] = dq3
+        if diagonal:
+            n0 = lp[P_MINV * L + ln] * t0
+            n1 = lp[(P_MINV + 7) * L + ln] * t1
+            n2 = lp[(P_MINV + 14) * L + ln] * t2
+            n3 = lp[(P_MINV + 21) * L + ln] * t3
+            n4 = lp[(P_MINV + 28) * L + ln] * t4
+            n5 = lp[(P_MINV + 35) * L + ln] * t5
+        else:
+            n0 = _row(lp, P_MINV, ln, t0, t1, t2, t3, t4, t5)
+            n1 = _row(lp, P_MINV + 6, ln, t0, t1, t2, t3, t4, t5)
+            n2 = _row(lp, P_MINV + 12, ln, t0, t1, t2, t3, t4, t5)
+            n3 = _row(lp, P_MINV + 18, ln, t0, t1, t2, t3, t4, t5)
+            n4 = _row(lp, P_MINV + 24, ln, t0, t1, t2, t3, t4, t5)
+            n5 = _row(lp, P_MINV + 30, ln, t0, t1, t2, t3, t4, t5)
+        dst[I_NU * L + ln] = n0
+        dst[(I_NU + 1) * L + ln] = n1
+        dst[(I_NU + 2) * L + ln] = n2
+        dst[(I_NU + 3) * L + ln] = n3
+        dst[(I_NU + 4) * L + ln] = n4
+        dst[(I_NU + 5) * L + ln] = n5
+
+
+@_jit_contract
+def _block_rk4(
+    states: np.ndarray,
+    params: np.ndarray,
+    tables: np.ndarray,
+    grid: np.ndarray,
+    basis: np.ndarray,
+    v0: int,
+    n_valid: int,
+    diagonal: bool,
+    dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+) -> None:
+    """One fin cycle of the vehicles ``v0 .. v0 + n_valid − 1`` (one block of lanes), as ``kernel._rk4_cycle``.
+
+    ``dims`` as in ``_lane_derivative``; ``diagonal``: every vehicle of the block has diagonal mass matrices. A block
+    whose vehicles are all in still water skips the current's rotation (``_lane_derivative``'s ``still``).
+
+    Transposes their states, parameters and fin tables into lane-last work arrays, runs the RK4 substeps over
+    ``_lane_derivative`` and writes the states and records of the valid lanes back.
+    """
+    L = LANES
+    n_fins, n_u, n_coef = len(dims[0]), len(dims[1]), len(dims[2])
+    n_par = params.shape[1]
+    n_tab = n_fins * n_u * 2 * n_coef
+    x = np.empty(_X)
+    stage_x = np.empty(_X)
+    k = np.empty((4, _X))
+    hw = np.empty(7 * L)
+    lp = np.empty(n_par * L)
+    lt = np.empty(n_tab * L)
+    for ln in range(L):
+        v = v0 + ln if ln < n_valid else v0  # idle lanes repeat the block's first vehicle
+        for i in range(STATE_DIM):
+            x[i * L + ln] = states[v, i]
+        for i in range(n_par):
+            lp[i * L + ln] = params[v, i]
+        flat = tables[v].ravel()
+        for i in range(n_tab):
+            lt[i * L + ln] = flat[i]
+    still = True
+    for ln in range(n_valid):
+        for i in range(3):
+            still = still and params[v0 + ln, P_CURRENT + i] == 0.0
+    n_sub = basis.shape[0]
+    dt = params[v0, P_CYCLE] / n_sub
+    for s in range(n_sub):
+        for i in range(STATE_DIM):
+            for ln in range(n_valid):
+                record_x[v0 + ln, s, i] = x[i * L + ln]
+        for i in range(_X):
+            stage_x[i] = x[i]
+        for j in range(4):
+            stage_time = (j + 1) // 2  # stages at t, t + dt/2, t + dt/2, t + dt
+            _lane_derivative(stage_x, lp, lt, grid, basis, s, stage_time, diagonal, still, dims, hw, k[j])
+            if j < 3:
+                h = 0.5 * dt if j < 2 else dt
+                for i in range(_X):
+                    stage_x[i] = x[i] + h * k[j, i]
+        for i in range(STATE_DIM):
+            for ln in range(n_valid):
+                record_xdot[v0 + ln, s, i] = k[0, i * L + ln]
+        for i in range(_X):
+            x[i] += dt / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+        for ln in range(L):
+            a = x[I_QUAT * L + ln]
+            b = x[(I_QUAT + 1) * L + ln]
+            c = x[(I_QUAT + 2) * L + ln]
+            d = x[(I_QUAT + 3) * L + ln]
+            norm = math.sqrt(a * a + b * b + c * c + d * d)
+            x[I_QUAT * L + ln] = a / norm
+            x[(I_QUAT + 1) * L + ln] = b / norm
+            x[(I_QUAT + 2) * L + ln] = c / norm
+            x[(I_QUAT + 3) * L + ln] = d / norm
+    for i in range(STATE_DIM):
+        for ln in range(n_valid):
+            states[v0 + ln, i] = x[i * L + ln]
+
+
+@jit
+def _block_cycle(
+    states: np.ndarray,
+    params: np.ndarray,
+    tables: np.ndarray,
+    grid: np.ndarray,
+    basis: np.ndarray,
+    v0: int,
+    n_valid: int,
+    diagonal: bool,
+    n_fins: int,
+    n_u: int,
+    n_coef: int,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+) -> None:
+    """``_block_rk4`` specialised on the table shape (``LANE_SHAPES``) and ``diagonal``, else the scalar kernel."""
+    # literal tuples and True/False: compile-time sizes and flag inside (one specialisation each)
+    args = (states, params, tables, grid, basis, v0, n_valid)
+    if n_u == 3 and n_coef == 5 and n_fins == 2:
+        if diagonal:
+            _block_rk4(*args, True, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
+        else:
+            _block_rk4(*args, False, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
+    elif n_u == 3 and n_coef == 5 and n_fins == 4:
+        if diagonal:
+            _block_rk4(*args, True, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
+        else:
+            _block_rk4(*args, False, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), record_x, record_xdot)
+    else:
+        work = np.empty((WORK_ROWS, STATE_DIM))
+        for v in range(v0, v0 + n_valid):
+            rk4_cycle(
+                states[v],
+                params[v],
+                tables[v],
+                grid,
+                basis,
+                mass_matrices_are_diagonal(params[v]),
+                record_x[v],
+                record_xdot[v],
+                work,
+            )
+
+
+@jit
+def _blocks_are_diagonal(diagonal: np.ndarray, out: np.ndarray) -> None:
+    """``out[b]`` = every vehicle of lane block b has diagonal mass matrices (``diagonal`` per vehicle, (N,))."""
+    n = diagonal.shape[0]
+    for b in range(out.shape[0]):
+        flag = True
+        for v in range(b * LANES, min(n, (b + 1) * LANES)):
+            flag = flag and diagonal[v]
+        out[b] = flag
+
+
+@jit(parallel=True)
+def lane_cycles(plant: tuple[Any, ...]) -> None:
+    """``kernel.command_and_integrate`` for every vehicle, ``LANES`` vehicles per SIMD block, blocks in parallel.
+
+    ``plant`` is the tuple ``lane_block`` takes (``BatchPlant.lane_arguments``). Every per-vehicle array has the
+    vehicle first, as in ``batch.step_cycles_batch``; the results equal that kernel's (see the module docstring).
+    """
+    for b in prange(n_lane_blocks(plant[7].shape[0])):  # plant[7]: the (N, 13) states
+        lane_block(b, plant)
+
+
+@jit(inline=True)
+def n_lane_blocks(n_vehicles: int) -> int:
+    """How many blocks of ``LANES`` vehicles ``lane_cycles`` steps (the last one may be partly idle)."""
+    return (n_vehicles + LANES - 1) // LANES
+
+
+@jit
+def lane_block(b: int, plant: tuple[Any, ...]) -> tuple[int, int]:
+    """Block ``b`` of ``lane_cycles``: latch the tables, integrate the cycle.
+
+    For ``lane_cycles`` and for a caller that fuses more per-vehicle work into the same parallel loop while the
+    block's record is in cache. ``plant`` is the tuple below, in this order (``BatchPlant.lane_arguments``).
+
+    Args (the entries of ``plant``):
+        library: the kinematics library's tables (n_sets, n_U, 2, n_coef).
+        thrust_membership: (N, n_fins) signed thrust memberships.
+        lift_membership: (N, n_fins) signed lift memberships.
+        bias_rad: (N, n_fins) rotation biases β (rad).
+        efficiency: (N, n_fins) thrust efficiencies η.
+        composition: ``fins.COMPOSITION_CODES`` of the design.
+        tables: (N, n_fins, n_U, 2, n_coef) out: each vehicle's fin force table of this cycle.
+        states: (N, 13), advanced in place.
+        params: (N, P) packed parameters, all with the same cycle duration.
+        speed_grid: the library's inflow-speed grid (n_U,).
+        basis: ``kernel.phase_basis_table`` of the cycle, (n_sub, 3, n_coef).
+        diagonal: (n_blocks,) per block of ``LANES`` vehicles: all have diagonal mass matrices.
+        record_x: (N, ≥ n_sub, 13) out: each vehicle's state at the start of each substep.
+        record_xdot: (N, ≥ n_sub, 13) out: its derivative.
+        n_fins: ``tables.shape[1]``.
+        n_u: ``tables.shape[2]``.
+        n_coef: ``tables.shape[4]``; a (n_fins, n_u, n_coef) in ``LANE_SHAPES`` runs the lane kernel, any other
+            the scalar ``kernel.rk4_cycle`` per vehicle (bit-identical to ``Plant``, slower).
+
+    Returns:
+        (first vehicle, number of vehicles) of the block.
+    """
+    (
+        library,
+        thrust_membership,
+        lift_membership,
+        bias_rad,
+        efficiency,
+        composition,
+        tables,
+        states,
+        params,
+        speed_grid,
+        basis,
+        diagonal,
+        record_x,
+        record_xdot,
+        n_fins,
+        n_u,
+        n_coef,
+    ) = plant
+    v0 = b * LANES
+    n_valid = min(LANES, states.shape[0] - v0)
+    for v in range(v0, v0 + n_valid):
+        build_command_table(
+            library,
+            thrust_membership[v],
+            lift_membership[v],
+            bias_rad[v],
+            efficiency[v],
+            composition,
+            tables[v],
+        )
+    _block_cycle(
+        states,
+        params,
+        tables,
+        speed_grid,
+        basis,
+        v0,
+        n_valid,
+        diagonal[b],
+        n_fins,
+        n_u,
+        n_coef,
+        record_x,
+        record_xdot,
+    )
+    return v0, n_valid
