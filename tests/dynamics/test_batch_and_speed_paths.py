@@ -409,9 +409,7 @@ def test_simd_batch_with_a_dense_vehicle_in_a_block(two_fin: VehicleConfig, rng:
 
 
 @pytest.mark.parametrize("vehicle_name", ["two_fin", "four_fin"])
-def test_simd_blocks_in_still_water_and_narrow_blocks_match_plants(
-    vehicle_name: str, rng: np.random.Generator
-) -> None:
+def test_simd_blocks_in_still_water_and_narrow_blocks_match_plants(vehicle_name: str, rng: np.random.Generator) -> None:
     """Blocks whose vehicles are all in still water skip the current's rotation; a block of ≤ NARROW_LANES vehicles
     runs the narrow kernel (here with a dense vehicle in it): both still match Plant over 6 s."""
     vehicle = load_vehicle(vehicle_name)
