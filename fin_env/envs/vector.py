@@ -100,6 +100,30 @@ def _commands_batch(
     return first_bad
 
 
+@jit
+def _truth_rows_at_rest(
+    rows: np.ndarray,
+    states: np.ndarray,
+    cycle_s: float,
+    gravity: float,
+    truth_obs: bool,
+    truth: np.ndarray,
+    est: np.ndarray,
+) -> None:
+    """The true navigation rows of freshly reset vehicles (a record of one substep at the state, at rest).
+
+    With ``truth_obs`` (no INS) the specific force is added and the row is also the estimate.
+    """
+    held = np.empty((1, states.shape[1]))
+    zeros = np.zeros((1, states.shape[1]))
+    for v in rows:
+        held[0, :] = states[v]
+        truth_row(states[v], held, cycle_s, truth[v])
+        if truth_obs:
+            mean_specific_force(held, zeros, gravity, truth[v])
+            est[v, :] = truth[v]
+
+
 @jit(parallel=True)
 def _after_plant_batch(
     states: np.ndarray,
@@ -609,13 +633,9 @@ class FinUUVVectorEnv(VectorEnv):
         self._bias_offset[rows] = [d.bias_offset_rad for d in degradations]
         self.plant.set_modifiers([d.modifiers for d in degradations], indices=rows.tolist())
         self.plant.reset(np.array(positions, float), np.array(eulers, float), np.array(nus, float), indices=rows)
-        for v in rows.tolist():
-            state = self.plant.states[v]
-            held = state[None, :]
-            truth_row(state, held, self.cycle_s, self._truth[v])
-            if self._ins is None:
-                mean_specific_force(held, np.zeros_like(held), self._gravity, self._truth[v])
-                self._est[v] = self._truth[v]
+        _truth_rows_at_rest(
+            rows, self.plant.states, self.cycle_s, self._gravity, self._ins is None, self._truth, self._est
+        )
         if self._ins is not None:
             scales = [d.sensor_noise_scale for d in degradations]
             self._ins.reset_rows(rows, episode_rngs, episode_rngs, scales, self.plant.states, self._est)

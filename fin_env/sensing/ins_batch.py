@@ -55,6 +55,43 @@ _ROLL, _PITCH, _HEADING, _P, _Q, _R, _DEPTH, _DEPTH_RATE, _SPEED, _POS, _ACCEL =
 FIN_MODEL_SUBSTEPS = 8
 
 
+@jit
+def _reset_ins_rows(
+    rows: np.ndarray,
+    states: np.ndarray,
+    n_sub: int,
+    first_fix_s: float,
+    sensor_params: np.ndarray,
+    sensor_state: np.ndarray,
+    keys: np.ndarray,
+    cycles: np.ndarray,
+    position: np.ndarray,
+    variance: np.ndarray,
+    next_fix_s: np.ndarray,
+    fix_count: np.ndarray,
+    speed: np.ndarray,
+    mean_speed: np.ndarray,
+    aggregates: np.ndarray,
+) -> None:
+    """The per-row part of ``BatchInertialNavigation.reset_rows`` after the draws (sensor rows and keys set).
+
+    Clears each row's sensor state and draws its per-run constants, resets its counters and dead reckoning at its
+    plant state, and runs its sensors over the held pre-launch cycle (every substep the initial state, ẋ = 0).
+    """
+    held = np.empty((n_sub, states.shape[1]))
+    zeros = np.zeros((n_sub, states.shape[1]))
+    for v in rows:
+        sensor_state[v, :] = 0.0
+        reset_sensor_state(sensor_params[v], sensor_state[v], keys[v])
+        cycles[v] = 0
+        position[v, :] = states[v, 0:3]
+        variance[v], next_fix_s[v], fix_count[v] = 0.0, first_fix_s, 0
+        speed[v] = mean_speed[v] = states[v, 7]
+        for s in range(n_sub):
+            held[s, :] = states[v]
+        sense_cycle(held, zeros, sensor_params[v], sensor_state[v], keys[v], aggregates[v])
+
+
 def supports(config: InsConfig) -> bool:
     """True if ``BatchInertialNavigation`` runs this INS configuration (a cycle-mode EKF)."""
     return config.ekf.mode != "sensor_rate"
@@ -259,25 +296,32 @@ class BatchInertialNavigation:
             out: (N, N_NAV) navigation rows; the reset rows are written.
         """
         mask = np.zeros(self.x.shape[0], dtype=np.bool_)
-        held = np.empty((self.n_sub, states.shape[1]))
-        zeros = np.zeros_like(held)
         for v, sensor_rng, fix_rng, scale in zip(rows.tolist(), sensor_rngs, fix_rngs, noise_scales, strict=True):
             _, sensor_row, noise_row = self._rows_for(scale)
-            # what init_sensor_row does, with the packed row cached per noise scale
+            # what init_sensor_row does, with the packed row cached per noise scale (the rest in _reset_ins_rows)
             self.sensor_params[v] = sensor_row
             self.keys[v] = draw_sensor_keys(sensor_rng)
-            self.sensor_state[v] = 0.0
-            reset_sensor_state(self.sensor_params[v], self.sensor_state[v], self.keys[v])
             self.noise_params[v] = noise_row
-            self.cycles[v] = 0
-            self.position[v] = states[v, 0:3]
-            self.variance[v], self.next_fix_s[v], self.fix_count[v] = 0.0, self._dr[3], 0
             if self.max_fixes:
                 self.fix_noise[v] = fix_rng.standard_normal((self.max_fixes, 2))
-            self.speed[v] = self.mean_speed[v] = states[v, 7]
-            held[:] = states[v]
-            sense_cycle(held, zeros, self.sensor_params[v], self.sensor_state[v], self.keys[v], self.aggregates[v])
-            mask[v] = True
+        mask[rows] = True
+        _reset_ins_rows(
+            rows,
+            states,
+            self.n_sub,
+            self._dr[3],
+            self.sensor_params,
+            self.sensor_state,
+            self.keys,
+            self.cycles,
+            self.position,
+            self.variance,
+            self.next_fix_s,
+            self.fix_count,
+            self.speed,
+            self.mean_speed,
+            self.aggregates,
+        )
         self._n_samples = int(self.sensor_params[rows[0], P_N_SAMPLES]) if rows.size else self._n_samples
         self._attitude(mask)
         self._navigation(True, mask, np.zeros(self.x.shape[0]), states, out)
