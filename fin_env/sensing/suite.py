@@ -65,7 +65,7 @@ from fin_env.sensing.layout import (
     A_YAW_RATE_CYCLE,
     N_AGGREGATES,
 )
-from fin_env.sensing.noise import CounterStream, standard_normal, uniform
+from fin_env.sensing.noise import CounterStream, fill_standard_normal, standard_normal, uniform
 from fin_env.sensing.sensors import DEG, STANDARD_GRAVITY, _stationary_std, lowpass_coefficients
 
 __all__ = [
@@ -231,13 +231,15 @@ def _filter_block(
     independent recursions overlap in the CPU.
     """
     a, b0, b1, g = params[p_coef], params[p_coef + 1], params[p_coef + 2], params[p_coef + 3]
-    for k in range(truth.shape[0]):
+    n_sub = truth.shape[0]
+    fill_standard_normal(key, ctr, analog[: n_sub * n_ch])  # the draws first (they overlap), then the recursions
+    for k in range(n_sub):
         for c in range(n_ch):
             x = truth[k, col + c]
             y = a * state[s_y + c] + b0 * state[s_y + n_ch + c] + b1 * x
             state[s_y + c] = y
             state[s_y + n_ch + c] = x
-            nz = a * state[s_y + 2 * n_ch + c] + g * params[p_std + c] * standard_normal(key, ctr + (k * n_ch + c))
+            nz = a * state[s_y + 2 * n_ch + c] + g * params[p_std + c] * analog[k * n_ch + c]
             state[s_y + 2 * n_ch + c] = nz
             analog[k * n_ch + c] = y + nz
 
