@@ -158,6 +158,7 @@ def _integrate_errors_batch(
 def _post_plant_rows(
     v_start: int,
     v_stop: int,
+    outcomes: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     states: np.ndarray,
     record_x: np.ndarray,
     record_xdot: np.ndarray,
@@ -210,15 +211,23 @@ def _post_plant_rows(
     terms: np.ndarray,
     integrals: np.ndarray,
     obs: np.ndarray,
+    steps: np.ndarray,
+    success_window: int,
+    terminate_on_success: bool,
+    max_episode_steps: int,
+    rate_weight: float,
+    prev_action: np.ndarray,
 ) -> None:
     """Everything after the plant for vehicles ``v_start`` … ``v_stop − 1`` (the rest: the step's arrays).
 
     Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
     attitude EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and
-    the error integrals; then its observation (``obs``, with ``applied`` as the previous action, as the step leaves
-    it). The row kernels of the staged path (and of the single env), in the same order. One call per block of
-    vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
+    the error integrals; then its reward, flags and info columns (``_outcome_row`` into ``outcomes`` = this step's
+    rewards, terminated, truncated, success and ``INFO_COLUMNS`` arrays), ``applied`` as its previous action, and
+    its observation. The row kernels of the staged path (and of the single env), in the same order. One call per
+    block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
     """
+    rewards, terminated, truncated, success, info = outcomes
     truth_buf, buf, scratch = sense_scratch(record_x.shape[1], n_samples)
     obs_buf = np.empty(obs.shape[1])
     weights_buf, total_x = np.empty(library.shape[0]), np.empty(library.shape[1])
@@ -293,32 +302,57 @@ def _post_plant_rows(
         else:
             for k in range(terms.shape[1]):
                 terms[v, k] = 0.0
+        _outcome_row(
+            v,
+            truth,
+            est,
+            cmd,
+            terms,
+            failure,
+            streak,
+            steps,
+            skip,
+            success_window,
+            terminate_on_success,
+            max_episode_steps,
+            cycle_s,
+            applied,
+            prev_action,
+            rate_weight,
+            rewards,
+            terminated,
+            truncated,
+            success,
+            info,
+        )
+        for i in range(applied.shape[1]):
+            prev_action[v, i] = applied[v, i]
         fill_observation_into(est[v], cmd[v], integrals[v], applied[v], obs_buf, obs[v])
 
 
 @jit(parallel=True)
-def _post_plant_batch(post: tuple[Any, ...]) -> None:
+def _post_plant_batch(outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> None:
     """``_post_plant_rows`` over every vehicle, in chunks, in one parallel loop (one thread wake-up).
 
-    ``post`` is ``_post_plant_rows``'s arguments after the vehicle range (``FinUUVVectorEnv._post_plant_arguments``).
-    The truth observation and the per-vehicle INS take the staged path.
+    ``outcomes`` and ``post`` are ``_post_plant_rows``'s arguments after the vehicle range (``post`` is
+    ``FinUUVVectorEnv._post_plant_arguments``). The truth observation and the per-vehicle INS take the staged path.
     """
     n_veh = post[0].shape[0]
     for chunk in prange((n_veh + _CHUNK - 1) // _CHUNK):
-        _post_plant_rows(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK), *post)
+        _post_plant_rows(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK), outcomes, *post)
 
 
 @jit(parallel=True)
-def _cycle_batch(plant: tuple[Any, ...], post: tuple[Any, ...]) -> None:
+def _cycle_batch(plant: tuple[Any, ...], outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> None:
     """The plant cycle and ``_post_plant_rows`` of each block's vehicles in one parallel loop, the record in cache.
 
-    ``plant`` is ``lanes.lane_cycles``'s arguments (``BatchPlant.lane_arguments``), ``post`` as for
+    ``plant`` is ``lanes.lane_cycles``'s arguments (``BatchPlant.lane_arguments``), ``outcomes`` and ``post`` as for
     ``_post_plant_batch``. Each block of ``lanes.LANES`` vehicles is integrated (``lanes.lane_block``) and then
     sensed, filtered and scored while its substep record is still in cache.
     """
     for b in prange(n_lane_blocks(post[0].shape[0])):
         v0, n_valid = lane_block(b, plant)
-        _post_plant_rows(v0, v0 + n_valid, *post)
+        _post_plant_rows(v0, v0 + n_valid, outcomes, *post)
 
 
 _CHUNK = 16  # vehicles per parallel task (one scratch allocation each)
@@ -331,6 +365,54 @@ INFO_COLUMNS = (
     "true_pitch_deg",
     "attitude_error_deg",
 )
+
+
+@jit
+def _outcome_row(
+    v: int,
+    truth: np.ndarray,
+    est: np.ndarray,
+    cmd: np.ndarray,
+    terms: np.ndarray,
+    failure: np.ndarray,
+    streak: np.ndarray,
+    steps: np.ndarray,
+    skip: np.ndarray,
+    success_window: int,
+    terminate_on_success: bool,
+    max_episode_steps: int,
+    cycle_s: float,
+    applied: np.ndarray,
+    prev_action: np.ndarray,
+    rate_weight: float,
+    rewards: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+    success: np.ndarray,
+    info: np.ndarray,
+) -> None:
+    """Vehicle ``v``'s reward, flags and ``INFO_COLUMNS`` after a step (a single env's ``step`` return).
+
+    The last reward term is the shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle,
+    as the task's terms are), from ``applied`` and the previous action ``prev_action``.
+    """
+    deg = 180.0 / math.pi
+    last = terms.shape[1] - 1
+    failed = failure[v] > 0
+    terms[v, last] = 0.0 if failed or skip[v] else -rate_weight * action_rate(applied[v], prev_action[v])
+    success[v] = streak[v] >= success_window and not failed and not skip[v]
+    terminated[v] = failed or (success[v] and terminate_on_success)
+    truncated[v] = steps[v] >= max_episode_steps
+    total = 0.0
+    for k in range(terms.shape[1]):
+        total += terms[v, k]
+    rewards[v] = total - (10.0 if failed else 0.0)
+    info[v, 0] = steps[v] * cycle_s
+    info[v, 1] = deg * wrap(cmd[v, CMD_HEADING] - truth[v, NAV_HEADING])
+    info[v, 2] = cmd[v, CMD_SPEED] - truth[v, NAV_SPEED]
+    info[v, 3] = deg * truth[v, NAV_ROLL]
+    info[v, 4] = deg * truth[v, NAV_PITCH]
+    info[v, 5] = deg * math.hypot(est[v, NAV_ROLL] - truth[v, NAV_ROLL], est[v, NAV_PITCH] - truth[v, NAV_PITCH])
 
 
 @jit
@@ -355,34 +437,32 @@ def _outcomes_batch(
     truncated: np.ndarray,
     success: np.ndarray,
     info: np.ndarray,
-) -> tuple[int, int]:
-    """Rewards, flags and the ``INFO_COLUMNS`` of every vehicle after a step (a single env's ``step`` return).
-
-    The last reward term is the shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle,
-    as the task's terms are). Returns the numbers of vehicles that failed and that are done (terminated or truncated).
-    """
-    deg = 180.0 / math.pi
-    n_failed = n_done = 0
-    last = terms.shape[1] - 1
+) -> None:
+    """``_outcome_row`` of every vehicle (the staged path; the batched INS kernels do it per row)."""
     for v in range(truth.shape[0]):
-        failed = failure[v] > 0
-        terms[v, last] = 0.0 if failed or skip[v] else -rate_weight * action_rate(applied[v], prev_action[v])
-        success[v] = streak[v] >= success_window and not failed and not skip[v]
-        terminated[v] = failed or (success[v] and terminate_on_success)
-        truncated[v] = steps[v] >= max_episode_steps
-        total = 0.0
-        for k in range(terms.shape[1]):
-            total += terms[v, k]
-        rewards[v] = total - (10.0 if failed else 0.0)
-        info[v, 0] = steps[v] * cycle_s
-        info[v, 1] = deg * wrap(cmd[v, CMD_HEADING] - truth[v, NAV_HEADING])
-        info[v, 2] = cmd[v, CMD_SPEED] - truth[v, NAV_SPEED]
-        info[v, 3] = deg * truth[v, NAV_ROLL]
-        info[v, 4] = deg * truth[v, NAV_PITCH]
-        info[v, 5] = deg * math.hypot(est[v, NAV_ROLL] - truth[v, NAV_ROLL], est[v, NAV_PITCH] - truth[v, NAV_PITCH])
-        n_failed += failed
-        n_done += terminated[v] or truncated[v]
-    return n_failed, n_done
+        _outcome_row(
+            v,
+            truth,
+            est,
+            cmd,
+            terms,
+            failure,
+            streak,
+            steps,
+            skip,
+            success_window,
+            terminate_on_success,
+            max_episode_steps,
+            cycle_s,
+            applied,
+            prev_action,
+            rate_weight,
+            rewards,
+            terminated,
+            truncated,
+            success,
+            info,
+        )
 
 
 class _RowPlant:
@@ -679,49 +759,33 @@ class FinUUVVectorEnv(VectorEnv):
         self._steps += 1
         skip = self._skip  # NEXT_STEP: the sub-envs this step resets instead of stepping
         skip[:] = self._needs_reset if next_step else False
-        if isinstance(self._ins, BatchInertialNavigation) and self.num_envs > 1:
-            # the plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
-            plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
-            self.plant.advance_clock()  # the clock first: dead reckoning reads the cycle-end time
-            _cycle_batch(plant_args, self._post_plant_arguments(command))
-        else:
-            self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
-            if isinstance(self._ins, BatchInertialNavigation):
-                _post_plant_batch(self._post_plant_arguments(command))
-            else:
-                self._post_plant_staged(command, skip)
-        # the batched INS kernels fill the observations (previous action = applied); the staged path fills them below
-        fused_obs = isinstance(self._ins, BatchInertialNavigation)
         n = self.num_envs
         rewards, success = np.empty(n), np.empty(n, dtype=np.bool_)
         terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
         columns = np.empty((n, len(INFO_COLUMNS)))
-        n_failed, n_done = _outcomes_batch(
-            self._truth,
-            self._est,
-            self._cmd,
-            self._terms,
-            self._failure,
-            self._streak,
-            self._steps,
-            skip,
-            self.env_cls.success_window,
-            self.env_cls.terminate_on_success,
-            self.max_episode_steps,
-            self.cycle_s,
-            self._applied,
-            self._prev_action,
-            self._rate_weight,
-            rewards,
-            terminated,
-            truncated,
-            success,
-            columns,
-        )
-        self._prev_action[:] = self._applied
-        info = self._step_info(success, columns, n_failed)
-        if not fused_obs:
+        outcomes = (rewards, terminated, truncated, success, columns)
+        # the batched INS kernels also score each vehicle, take its action as the previous one and fill its
+        # observation; the staged path does those three below
+        fused = isinstance(self._ins, BatchInertialNavigation)
+        if fused and n > 1:
+            # the plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
+            plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
+            self.plant.advance_clock()  # the clock first: dead reckoning reads the cycle-end time
+            _cycle_batch(plant_args, outcomes, self._post_plant_arguments(command))
+        else:
+            self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
+            if fused:
+                _post_plant_batch(outcomes, self._post_plant_arguments(command))
+            else:
+                self._post_plant_staged(command, skip)
+        if fused:
+            n_failed = int(np.count_nonzero(self._failure))
+            n_done = int(np.count_nonzero(terminated | truncated))
+        else:
+            n_failed, n_done = self._outcomes_staged(skip, outcomes)
+            self._prev_action[:] = self._applied
             fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+        info = self._step_info(success, columns, n_failed)
         if next_step and skip.any():
             rows = np.flatnonzero(skip)
             self._reset_rows(rows, [None] * self.num_envs, {})
@@ -743,6 +807,33 @@ class FinUUVVectorEnv(VectorEnv):
             self._reset_rows(rows, [None] * self.num_envs, {})
             fill_observation_rows(rows, self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return self._obs.copy(), rewards, terminated, truncated, info
+
+    def _outcomes_staged(self, skip: np.ndarray, outcomes: tuple[np.ndarray, ...]) -> tuple[int, int]:
+        """The staged path's ``_outcome_row`` of every vehicle; returns the numbers that failed and that are done."""
+        rewards, terminated, truncated, success, columns = outcomes
+        _outcomes_batch(
+            self._truth,
+            self._est,
+            self._cmd,
+            self._terms,
+            self._failure,
+            self._streak,
+            self._steps,
+            skip,
+            self.env_cls.success_window,
+            self.env_cls.terminate_on_success,
+            self.max_episode_steps,
+            self.cycle_s,
+            self._applied,
+            self._prev_action,
+            self._rate_weight,
+            rewards,
+            terminated,
+            truncated,
+            success,
+            columns,
+        )
+        return int(np.count_nonzero(self._failure)), int(np.count_nonzero(terminated | truncated))
 
     def _post_plant_arguments(self, command: np.ndarray) -> tuple[Any, ...]:
         """``_post_plant_rows``'s arguments after the vehicle range (``post`` of the batch kernels), for this step.
@@ -813,6 +904,12 @@ class FinUUVVectorEnv(VectorEnv):
             self._terms,
             self._integrals,
             self._obs,
+            self._steps,
+            self.env_cls.success_window,
+            self.env_cls.terminate_on_success,
+            self.max_episode_steps,
+            self._rate_weight,
+            self._prev_action,
         )
 
     def _post_plant_staged(self, command: np.ndarray, skip: np.ndarray) -> None:
