@@ -40,7 +40,9 @@ class FinUUVSB3VecEnv(VecEnv):
         self._info_keys = None if info_keys is None else frozenset(info_keys)
         dense = self.venv.dense_info_keys  # present for every vehicle at every step: copied without masks
         self._dense_keys = tuple(k for k in dense if self._info_keys is None or k in self._info_keys)
-        self._dense_set = frozenset(dense)
+        self._sparse_keys = tuple(
+            k for k in self.venv.sparse_info_keys if self._info_keys is None or k in self._info_keys
+        )
         self._actions: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
@@ -67,13 +69,10 @@ class FinUUVSB3VecEnv(VecEnv):
             if dense
             else [{} for _ in range(self.num_envs)]
         )
-        for key in info:  # keys set for some sub-envs only (``termination_reason``), by their masks
-            if key in self._dense_set or key.startswith(("_", "final")):
-                continue
-            if self._info_keys is not None and key not in self._info_keys:
-                continue
-            for i in np.flatnonzero(info[f"_{key}"]).tolist():
-                infos[i][key] = info[key][i]
+        for key in self._sparse_keys:  # keys set for some sub-envs only (``termination_reason``), by their masks
+            if key in info:
+                for i in np.flatnonzero(info[f"_{key}"]).tolist():
+                    infos[i][key] = info[key][i]
         if dones.any():
             for i in np.flatnonzero(dones).tolist():  # the info arrays are the ending step's (reset comes after)
                 infos[i]["terminal_observation"] = info["final_obs"][i]

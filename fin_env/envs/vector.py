@@ -645,6 +645,8 @@ class FinUUVVectorEnv(VectorEnv):
             *INFO_COLUMNS,
         )  # the step info keys present for every sub-env (all-True masks), as arrays over sub-envs
         self._dense_pairs = tuple((key, f"_{key}") for key in self.dense_info_keys)
+        # the step info keys present for some sub-envs only (with their ``_key`` masks), besides the final ones
+        self.sparse_info_keys: tuple[str, ...] = ("termination_reason",)
 
     # ---------------------------------------------------------------------------------------------------------------
 
