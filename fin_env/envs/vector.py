@@ -227,7 +227,23 @@ def _post_plant_rows(
     its observation. The row kernels of the staged path (and of the single env), in the same order. One call per
     block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
     """
-    rewards, terminated, truncated, success, info = outcomes
+    scoring = (
+        truth,
+        est,
+        cmd,
+        terms,
+        failure,
+        streak,
+        steps,
+        skip,
+        success_window,
+        terminate_on_success,
+        max_episode_steps,
+        cycle_s,
+        applied,
+        prev_action,
+        rate_weight,
+    )
     truth_buf, buf, scratch = sense_scratch(record_x.shape[1], n_samples)
     obs_buf = np.empty(obs.shape[1])
     weights_buf, total_x = np.empty(library.shape[0]), np.empty(library.shape[1])
@@ -302,29 +318,7 @@ def _post_plant_rows(
         else:
             for k in range(terms.shape[1]):
                 terms[v, k] = 0.0
-        _outcome_row(
-            v,
-            truth,
-            est,
-            cmd,
-            terms,
-            failure,
-            streak,
-            steps,
-            skip,
-            success_window,
-            terminate_on_success,
-            max_episode_steps,
-            cycle_s,
-            applied,
-            prev_action,
-            rate_weight,
-            rewards,
-            terminated,
-            truncated,
-            success,
-            info,
-        )
+        _outcome_row(v, scoring, outcomes)
         for i in range(applied.shape[1]):
             prev_action[v, i] = applied[v, i]
         fill_observation_into(est[v], cmd[v], integrals[v], applied[v], obs_buf, obs[v])
@@ -368,34 +362,33 @@ INFO_COLUMNS = (
 
 
 @jit
-def _outcome_row(
-    v: int,
-    truth: np.ndarray,
-    est: np.ndarray,
-    cmd: np.ndarray,
-    terms: np.ndarray,
-    failure: np.ndarray,
-    streak: np.ndarray,
-    steps: np.ndarray,
-    skip: np.ndarray,
-    success_window: int,
-    terminate_on_success: bool,
-    max_episode_steps: int,
-    cycle_s: float,
-    applied: np.ndarray,
-    prev_action: np.ndarray,
-    rate_weight: float,
-    rewards: np.ndarray,
-    terminated: np.ndarray,
-    truncated: np.ndarray,
-    success: np.ndarray,
-    info: np.ndarray,
-) -> None:
+def _outcome_row(v: int, scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
     """Vehicle ``v``'s reward, flags and ``INFO_COLUMNS`` after a step (a single env's ``step`` return).
 
-    The last reward term is the shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle,
-    as the task's terms are), from ``applied`` and the previous action ``prev_action``.
+    ``scoring`` = (truth, est, cmd, terms, failure, streak, steps, skip, success_window, terminate_on_success,
+    max_episode_steps, cycle_s, applied, prev_action, rate_weight): the step's rows, counters and settings.
+    ``outcomes`` = (rewards, terminated, truncated, success, info) receive row ``v``. The last reward term is the
+    shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle, as the task's terms are),
+    from ``applied`` and the previous action ``prev_action``.
     """
+    (
+        truth,
+        est,
+        cmd,
+        terms,
+        failure,
+        streak,
+        steps,
+        skip,
+        success_window,
+        terminate_on_success,
+        max_episode_steps,
+        cycle_s,
+        applied,
+        prev_action,
+        rate_weight,
+    ) = scoring
+    rewards, terminated, truncated, success, info = outcomes
     deg = 180.0 / math.pi
     last = terms.shape[1] - 1
     failed = failure[v] > 0
@@ -416,53 +409,10 @@ def _outcome_row(
 
 
 @jit
-def _outcomes_batch(
-    truth: np.ndarray,
-    est: np.ndarray,
-    cmd: np.ndarray,
-    terms: np.ndarray,
-    failure: np.ndarray,
-    streak: np.ndarray,
-    steps: np.ndarray,
-    skip: np.ndarray,
-    success_window: int,
-    terminate_on_success: bool,
-    max_episode_steps: int,
-    cycle_s: float,
-    applied: np.ndarray,
-    prev_action: np.ndarray,
-    rate_weight: float,
-    rewards: np.ndarray,
-    terminated: np.ndarray,
-    truncated: np.ndarray,
-    success: np.ndarray,
-    info: np.ndarray,
-) -> None:
+def _outcomes_batch(scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
     """``_outcome_row`` of every vehicle (the staged path; the batched INS kernels do it per row)."""
-    for v in range(truth.shape[0]):
-        _outcome_row(
-            v,
-            truth,
-            est,
-            cmd,
-            terms,
-            failure,
-            streak,
-            steps,
-            skip,
-            success_window,
-            terminate_on_success,
-            max_episode_steps,
-            cycle_s,
-            applied,
-            prev_action,
-            rate_weight,
-            rewards,
-            terminated,
-            truncated,
-            success,
-            info,
-        )
+    for v in range(outcomes[0].shape[0]):
+        _outcome_row(v, scoring, outcomes)
 
 
 class _RowPlant:
@@ -812,8 +762,7 @@ class FinUUVVectorEnv(VectorEnv):
 
     def _outcomes_staged(self, skip: np.ndarray, outcomes: tuple[np.ndarray, ...]) -> tuple[int, int]:
         """The staged path's ``_outcome_row`` of every vehicle; returns the numbers that failed and that are done."""
-        rewards, terminated, truncated, success, columns = outcomes
-        _outcomes_batch(
+        scoring = (
             self._truth,
             self._est,
             self._cmd,
@@ -829,12 +778,9 @@ class FinUUVVectorEnv(VectorEnv):
             self._applied,
             self._prev_action,
             self._rate_weight,
-            rewards,
-            terminated,
-            truncated,
-            success,
-            columns,
         )
+        _outcomes_batch(scoring, outcomes)
+        _, terminated, truncated, _, _ = outcomes
         return int(np.count_nonzero(self._failure)), int(np.count_nonzero(terminated | truncated))
 
     def _post_plant_arguments(self, command: np.ndarray) -> tuple[Any, ...]:
