@@ -419,7 +419,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=3, help="timed runs; the median is reported (default 3)")
     p.add_argument("--env", default="FinUUV-Straight-v0", help="FinUUV ID to time (default FinUUV-Straight-v0)")
     p.add_argument(
-        "--ppo-n-envs", type=_positive_int, default=8, help="envs of both PPO runs (default 8, the shipped configs' n_envs)"
+        "--ppo-n-envs",
+        type=_positive_int,
+        default=8,
+        help="envs of both PPO runs (default 8, the shipped configs' n_envs)",
     )
     p.add_argument(
         "--runs",

@@ -63,7 +63,7 @@ class FinUUVSB3VecEnv(VecEnv):
         obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
         dense = self._dense_keys
-        # every dense column has num_envs entries, so the zips need no strict check (2 µs of a 8-env step)
+        # every dense column has num_envs entries, so the zips need no strict check (2 µs of an 8-env step)
         infos: list[dict[str, Any]] = (
             [dict(zip(dense, row)) for row in zip(*[info[k].tolist() for k in dense])]  # noqa: B905
             if dense
