@@ -20,8 +20,7 @@ from __future__ import annotations
 import os
 import threading
 import types
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import Any, TypeVar, cast, overload
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -131,18 +130,23 @@ def launch_parallel_threads() -> None:
 SERIAL_BELOW = 128  # batches smaller than this run their kernels' serial twins on the calling thread
 
 
-@contextmanager
-def threads_for(n_rows: int) -> Iterator[None]:
+class threads_for:  # noqa: N801  (used as a function: ``with threads_for(n):``)
     """Run the enclosed ``ParallelKernel`` calls serially when the batch has fewer than ``SERIAL_BELOW`` rows.
 
     Waking numba's sleeping workers costs tens of microseconds per parallel loop, more than a small batch's work
-    (a vector env of 8 vehicles steps 2.6× faster on one thread); large batches keep every thread.
+    (a vector env of 8 vehicles steps 2.6× faster on one thread); large batches keep every thread. A plain class
+    rather than a generator-based context manager: it is entered on every vector-env step (0.3 against 2.5 µs).
     """
-    if not JIT_ENABLED or n_rows >= SERIAL_BELOW or _SERIAL.active:
-        yield
-        return
-    _SERIAL.active = True
-    try:
-        yield
-    finally:
-        _SERIAL.active = False
+
+    __slots__ = ("_switch",)
+
+    def __init__(self, n_rows: int) -> None:
+        self._switch = JIT_ENABLED and n_rows < SERIAL_BELOW and not _SERIAL.active
+
+    def __enter__(self) -> None:
+        if self._switch:
+            _SERIAL.active = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self._switch:
+            _SERIAL.active = False

@@ -28,6 +28,7 @@ from fin_env.dynamics.packing import PlantModifiers
 __all__ = [
     "ActiveDegradation",
     "DegradationItem",
+    "nominal_degradation",
     "parse_degradation",
     "parse_fin_efficiency_shorthand",
     "sample_degradation",
@@ -280,8 +281,27 @@ def parse_fin_efficiency_shorthand(texts: Sequence[str], fin_names: Sequence[str
     return parse_degradation(items, fin_names)
 
 
+_NOMINAL: dict[tuple[str, ...], ActiveDegradation] = {}
+
+
+def nominal_degradation(fin_names: tuple[str, ...]) -> ActiveDegradation:
+    """The shared no-degradation episode of a vehicle's fins (its arrays are read-only)."""
+    nominal = _NOMINAL.get(fin_names)
+    if nominal is None:
+        nominal = ActiveDegradation.nominal(tuple(fin_names))
+        for array in (nominal.efficiency, nominal.stuck, nominal.stuck_action, nominal.bias_offset_rad):
+            array.setflags(write=False)
+        _NOMINAL[fin_names] = nominal
+    return nominal
+
+
 def sample_degradation(items: Sequence[Any], fin_names: tuple[str, ...], rng: np.random.Generator) -> ActiveDegradation:
-    """Resolve validated items for one episode. Draws happen in a fixed order, so a seed fixes the episode."""
+    """Resolve validated items for one episode. Draws happen in a fixed order, so a seed fixes the episode.
+
+    With no items nothing is drawn and the shared ``nominal_degradation`` is returned.
+    """
+    if not items:
+        return nominal_degradation(fin_names)
     n = len(fin_names)
     efficiency, stuck = np.ones(n), np.zeros(n, bool)
     stuck_action, bias_offset = np.zeros((n, 3)), np.zeros(n)

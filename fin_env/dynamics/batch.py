@@ -213,6 +213,7 @@ class BatchPlant:
         self.states = np.zeros((n_vehicles, STATE_DIM))
         self.record_x = np.zeros((n_vehicles, self.n_sub, STATE_DIM))
         self.record_xdot = np.zeros((n_vehicles, self.n_sub, STATE_DIM))
+        self._last_commands: tuple[Any, ...] | None = None  # lane_arguments' last arrays, checked
         self._work = np.zeros((n_vehicles, WORK_ROWS, STATE_DIM))
         self.time_s = np.zeros(n_vehicles)
         self.reset()
@@ -245,7 +246,9 @@ class BatchPlant:
         phase_basis_table(self.cycle_s, self.n_sub, self.basis)
 
     def set_modifiers(
-        self, modifiers: PlantModifiers | Sequence[PlantModifiers | None] | None, indices: Sequence[int] | None = None
+        self,
+        modifiers: PlantModifiers | Sequence[PlantModifiers | None] | None,
+        indices: Sequence[int] | np.ndarray | None = None,
     ) -> None:
         """Repack the physical parameters of the vehicles ``indices`` (default all) for their next episode.
 
@@ -253,21 +256,25 @@ class BatchPlant:
             modifiers: one for all the selected vehicles, or one per selected vehicle.
             indices: which vehicles; default every vehicle.
         """
-        chosen = list(range(self.n_vehicles)) if indices is None else [int(i) for i in indices]
+        chosen = np.arange(self.n_vehicles) if indices is None else np.asarray(indices, dtype=np.intp).reshape(-1)
         if modifiers is None or isinstance(modifiers, PlantModifiers):
-            per_vehicle: list[PlantModifiers | None] = [modifiers] * len(chosen)
+            row, diagonal = self._packed_row(modifiers)
+            self._params[chosen] = row
+            self._diagonal[chosen] = diagonal
         else:
             per_vehicle = list(modifiers)
             if len(per_vehicle) != len(chosen):
                 raise ValueError(f"modifiers: expected {len(chosen)} entries (one per index), got {len(per_vehicle)}")
-        for i, m in zip(chosen, per_vehicle, strict=True):
-            if m not in self._packed:  # a vector env's resets repeat a few modifiers (nominal, above all)
-                row = pack_params(self.vehicle, m)
-                self._packed[m] = (row, bool(mass_matrices_are_diagonal(row)))
-            row, diagonal = self._packed[m]
-            self._params[i] = row
-            self._diagonal[i] = diagonal
+            for i, m in zip(chosen.tolist(), per_vehicle, strict=True):
+                self._params[i], self._diagonal[i] = self._packed_row(m)
         self._update_block_diagonal()
+
+    def _packed_row(self, modifiers: PlantModifiers | None) -> tuple[np.ndarray, bool]:
+        """The packed parameter row of a modifiers value and whether its mass matrices are diagonal (cached)."""
+        if modifiers not in self._packed:  # a vector env's resets repeat a few modifiers (nominal, above all)
+            row = pack_params(self.vehicle, modifiers)
+            self._packed[modifiers] = (row, bool(mass_matrices_are_diagonal(row)))
+        return self._packed[modifiers]
 
     def _update_block_diagonal(self) -> None:
         n_blocks = -(-self.n_vehicles // LANES)
@@ -350,11 +357,23 @@ class BatchPlant:
     ) -> tuple[Any, ...]:
         """The ``plant`` tuple of ``lanes.lane_cycles`` and ``lanes.lane_block`` for this command.
 
-        The command is validated as ``step_cycle`` validates it. For a caller that runs ``lane_block`` inside its own
-        parallel loop over ``lanes.n_lane_blocks(N)`` blocks (more per-vehicle work while the record is in cache); it
-        calls ``advance_clock`` afterwards, as ``step_cycle`` does.
+        The command is validated as ``step_cycle`` validates it, except that the arrays of the previous call, passed
+        again (a vector env's own buffers, filled in place every step), are not checked again. For a caller that runs
+        ``lane_block`` inside its own parallel loop over ``lanes.n_lane_blocks(N)`` blocks (more per-vehicle work
+        while the record is in cache); it calls ``advance_clock`` afterwards, as ``step_cycle`` does.
         """
-        return self._lane_arguments(*self._commands(thrust_membership, lift_membership, bias_rad, efficiency))
+        last = self._last_commands
+        if not (
+            last is not None
+            and last[0] is thrust_membership
+            and last[1] is lift_membership
+            and last[2] is bias_rad
+            and last[3] is efficiency
+        ):
+            checked = self._commands(thrust_membership, lift_membership, bias_rad, efficiency)
+            last = (thrust_membership, lift_membership, bias_rad, efficiency, checked)
+            self._last_commands = last
+        return self._lane_arguments(*last[4])
 
     def advance_clock(self) -> None:
         """Count one fin cycle on every vehicle's clock (``time_s``)."""

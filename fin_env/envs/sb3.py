@@ -18,7 +18,9 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from fin_env.envs.vector import FinUUVVectorEnv
+from fin_env._compile import threads_for
+from fin_env.envs.rows import FAILURES
+from fin_env.envs.vector import INFO_COLUMNS, FinUUVVectorEnv
 
 __all__ = ["FinUUVSB3VecEnv", "make_sb3_vec_env"]
 
@@ -38,11 +40,14 @@ class FinUUVSB3VecEnv(VecEnv):
         self.render_mode = None
         super().__init__(n_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._info_keys = None if info_keys is None else frozenset(info_keys)
-        dense = self.venv.dense_info_keys  # present for every vehicle at every step: copied without masks
-        self._dense_keys = tuple(k for k in dense if self._info_keys is None or k in self._info_keys)
-        self._sparse_keys = tuple(
-            k for k in self.venv.sparse_info_keys if self._info_keys is None or k in self._info_keys
-        )
+        wanted = [k for k in self.venv.dense_info_keys if self._info_keys is None or k in self._info_keys]
+        # the float keys come from one (N, terms + INFO_COLUMNS) table of the step, is_success from its own array
+        table_keys = [*self.venv.dense_info_keys[: len(self.venv._term_names)], *INFO_COLUMNS]
+        self._float_keys = tuple(k for k in wanted if k != "is_success")
+        index = [table_keys.index(k) for k in self._float_keys]
+        self._float_index = None if index == list(range(len(table_keys))) else np.array(index, dtype=np.intp)
+        self._with_success = "is_success" in wanted
+        self._with_reason = self._info_keys is None or "termination_reason" in self._info_keys
         self._actions: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
@@ -60,24 +65,37 @@ class FinUUVSB3VecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         """Step every vehicle; finished ones are reset in the same step (SB3's convention)."""
         assert self._actions is not None, "step_async first"
-        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
-        dones = terminated | truncated
-        dense = self._dense_keys
-        # every dense column has num_envs entries, so the zips need no strict check (2 µs of an 8-env step)
-        infos: list[dict[str, Any]] = (
-            [dict(zip(dense, row)) for row in zip(*[info[k].tolist() for k in dense])]  # noqa: B905
-            if dense
-            else [{} for _ in range(self.num_envs)]
-        )
-        for key in self._sparse_keys:  # keys set for some sub-envs only (``termination_reason``), by their masks
-            if key in info:
-                for i in np.flatnonzero(info[f"_{key}"]).tolist():
-                    infos[i][key] = info[key][i]
-        if dones.any():
-            for i in np.flatnonzero(dones).tolist():  # the info arrays are the ending step's (reset comes after)
-                infos[i]["terminal_observation"] = info["final_obs"][i]
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-        return obs, rewards.astype(np.float32), dones, infos
+        venv = self.venv
+        with threads_for(self.num_envs):  # the vector env's step, its infos built here directly from its arrays
+            (rewards, terminated, truncated, success, columns), n_failed, n_done = venv._advance(self._actions)
+            dones = terminated | truncated
+            infos = self._infos(success, columns, n_failed)
+            if n_done:
+                rows, final_obs = venv._reset_done(dones)  # the infos are the ending step's (reset comes after)
+                for i, last in zip(rows.tolist(), final_obs, strict=True):
+                    infos[i]["terminal_observation"] = last
+                    infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        return venv._obs.copy(), rewards.astype(np.float32), dones, infos
+
+    def _infos(self, success: np.ndarray, columns: np.ndarray, n_failed: int) -> list[dict[str, Any]]:
+        """Per-env dicts of the step's selected info keys (``info_keys``).
+
+        The reward terms, ``is_success``, the ``INFO_COLUMNS`` and, for a failed vehicle, ``termination_reason``.
+        """
+        table = np.concatenate((self.venv._terms, columns), axis=1)
+        if self._float_index is not None:
+            table = table[:, self._float_index]
+        keys = self._float_keys
+        infos: list[dict[str, Any]]
+        if self._with_success:
+            infos = [dict(zip(keys, row), is_success=ok) for row, ok in zip(table.tolist(), success.tolist())]  # noqa: B905
+        else:
+            infos = [dict(zip(keys, row)) for row in table.tolist()]  # noqa: B905
+        if n_failed and self._with_reason:
+            failure = self.venv._failure
+            for i in np.flatnonzero(failure).tolist():
+                infos[i]["termination_reason"] = FAILURES[int(failure[i])]
+        return infos
 
     def close(self) -> None:
         """Close the vector env."""

@@ -32,9 +32,9 @@ from gymnasium.vector.utils import batch_space
 
 from fin_env._compile import jit, prange, threads_for
 from fin_env.config import ConfigError
-from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
+from fin_env.degradation import ActiveDegradation, nominal_degradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
-from fin_env.dynamics.lanes import lane_block, n_lane_blocks
+from fin_env.dynamics.lanes import LANES, lane_block, n_lane_blocks
 from fin_env.envs.base import FinUUVEnv, split_command
 from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
@@ -67,11 +67,11 @@ __all__ = ["FinUUVVectorEnv", "make_climb", "make_straight", "make_turn"]
 
 
 @jit
-def _commands_batch(
+def _command_row(
+    v: int,
     actions: np.ndarray,
     applied: np.ndarray,
     command: np.ndarray,
-    bad: np.ndarray,
     stuck: np.ndarray,
     stuck_action: np.ndarray,
     bias_limit_rad: float,
@@ -80,24 +80,48 @@ def _commands_batch(
     lift: np.ndarray,
     bias_rad: np.ndarray,
 ) -> int:
-    """Clip the actions into ``applied``, apply stuck fins into ``command``, split that into fin commands.
+    """Row v: clip the action into ``applied``, apply stuck fins into ``command``, split that into fin commands.
+
+    Returns the index of the action's first non-finite entry, or −1.
+    """
+    bad = clip_action(actions[v], applied[v])
+    for i in range(applied.shape[1]):
+        command[v, i] = applied[v, i]
+    for f in range(thrust.shape[1]):
+        if stuck[v, f]:
+            for k in range(3):
+                command[v, 3 * f + k] = stuck_action[v, f, k]
+    split_command(command[v], bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
+    return bad
+
+
+@jit
+def _commands_batch(actions: np.ndarray, bad: np.ndarray, commands: tuple[Any, ...]) -> int:
+    """``_command_row`` of every vehicle (``commands`` as for ``_cycle_batch``, its first and last entries unused).
 
     ``bad[v]`` is the first non-finite index of row v's action, or −1. Returns the first row with one, or −1.
     """
-    n_fins = thrust.shape[1]
     first_bad = -1
     for v in range(actions.shape[0]):
-        bad[v] = clip_action(actions[v], applied[v])
+        bad[v] = _command_row(v, actions, *commands[1:-1])
         if bad[v] >= 0 and first_bad < 0:
             first_bad = v
-        for i in range(applied.shape[1]):
-            command[v, i] = applied[v, i]
-        for f in range(n_fins):
-            if stuck[v, f]:
-                for k in range(3):
-                    command[v, 3 * f + k] = stuck_action[v, f, k]
-        split_command(command[v], bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
     return first_bad
+
+
+@jit
+def _command_rows(v_start: int, v_stop: int, actions: np.ndarray, commands: tuple[Any, ...]) -> None:
+    """The fused kernel's commands of vehicles ``v_start`` … ``v_stop − 1`` (``commands`` as for ``_cycle_batch``).
+
+    With ``commands[0]`` (``with_commands``) each row's action is turned into its fin commands (``_command_row``);
+    without (a delayed command, split beforehand) only the issued bias is written.
+    """
+    with_commands, _, command, _, _, bias_limit_rad, _, _, _, _, issued_bias = commands
+    for v in range(v_start, v_stop):
+        if with_commands:
+            _command_row(v, actions, *commands[1:-1])
+        for f in range(issued_bias.shape[1]):
+            issued_bias[v, f] = command[v, 3 * f + 2] * bias_limit_rad
 
 
 @jit
@@ -217,7 +241,7 @@ def _post_plant_rows(
     max_episode_steps: int,
     rate_weight: float,
     prev_action: np.ndarray,
-) -> None:
+) -> tuple[int, int]:
     """Everything after the plant for vehicles ``v_start`` … ``v_stop − 1`` (the rest: the step's arrays).
 
     Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
@@ -226,6 +250,9 @@ def _post_plant_rows(
     rewards, terminated, truncated, success and ``INFO_COLUMNS`` arrays), ``applied`` as its previous action, and
     its observation. The row kernels of the staged path (and of the single env), in the same order. One call per
     block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
+
+    Returns:
+        (vehicles that failed, vehicles whose episode ended) among the rows.
     """
     scoring = (
         truth,
@@ -247,6 +274,9 @@ def _post_plant_rows(
     truth_buf, buf, scratch = sense_scratch(record_x.shape[1], n_samples)
     obs_buf = np.empty(obs.shape[1])
     weights_buf, total_x = np.empty(library.shape[0]), np.empty(library.shape[1])
+    _, terminated, truncated, _, _ = outcomes
+    n_failed = 0
+    n_done = 0
     for v in range(v_start, v_stop):
         truth_row(states[v], record_x[v], cycle_s, truth[v])
         failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
@@ -322,34 +352,62 @@ def _post_plant_rows(
         for i in range(applied.shape[1]):
             prev_action[v, i] = applied[v, i]
         fill_observation_into(est[v], cmd[v], integrals[v], applied[v], obs_buf, obs[v])
+        n_failed += failure[v] != 0
+        n_done += terminated[v] or truncated[v]
+    return n_failed, n_done
 
 
 @jit(parallel=True)
-def _post_plant_batch(outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> None:
+def _post_plant_batch(outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> tuple[int, int]:
     """``_post_plant_rows`` over every vehicle, in chunks, in one parallel loop (one thread wake-up).
 
     ``outcomes`` and ``post`` are ``_post_plant_rows``'s arguments after the vehicle range (``post`` is
     ``FinUUVVectorEnv._post_plant_arguments``). The truth observation and the per-vehicle INS take the staged path.
     """
     n_veh = post[0].shape[0]
+    n_failed = 0
+    n_done = 0
     for chunk in prange((n_veh + _CHUNK - 1) // _CHUNK):
-        _post_plant_rows(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK), outcomes, *post)
+        failed, done = _post_plant_rows(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK), outcomes, *post)
+        n_failed += failed
+        n_done += done
+    return n_failed, n_done
 
 
 @jit(parallel=True)
-def _cycle_batch(plant: tuple[Any, ...], outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> None:
-    """The plant cycle and ``_post_plant_rows`` of each block's vehicles in one parallel loop, the record in cache.
+def _cycle_batch(
+    actions: np.ndarray,
+    commands: tuple[Any, ...],
+    plant: tuple[Any, ...],
+    outcomes: tuple[Any, ...],
+    post: tuple[Any, ...],
+) -> tuple[int, int]:
+    """Each block's commands, plant cycle and ``_post_plant_rows`` in one parallel loop, the record in cache.
 
-    ``plant`` is ``lanes.lane_cycles``'s arguments (``BatchPlant.lane_arguments``), ``outcomes`` and ``post`` as for
-    ``_post_plant_batch``. Each block of ``lanes.LANES`` vehicles is integrated (``lanes.lane_block``) and then
-    sensed, filtered and scored while its substep record is still in cache.
+    ``commands`` = (with_commands, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad, thrust,
+    lift, bias_rad, issued_bias): the actions (finite, checked beforehand) become the blocks' fin commands
+    (``_command_rows``); ``plant`` is ``lanes.lane_cycles``'s arguments (``BatchPlant.lane_arguments``, whose
+    command arrays are ``commands``' thrust, lift and bias), ``outcomes`` and ``post`` as for ``_post_plant_batch``.
+    Each block of ``lanes.LANES`` vehicles is commanded, integrated (``lanes.lane_block``) and then sensed,
+    filtered and scored while its substep record is still in cache.
+
+    Returns:
+        (vehicles that failed, vehicles whose episode ended).
     """
-    for b in prange(n_lane_blocks(post[0].shape[0])):
+    n_veh = post[0].shape[0]
+    n_failed = 0
+    n_done = 0
+    for b in prange(n_lane_blocks(n_veh)):
+        _command_rows(b * LANES, min(n_veh, (b + 1) * LANES), actions, commands)
         v0, n_valid = lane_block(b, plant)
-        _post_plant_rows(v0, v0 + n_valid, outcomes, *post)
+        failed, done = _post_plant_rows(v0, v0 + n_valid, outcomes, *post)
+        n_failed += failed
+        n_done += done
+    return n_failed, n_done
 
 
 _CHUNK = 16  # vehicles per parallel task (one scratch allocation each)
+_FAILURE_NAMES = np.array(FAILURES, dtype=object)  # failure code → termination_reason (None for 0)
 
 INFO_COLUMNS = (
     "time_s",
@@ -589,12 +647,25 @@ class FinUUVVectorEnv(VectorEnv):
         self._issued_bias = np.zeros((n, nf))
         self._post_args: tuple[Any, ...] | None = None
         self._post_args_samples = -1
+        self._commands = (  # _cycle_batch's command arguments (the actions' fin commands and issued bias)
+            True,
+            self._applied,
+            self._command,
+            self._stuck,
+            self._stuck_action,
+            float(t.bias_limit_rad),
+            self._bias_offset,
+            self._thrust,
+            self._lift,
+            self._bias,
+            self._issued_bias,
+        )
         self.dense_info_keys: tuple[str, ...] = (
             *(f"reward_{name}" for name in self._term_names),
             "is_success",
             *INFO_COLUMNS,
         )  # the step info keys present for every sub-env (all-True masks), as arrays over sub-envs
-        self._dense_pairs = tuple((key, f"_{key}") for key in self.dense_info_keys)
+        self._dense_masks = {f"_{key}": self._all for key in self.dense_info_keys}
         # the step info keys present for some sub-envs only (with their ``_key`` masks), besides the final ones
         self.sparse_info_keys: tuple[str, ...] = ("termination_reason",)
 
@@ -659,11 +730,16 @@ class FinUUVVectorEnv(VectorEnv):
             episode_rngs.append(episode_rng)
         if rows.size == 0:
             return
-        self._efficiency[rows] = [d.efficiency for d in degradations]
-        self._stuck[rows] = [d.stuck for d in degradations]
-        self._stuck_action[rows] = [d.stuck_action for d in degradations]
-        self._bias_offset[rows] = [d.bias_offset_rad for d in degradations]
-        self.plant.set_modifiers([d.modifiers for d in degradations], indices=rows.tolist())
+        nominal = nominal_degradation(t.fin_names)
+        if all(d is nominal for d in degradations):  # no degradation spec (the usual case): whole-row fills
+            self._efficiency[rows], self._stuck[rows], self._stuck_action[rows], self._bias_offset[rows] = 1, 0, 0, 0
+            self.plant.set_modifiers(nominal.modifiers, indices=rows)
+        else:
+            self._efficiency[rows] = [d.efficiency for d in degradations]
+            self._stuck[rows] = [d.stuck for d in degradations]
+            self._stuck_action[rows] = [d.stuck_action for d in degradations]
+            self._bias_offset[rows] = [d.bias_offset_rad for d in degradations]
+            self.plant.set_modifiers([d.modifiers for d in degradations], indices=rows)
         self.plant.reset(np.array(positions, float), np.array(eulers, float), np.array(nus, float), indices=rows)
         _truth_rows_at_rest(
             rows, self.plant.states, self.cycle_s, self._gravity, self._ins is None, self._truth, self._est
@@ -685,59 +761,11 @@ class FinUUVVectorEnv(VectorEnv):
             return self._step(actions)
 
     def _step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
-        a = np.ascontiguousarray(a)
         next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
-        first_bad = _commands_batch(
-            a,
-            self._applied,
-            self._command,
-            self._bad,
-            self._stuck,
-            self._stuck_action,
-            self.template.bias_limit_rad,
-            self._bias_offset,
-            self._thrust,
-            self._lift,
-            self._bias,
-        )
-        if first_bad >= 0:
-            check_action_finite(a[first_bad], int(self._bad[first_bad]))
-        command = self._command
-        if self._has_delay:
-            command = self._delayed_commands()
-        self._steps += 1
-        skip = self._skip  # NEXT_STEP: the sub-envs this step resets instead of stepping
-        skip[:] = self._needs_reset if next_step else False
-        n = self.num_envs
-        rewards, success = np.empty(n), np.empty(n, dtype=np.bool_)
-        terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
-        columns = np.empty((n, len(INFO_COLUMNS)))
-        outcomes = (rewards, terminated, truncated, success, columns)
-        # the batched INS kernels also score each vehicle, take its action as the previous one and fill its
-        # observation; the staged path does those three below
-        fused = isinstance(self._ins, BatchInertialNavigation)
-        if fused and n > 1:
-            # the plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
-            plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
-            self.plant.advance_clock()  # the clock first: dead reckoning reads the cycle-end time
-            _cycle_batch(plant_args, outcomes, self._post_plant_arguments(command))
-        else:
-            self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
-            if fused:
-                _post_plant_batch(outcomes, self._post_plant_arguments(command))
-            else:
-                self._post_plant_staged(command, skip)
-        if fused:
-            n_failed = int(np.count_nonzero(self._failure))
-            n_done = int(np.count_nonzero(terminated | truncated))
-        else:
-            n_failed, n_done = self._outcomes_staged(skip, outcomes)
-            self._prev_action[:] = self._applied
-            fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+        outcomes, n_failed, n_done = self._advance(actions)
+        rewards, terminated, truncated, success, columns = outcomes
         info = self._step_info(success, columns, n_failed)
+        skip = self._skip
         if next_step and skip.any():
             rows = np.flatnonzero(skip)
             self._reset_rows(rows, [None] * self.num_envs, {})
@@ -748,17 +776,79 @@ class FinUUVVectorEnv(VectorEnv):
             self._needs_reset = done
             return self._obs.copy(), rewards, terminated, truncated, info
         if n_done:
-            rows = np.flatnonzero(done)
-            final_obs = self._obs.copy()
+            rows, final_obs = self._reset_done(done)
             info["final_obs"] = np.full(self.num_envs, None, dtype=object)
             info["_final_obs"] = done.copy()
-            for v in rows.tolist():
-                info["final_obs"][v] = final_obs[v]
+            for v, row in zip(rows.tolist(), final_obs, strict=True):
+                info["final_obs"][v] = row
             info["final_info"] = {k: val for k, val in info.items() if not k.startswith(("final", "_final"))}
             info["_final_info"] = done.copy()
-            self._reset_rows(rows, [None] * self.num_envs, {})
-            fill_observation_rows(rows, self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return self._obs.copy(), rewards, terminated, truncated, info
+
+    def _advance(self, actions: np.ndarray) -> tuple[tuple[np.ndarray, ...], int, int]:
+        """Advance every sub-env one fin cycle (``_step`` without the info and the resets; ``SAME_STEP`` has none).
+
+        Returns:
+            (rewards, terminated, truncated, success, ``INFO_COLUMNS``) of the step, the number of sub-envs that
+            failed and the number whose episode ended. The reward terms are in ``self._terms``, the failure codes in
+            ``self._failure``, the observations in ``self._obs``.
+        """
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
+        a = np.ascontiguousarray(a)
+        if not math.isfinite(a.sum()):  # a NaN or inf entry (or a sum that overflows): name the first one
+            self._check_finite(a)
+        fused = isinstance(self._ins, BatchInertialNavigation) and self.num_envs > 1
+        command = self._command
+        if not fused or self._has_delay:
+            _commands_batch(a, self._bad, self._commands)
+            if self._has_delay:
+                command = self._delayed_commands()
+        self._steps += 1
+        skip = self._skip  # NEXT_STEP: the sub-envs this step resets instead of stepping
+        skip[:] = self._needs_reset if self.autoreset_mode == AutoresetMode.NEXT_STEP else False
+        n = self.num_envs
+        rewards, success = np.empty(n), np.empty(n, dtype=np.bool_)
+        terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+        columns = np.empty((n, len(INFO_COLUMNS)))
+        outcomes = (rewards, terminated, truncated, success, columns)
+        # the batched INS kernels also score each vehicle, take its action as the previous one and fill its
+        # observation; the staged path does those three below
+        if fused:
+            # commands, plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
+            commands = self._commands
+            if self._has_delay:  # split beforehand: the kernel only writes the issued bias of the delayed command
+                commands = (False, *commands[1:2], command, *commands[3:])
+            plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
+            self.plant.advance_clock()  # the clock first: dead reckoning reads the cycle-end time
+            n_failed, n_done = _cycle_batch(a, commands, plant_args, outcomes, self._post_plant_arguments())
+            return outcomes, n_failed, n_done
+        np.multiply(command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
+        self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
+        if isinstance(self._ins, BatchInertialNavigation):
+            n_failed, n_done = _post_plant_batch(outcomes, self._post_plant_arguments())
+            return outcomes, n_failed, n_done
+        self._post_plant_staged(skip)
+        n_failed, n_done = self._outcomes_staged(skip, outcomes)
+        self._prev_action[:] = self._applied
+        fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+        return outcomes, n_failed, n_done
+
+    def _check_finite(self, a: np.ndarray) -> None:
+        """Raise the ``ValueError`` naming the first non-finite action entry, if there is one."""
+        rows = np.flatnonzero(~np.isfinite(a).all(axis=1))
+        if rows.size:
+            v = int(rows[0])
+            check_action_finite(a[v], int(np.flatnonzero(~np.isfinite(a[v]))[0]))
+
+    def _reset_done(self, done: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``SAME_STEP``: reset the sub-envs whose episode ended; returns their rows and their last observations."""
+        rows = np.flatnonzero(done)
+        final_obs = self._obs[rows]
+        self._reset_rows(rows, [None] * self.num_envs, {})
+        fill_observation_rows(rows, self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+        return rows, final_obs
 
     def _outcomes_staged(self, skip: np.ndarray, outcomes: tuple[np.ndarray, ...]) -> tuple[int, int]:
         """The staged path's ``_outcome_row`` of every vehicle; returns the numbers that failed and that are done."""
@@ -783,16 +873,15 @@ class FinUUVVectorEnv(VectorEnv):
         _, terminated, truncated, _, _ = outcomes
         return int(np.count_nonzero(self._failure)), int(np.count_nonzero(terminated | truncated))
 
-    def _post_plant_arguments(self, command: np.ndarray) -> tuple[Any, ...]:
+    def _post_plant_arguments(self) -> tuple[Any, ...]:
         """``_post_plant_rows``'s arguments after the vehicle range (``post`` of the batch kernels), for this step.
 
-        Every array is one the env owns and updates in place (this step's issued bias is written into its buffer,
-        the rows to skip are ``self._skip``), so the tuple is built once and again only when the sensors' samples
-        per cycle change (a reset).
+        Every array is one the env owns and updates in place (the issued bias of the step is written into its
+        buffer, the rows to skip are ``self._skip``), so the tuple is built once and again only when the sensors'
+        samples per cycle change (a reset).
         """
         ins = self._ins
         assert isinstance(ins, BatchInertialNavigation)
-        np.multiply(command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
         if self._post_args is None or self._post_args_samples != ins._n_samples:
             self._post_args, self._post_args_samples = self._build_post_plant_arguments(ins), ins._n_samples
         return self._post_args
@@ -860,7 +949,7 @@ class FinUUVVectorEnv(VectorEnv):
             self._prev_action,
         )
 
-    def _post_plant_staged(self, command: np.ndarray, skip: np.ndarray) -> None:
+    def _post_plant_staged(self, skip: np.ndarray) -> None:
         """The same stages as ``_post_plant_batch``, one batched call each (truth observation, per-vehicle INS)."""
         _after_plant_batch(
             self.plant.states,
@@ -878,14 +967,13 @@ class FinUUVVectorEnv(VectorEnv):
         if self._ins is None:
             self._est[active] = self._truth[active]
         else:
-            issued_bias = np.ascontiguousarray(command[:, 2::3]) * self.template.bias_limit_rad
             self._ins.update(
                 active,
                 self.plant.record_x,
                 self.plant.record_xdot,
                 self._thrust,
                 self._lift,
-                issued_bias,
+                self._issued_bias,
                 self.plant.time_s,
                 self.plant.states,
                 self._est,
@@ -917,17 +1005,11 @@ class FinUUVVectorEnv(VectorEnv):
 
         The keys with all-True masks are ``dense_info_keys``, in that order.
         """
-        mask = self._all
-        info: dict[str, Any] = {}
-        dense = (*self._terms.copy().T, success, *columns.T)
-        for (key, mask_key), values in zip(self._dense_pairs, dense, strict=True):
-            info[key], info[mask_key] = values, mask
+        info = dict(zip(self.dense_info_keys, (*self._terms.copy().T, success, *columns.T), strict=True))
+        info.update(self._dense_masks)
         if n_failed:
             failed = self._failure > 0
-            reasons = np.full(self.num_envs, None, dtype=object)
-            for v in np.flatnonzero(failed).tolist():
-                reasons[v] = FAILURES[int(self._failure[v])]
-            info["termination_reason"], info["_termination_reason"] = reasons, failed
+            info["termination_reason"], info["_termination_reason"] = _FAILURE_NAMES[self._failure], failed
         return info
 
     def degradation(self, index: int) -> dict[str, Any]:

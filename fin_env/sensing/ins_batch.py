@@ -296,12 +296,15 @@ class BatchInertialNavigation:
             out: (N, N_NAV) navigation rows; the reset rows are written.
         """
         mask = np.zeros(self.x.shape[0], dtype=np.bool_)
-        for v, sensor_rng, fix_rng, scale in zip(rows.tolist(), sensor_rngs, fix_rngs, noise_scales, strict=True):
+        # what init_sensor_row does, with the packed rows cached per noise scale (the rest in _reset_ins_rows)
+        scales = np.asarray(noise_scales, dtype=np.float64)
+        for scale in np.unique(scales).tolist():  # usually one scale: its rows assigned at once
             _, sensor_row, noise_row = self._rows_for(scale)
-            # what init_sensor_row does, with the packed row cached per noise scale (the rest in _reset_ins_rows)
-            self.sensor_params[v] = sensor_row
+            chosen = rows[scales == scale]
+            self.sensor_params[chosen] = sensor_row
+            self.noise_params[chosen] = noise_row
+        for v, sensor_rng, fix_rng in zip(rows.tolist(), sensor_rngs, fix_rngs, strict=True):
             self.keys[v] = draw_sensor_keys(sensor_rng)
-            self.noise_params[v] = noise_row
             if self.max_fixes:
                 self.fix_noise[v] = fix_rng.standard_normal((self.max_fixes, 2))
         mask[rows] = True

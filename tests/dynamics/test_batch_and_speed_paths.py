@@ -441,3 +441,19 @@ def test_batch_of_a_design_outside_the_lane_shapes_runs_the_scalar_kernel(
     for i, plant in enumerate(singles):
         batch.states[i] = plant.state[:] = STARTS[i % len(STARTS)]
     assert assert_batch_tracks_plants(batch, singles, rng, seconds=4.0) == 0.0
+
+
+def test_lane_arguments_check_new_command_arrays_and_follow_the_current_parameters() -> None:
+    """Arrays passed again are not checked again, but the tuple always carries the plant's current parameters."""
+    batch = BatchPlant(load_vehicle("two_fin"), 3)
+    commands = [np.zeros((3, 2)) for _ in range(4)]
+    first = batch.lane_arguments(*commands)
+    assert all(a is b for a, b in zip(first[1:5], commands, strict=True))  # the env's own buffers: no copies
+    batch.set_modifiers(PlantModifiers(drag_scale=2.0), indices=[1])
+    again = batch.lane_arguments(*commands)
+    assert again[8] is batch.params and again[11] is batch._block_diagonal  # rebuilt around the repacked rows
+    np.testing.assert_array_equal(again[8][1], pack_params(load_vehicle("two_fin"), PlantModifiers(drag_scale=2.0)))
+    with pytest.raises(ValueError, match=r"bias_rad: expected shape \(3, 2\)"):
+        batch.lane_arguments(commands[0], commands[1], np.zeros((2, 2)), commands[3])
+    converted = batch.lane_arguments(commands[0], commands[1], [[0.0, 0.0]] * 3, commands[3])
+    assert isinstance(converted[3], np.ndarray) and converted[3].shape == (3, 2)

@@ -171,6 +171,24 @@ def test_degradation_per_episode_persistent_and_reported() -> None:
     assert info["degradation"]["drag_scale"] == 1.85 and info["degradation"]["delay_cycles"] == 1
 
 
+def test_an_empty_degradation_spec_draws_nothing_and_shares_a_read_only_nominal_episode() -> None:
+    from fin_env.degradation import ActiveDegradation, nominal_degradation, sample_degradation
+
+    rng = np.random.default_rng(4)
+    state = rng.bit_generator.state
+    nominal = sample_degradation([], ("left", "right"), rng)
+    assert rng.bit_generator.state == state  # no draw, so the episode's later draws are unchanged
+    assert nominal is nominal_degradation(("left", "right")) and nominal.is_nominal
+    assert nominal.as_dict() == ActiveDegradation.nominal(("left", "right")).as_dict()
+    with pytest.raises(ValueError, match="read-only"):
+        nominal.efficiency[0] = 0.5
+    one_item = [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.5, "probability": 0.0}]
+    from fin_env.degradation import parse_degradation
+
+    drawn = sample_degradation(parse_degradation(one_item, ("left", "right")), ("left", "right"), rng)
+    assert drawn is not nominal and drawn.is_nominal and rng.bit_generator.state != state
+
+
 def test_stuck_and_dead_fins_change_the_motion() -> None:
     def heading_after(degradation: list) -> float:
         env = gym.make("FinUUV-Straight-v0", obs_mode="truth")

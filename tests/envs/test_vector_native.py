@@ -136,8 +136,14 @@ def test_bad_actions_and_arguments_raise_errors_that_name_them():
     venv.reset(seed=0)
     actions = np.zeros((2, 6), dtype=np.float32)
     actions[1, 4] = np.nan
+    before = venv.plant.states.copy(), venv.plant.time_s.copy(), venv._steps.copy()
     with pytest.raises(ValueError, match=r"action\[4\] \(lift of fin 1\)"):
         venv.step(actions)
+    after = venv.plant.states, venv.plant.time_s, venv._steps
+    assert all(np.array_equal(b, a) for b, a in zip(before, after, strict=True))  # raised before anything moved
+    huge = np.full((2, 6), 1e308)  # finite entries whose sum overflows: clipped to 1, not refused
+    obs, *_ = venv.step(huge)
+    np.testing.assert_array_equal(obs[:, -6:], 1.0)
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.zeros((3, 6)))
     with pytest.raises(ConfigError, match="num_envs"):
