@@ -213,7 +213,7 @@ class BatchPlant:
         self.states = np.zeros((n_vehicles, STATE_DIM))
         self.record_x = np.zeros((n_vehicles, self.n_sub, STATE_DIM))
         self.record_xdot = np.zeros((n_vehicles, self.n_sub, STATE_DIM))
-        self._last_commands: tuple[Any, ...] | None = None  # lane_arguments' last arrays, checked
+        self._last_lane_arguments: tuple[Any, ...] | None = None  # lane_arguments' last arrays and tuple
         self._work = np.zeros((n_vehicles, WORK_ROWS, STATE_DIM))
         self.time_s = np.zeros(n_vehicles)
         self.reset()
@@ -358,22 +358,29 @@ class BatchPlant:
         """The ``plant`` tuple of ``lanes.lane_cycles`` and ``lanes.lane_block`` for this command.
 
         The command is validated as ``step_cycle`` validates it, except that the arrays of the previous call, passed
-        again (a vector env's own buffers, filled in place every step), are not checked again. For a caller that runs
-        ``lane_block`` inside its own parallel loop over ``lanes.n_lane_blocks(N)`` blocks (more per-vehicle work
-        while the record is in cache); it calls ``advance_clock`` afterwards, as ``step_cycle`` does.
+        again (a vector env's own buffers, filled in place every step), are not checked again: the previous tuple is
+        returned, unless one of the plant's arrays was replaced since (``set_modifiers``, ``params``). For a caller
+        that runs ``lane_block`` inside its own parallel loop over ``lanes.n_lane_blocks(N)`` blocks (more
+        per-vehicle work while the record is in cache); it calls ``advance_clock`` afterwards, as ``step_cycle`` does.
         """
-        last = self._last_commands
+        last = self._last_lane_arguments
         if not (
             last is not None
             and last[0] is thrust_membership
             and last[1] is lift_membership
             and last[2] is bias_rad
             and last[3] is efficiency
+            and last[4][6] is self.tables
+            and last[4][7] is self.states
+            and last[4][8] is self._params
+            and last[4][11] is self._block_diagonal
+            and last[4][12] is self.record_x
+            and last[4][13] is self.record_xdot
         ):
-            checked = self._commands(thrust_membership, lift_membership, bias_rad, efficiency)
-            last = (thrust_membership, lift_membership, bias_rad, efficiency, checked)
-            self._last_commands = last
-        return self._lane_arguments(*last[4])
+            plant = self._lane_arguments(*self._commands(thrust_membership, lift_membership, bias_rad, efficiency))
+            last = (thrust_membership, lift_membership, bias_rad, efficiency, plant)
+            self._last_lane_arguments = last
+        return last[4]
 
     def advance_clock(self) -> None:
         """Count one fin cycle on every vehicle's clock (``time_s``)."""

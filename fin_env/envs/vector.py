@@ -806,8 +806,9 @@ class FinUUVVectorEnv(VectorEnv):
             if self._has_delay:
                 command = self._delayed_commands()
         self._steps += 1
-        skip = self._skip  # NEXT_STEP: the sub-envs this step resets instead of stepping
-        skip[:] = self._needs_reset if self.autoreset_mode == AutoresetMode.NEXT_STEP else False
+        skip = self._skip  # NEXT_STEP: the sub-envs this step resets instead of stepping (SAME_STEP: none, ever)
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            skip[:] = self._needs_reset
         n = self.num_envs
         rewards, success = np.empty(n), np.empty(n, dtype=np.bool_)
         terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)

@@ -457,3 +457,6 @@ def test_lane_arguments_check_new_command_arrays_and_follow_the_current_paramete
         batch.lane_arguments(commands[0], commands[1], np.zeros((2, 2)), commands[3])
     converted = batch.lane_arguments(commands[0], commands[1], [[0.0, 0.0]] * 3, commands[3])
     assert isinstance(converted[3], np.ndarray) and converted[3].shape == (3, 2)
+    assert batch.lane_arguments(*commands) is batch.lane_arguments(*commands)  # nothing replaced: the same tuple
+    batch.states = np.zeros_like(batch.states)
+    assert batch.lane_arguments(*commands)[7] is batch.states
