@@ -97,13 +97,13 @@ def _command_row(
 
 @jit
 def _commands_batch(actions: np.ndarray, bad: np.ndarray, commands: tuple[Any, ...]) -> int:
-    """``_command_row`` of every vehicle (``commands`` as for ``_cycle_batch``, its first and last entries unused).
+    """``_command_row`` of every vehicle (``commands`` as for ``_cycle_batch``; only its fin-command arrays are used).
 
     ``bad[v]`` is the first non-finite index of row v's action, or −1. Returns the first row with one, or −1.
     """
     first_bad = -1
     for v in range(actions.shape[0]):
-        bad[v] = _command_row(v, actions, *commands[1:-1])
+        bad[v] = _command_row(v, actions, *commands[1:10])
         if bad[v] >= 0 and first_bad < 0:
             first_bad = v
     return first_bad
@@ -111,17 +111,30 @@ def _commands_batch(actions: np.ndarray, bad: np.ndarray, commands: tuple[Any, .
 
 @jit
 def _command_rows(v_start: int, v_stop: int, actions: np.ndarray, commands: tuple[Any, ...]) -> None:
-    """The fused kernel's commands of vehicles ``v_start`` … ``v_stop − 1`` (``commands`` as for ``_cycle_batch``).
+    """The fused kernel's start of the step for vehicles ``v_start`` … ``v_stop − 1``.
 
-    With ``commands[0]`` (``with_commands``) each row's action is turned into its fin commands (``_command_row``);
-    without (a delayed command, split beforehand) only the issued bias is written.
+    Counts the step, advances the clock and turns each action into its fin commands (``commands`` as for
+    ``_cycle_batch``). With ``commands[0]`` (``with_commands``) each row's action becomes its fin commands
+    (``_command_row``); without (a delayed command, split beforehand) only the issued bias is written.
     """
-    with_commands, _, command, _, _, bias_limit_rad, _, _, _, _, issued_bias = commands
+    with_commands, _, command, _, _, bias_limit_rad, _, _, _, _, issued_bias, steps, time_s, cycle_s = commands
     for v in range(v_start, v_stop):
+        steps[v] += 1
+        time_s[v] += cycle_s  # the clock first: dead reckoning reads the cycle-end time
         if with_commands:
-            _command_row(v, actions, *commands[1:-1])
+            _command_row(v, actions, *commands[1:10])
         for f in range(issued_bias.shape[1]):
             issued_bias[v, f] = command[v, 3 * f + 2] * bias_limit_rad
+
+
+@jit
+def _first_non_finite_row(actions: np.ndarray) -> int:
+    """The first row of ``actions`` with a NaN or infinite entry, or −1."""
+    for v in range(actions.shape[0]):
+        for i in range(actions.shape[1]):
+            if not np.isfinite(actions[v, i]):
+                return v
+    return -1
 
 
 @jit
@@ -385,15 +398,20 @@ def _cycle_batch(
     """Each block's commands, plant cycle and ``_post_plant_rows`` in one parallel loop, the record in cache.
 
     ``commands`` = (with_commands, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad, thrust,
-    lift, bias_rad, issued_bias): the actions (finite, checked beforehand) become the blocks' fin commands
-    (``_command_rows``); ``plant`` is ``lanes.lane_cycles``'s arguments (``BatchPlant.lane_arguments``, whose
-    command arrays are ``commands``' thrust, lift and bias), ``outcomes`` and ``post`` as for ``_post_plant_batch``.
-    Each block of ``lanes.LANES`` vehicles is commanded, integrated (``lanes.lane_block``) and then sensed,
-    filtered and scored while its substep record is still in cache.
+    lift, bias_rad, issued_bias, steps, time_s, cycle_s): each row's step count and clock (the plant's ``time_s``)
+    advance and its action becomes its fin commands (``_command_rows``); ``plant`` is ``lanes.lane_cycles``'s
+    arguments (``BatchPlant.lane_arguments``, whose command arrays are ``commands``' thrust, lift and bias),
+    ``outcomes`` and ``post`` as for ``_post_plant_batch``. Each block of ``lanes.LANES`` vehicles is commanded,
+    integrated (``lanes.lane_block``) and then sensed, filtered and scored while its substep record is still in
+    cache.
 
     Returns:
-        (vehicles that failed, vehicles whose episode ended).
+        (vehicles that failed, vehicles whose episode ended); or (−1, row) and nothing changed when that row of
+        ``actions`` has a NaN or infinite entry.
     """
+    bad = _first_non_finite_row(actions)
+    if bad >= 0:
+        return -1, bad
     n_veh = post[0].shape[0]
     n_failed = 0
     n_done = 0
@@ -659,6 +677,9 @@ class FinUUVVectorEnv(VectorEnv):
             self._lift,
             self._bias,
             self._issued_bias,
+            self._steps,
+            self.plant.time_s,
+            float(self.cycle_s),
         )
         self.dense_info_keys: tuple[str, ...] = (
             *(f"reward_{name}" for name in self._term_names),
@@ -797,15 +818,14 @@ class FinUUVVectorEnv(VectorEnv):
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         a = np.ascontiguousarray(a)
-        if not math.isfinite(a.sum()):  # a NaN or inf entry (or a sum that overflows): name the first one
-            self._check_finite(a)
         fused = isinstance(self._ins, BatchInertialNavigation) and self.num_envs > 1
         command = self._command
         if not fused or self._has_delay:
-            _commands_batch(a, self._bad, self._commands)
+            first_bad = _commands_batch(a, self._bad, self._commands)
+            if first_bad >= 0:
+                check_action_finite(a[first_bad], int(self._bad[first_bad]))
             if self._has_delay:
                 command = self._delayed_commands()
-        self._steps += 1
         skip = self._skip  # NEXT_STEP: the sub-envs this step resets instead of stepping (SAME_STEP: none, ever)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             skip[:] = self._needs_reset
@@ -822,9 +842,11 @@ class FinUUVVectorEnv(VectorEnv):
             if self._has_delay:  # split beforehand: the kernel only writes the issued bias of the delayed command
                 commands = (False, *commands[1:2], command, *commands[3:])
             plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
-            self.plant.advance_clock()  # the clock first: dead reckoning reads the cycle-end time
             n_failed, n_done = _cycle_batch(a, commands, plant_args, outcomes, self._post_plant_arguments())
+            if n_failed < 0:  # a non-finite action, found before anything moved
+                self._raise_non_finite(a, n_done)
             return outcomes, n_failed, n_done
+        self._steps += 1
         np.multiply(command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
         self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
         if isinstance(self._ins, BatchInertialNavigation):
@@ -836,12 +858,9 @@ class FinUUVVectorEnv(VectorEnv):
         fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return outcomes, n_failed, n_done
 
-    def _check_finite(self, a: np.ndarray) -> None:
-        """Raise the ``ValueError`` naming the first non-finite action entry, if there is one."""
-        rows = np.flatnonzero(~np.isfinite(a).all(axis=1))
-        if rows.size:
-            v = int(rows[0])
-            check_action_finite(a[v], int(np.flatnonzero(~np.isfinite(a[v]))[0]))
+    def _raise_non_finite(self, a: np.ndarray, row: int) -> None:
+        """Raise the ``ValueError`` naming the first non-finite entry of action row ``row``."""
+        check_action_finite(a[row], int(np.flatnonzero(~np.isfinite(a[row]))[0]))
 
     def _reset_done(self, done: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``SAME_STEP``: reset the sub-envs whose episode ended; returns their rows and their last observations."""

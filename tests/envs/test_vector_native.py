@@ -144,6 +144,11 @@ def test_bad_actions_and_arguments_raise_errors_that_name_them():
     huge = np.full((2, 6), 1e308)  # finite entries whose sum overflows: clipped to 1, not refused
     obs, *_ = venv.step(huge)
     np.testing.assert_array_equal(obs[:, -6:], 1.0)
+    one = FinUUVVectorEnv("FinUUV-Straight-v0", num_envs=1)  # one vehicle: the path outside the fused kernel
+    one.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action\[0\] \(thrust of fin 0\)"):
+        one.step(np.full((1, 6), np.inf))
+    assert one._steps[0] == 0 and one.plant.time_s[0] == 0.0
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.zeros((3, 6)))
     with pytest.raises(ConfigError, match="num_envs"):
