@@ -149,6 +149,13 @@ def test_bad_actions_and_arguments_raise_errors_that_name_them():
     with pytest.raises(ValueError, match=r"action\[0\] \(thrust of fin 0\)"):
         one.step(np.full((1, 6), np.inf))
     assert one._steps[0] == 0 and one.plant.time_s[0] == 0.0
+    many = FinUUVVectorEnv("FinUUV-Straight-v0", num_envs=130)  # at least SERIAL_BELOW: the parallel kernel
+    many.reset(seed=0)
+    bad = np.zeros((130, 6))
+    bad[129, 2] = -np.inf
+    with pytest.raises(ValueError, match=r"action\[2\] \(bias of fin 0\)"):
+        many.step(bad)
+    assert not many._steps.any() and not many.plant.time_s.any()
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.zeros((3, 6)))
     with pytest.raises(ConfigError, match="num_envs"):
