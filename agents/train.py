@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 import time
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -173,6 +174,21 @@ def _next_run_dir(root: Path, env_id: str) -> Path:
     return root / f"{env_id}_{max(runs, default=0) + 1}"
 
 
+def _latest_complete_checkpoint(folder: Path, with_stats: bool) -> Path | None:
+    """The newest ``rl_model_<n>_steps.zip`` that a killed run finished writing, or None.
+
+    SB3's ``CheckpointCallback`` writes the model, then its VecNormalize statistics: a run killed in between (or in
+    the middle of the zip) leaves a checkpoint that cannot be resumed, so the one before it is taken.
+    """
+    from agents.policies import checkpoint_vecnormalize_path
+
+    ckpts = sorted(folder.glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]), reverse=True)
+    for ckpt in ckpts:
+        if zipfile.is_zipfile(ckpt) and (not with_stats or checkpoint_vecnormalize_path(ckpt).is_file()):
+            return ckpt
+    return None
+
+
 def _latest_run_dir(root: Path, env_id: str) -> Path | None:
     runs = sorted(
         (int(m.group(1)), p)
@@ -275,10 +291,9 @@ def train(
         run_dir = _latest_run_dir(root, env_id)
         if run_dir is None:
             raise ConfigError(f"--resume: no earlier run under {root}/{env_id}_*")
-        ckpts = sorted((run_dir / "checkpoints").glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
-        checkpoint = ckpts[-1] if ckpts else None
+        checkpoint = _latest_complete_checkpoint(run_dir / "checkpoints", bool(params.normalize))
         if checkpoint is None:
-            raise ConfigError(f"--resume: {run_dir} has no checkpoint yet")
+            raise ConfigError(f"--resume: {run_dir} has no complete checkpoint yet")
     run_dir = run_dir or _next_run_dir(root, env_id)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yml").write_text(yaml.safe_dump({env_id: params.model_dump()}, sort_keys=True))

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from agents.policies import bundled_policies, load_trained_policy
+from agents.policies import bundled_policies, checkpoint_vecnormalize_path, load_trained_policy
 from agents.train import LinearSchedule, _parse_dict_call, load_hyperparams, resolve_schedules
 from fin_env.cli import main
 from fin_env.config import ConfigError
@@ -96,12 +96,14 @@ def test_resume_after_a_killed_run(tmp_path: Path) -> None:
     time.sleep(1.0)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    saved = sorted(ckpts.glob("rl_model_*_steps.zip"))
-    assert saved, "the run was killed before its first checkpoint"
     assert not (logs / "ppo" / "FinUUV-Straight-v0_1" / "FinUUV-Straight-v0.zip").exists()  # it really died
+    # checkpoints the kill did not cut short: the model and, written after it, its own VecNormalize statistics
+    stats = {z: checkpoint_vecnormalize_path(z) for z in ckpts.glob("rl_model_*_steps.zip")}
+    saved = sorted((z for z in stats if stats[z].is_file()), key=lambda z: int(z.stem.split("_")[-2]))
+    assert saved, "the run was killed before its first complete checkpoint"
+    (ckpts / "rl_model_99999999_steps.zip").write_bytes(b"PK\x03\x04 cut short")  # a kill mid-write: skipped
     # a checkpoint evaluates on its own VecNormalize statistics (the run's vecnormalize.pkl does not exist yet)
-    own_stats = saved[-1].with_name(saved[-1].stem.replace("rl_model_", "rl_model_vecnormalize_") + ".pkl")
-    with own_stats.open("rb") as handle:
+    with stats[saved[-1]].open("rb") as handle:
         expected = pickle.load(handle)
     checkpoint_model = load_trained_policy(str(saved[-1]))
     assert checkpoint_model.vec_normalize is not None
@@ -126,7 +128,7 @@ def test_resume_after_a_killed_run(tmp_path: Path) -> None:
     )
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["run_dir"].endswith("FinUUV-Straight-v0_1")  # the same run, continued
-    assert result["resumed_from"] is not None and "rl_model_" in result["resumed_from"]
+    assert result["resumed_from"] == str(saved[-1])  # the newest complete checkpoint
     assert result["timesteps"] >= 4096
     assert (logs / "ppo" / "FinUUV-Straight-v0_1" / "FinUUV-Straight-v0.zip").is_file()
 
