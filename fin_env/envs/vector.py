@@ -58,6 +58,7 @@ from fin_env.envs.rows import (
 )
 from fin_env.envs.spaces import Obs, check_action_finite, clip_action
 from fin_env.envs.task_kernels import task_step_batch, task_step_row
+from fin_env.seeding import ChildGenerators
 from fin_env.sensing.attitude_batch import attitude_row
 from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, BatchInertialNavigation, navigation_row, supports
 from fin_env.sensing.navigation import fin_model_speed_row
@@ -658,7 +659,7 @@ class FinUUVVectorEnv(VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._needs_reset = np.zeros(n, dtype=np.bool_)
         self._degradations: list[ActiveDegradation] = [ActiveDegradation.nominal(t.fin_names)] * n
-        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._children: list[ChildGenerators | None] = [None] * n  # each sub-env's episode generators
         self._obs = np.zeros((n, len(Obs) + 3 * nf), dtype=np.float32)
         self._all = np.ones(n, dtype=np.bool_)
         self._skip = np.zeros(n, dtype=np.bool_)  # the rows this step leaves out (NEXT_STEP: the ones resetting)
@@ -729,11 +730,12 @@ class FinUUVVectorEnv(VectorEnv):
         episode_rngs: list[np.random.Generator] = []
         degradations: list[ActiveDegradation] = []
         for v in rows.tolist():
-            if seeds[v] is not None or self._rngs[v] is None:
-                self._rngs[v], _ = seeding.np_random(seeds[v])
-            rng = self._rngs[v]
-            assert rng is not None
-            episode_rng = rng.spawn(1)[0]  # as FinUUVEnv.reset: one child per episode, drawn from in a fixed order
+            children = self._children[v]
+            if seeds[v] is not None or children is None:
+                rng, _ = seeding.np_random(seeds[v])
+                children = self._children[v] = ChildGenerators(rng)
+            # as FinUUVEnv.reset: the next rng.spawn(1)[0], one child per episode, drawn from in a fixed order
+            episode_rng = children.next()
             deg = sample_degradation(spec, t.fin_names, episode_rng)
             degradations.append(deg)
             self._degradations[v] = deg
