@@ -32,6 +32,22 @@ _M128 = (1 << 128) - 1
 
 
 @jit
+def _hashmix(value: int, hash_const: int, mult: int) -> tuple[int, int]:
+    """SeedSequence's ``hashmix``: (hashed value, next hash constant), all uint32 held in int64."""
+    value ^= hash_const
+    hash_const = (hash_const * mult) & _M32
+    value = (value * hash_const) & _M32
+    return value ^ (value >> _XSHIFT), hash_const
+
+
+@jit
+def _mix(x: int, y: int) -> int:
+    """SeedSequence's ``mix`` of two uint32 words."""
+    mixed = (_MIX_MULT_L * x - _MIX_MULT_R * y) & _M32
+    return mixed ^ (mixed >> _XSHIFT)
+
+
+@jit
 def child_state_words(entropy: np.ndarray, pool_size: int, n_words: int, out: np.ndarray) -> None:
     """``SeedSequence.generate_state``'s first ``n_words`` uint32 words for the assembled ``entropy`` (int64 array).
 
@@ -43,34 +59,19 @@ def child_state_words(entropy: np.ndarray, pool_size: int, n_words: int, out: np
     hash_const = _INIT_A
     n = entropy.shape[0]
     for i in range(pool_size):  # mix_entropy: the entropy up to the pool size, then the hash run out
-        value = int(entropy[i]) if i < n else 0
-        value ^= hash_const
-        hash_const = (hash_const * _MULT_A) & _M32
-        value = (value * hash_const) & _M32
-        pool[i] = value ^ (value >> _XSHIFT)
+        pool[i], hash_const = _hashmix(int(entropy[i]) if i < n else 0, hash_const, _MULT_A)
     for i_src in range(pool_size):  # every word into every other
         for i_dst in range(pool_size):
             if i_src != i_dst:
-                value = int(pool[i_src]) ^ hash_const
-                hash_const = (hash_const * _MULT_A) & _M32
-                value = (value * hash_const) & _M32
-                value ^= value >> _XSHIFT
-                mixed = (_MIX_MULT_L * int(pool[i_dst]) - _MIX_MULT_R * value) & _M32
-                pool[i_dst] = mixed ^ (mixed >> _XSHIFT)
+                value, hash_const = _hashmix(int(pool[i_src]), hash_const, _MULT_A)
+                pool[i_dst] = _mix(int(pool[i_dst]), value)
     for i_src in range(pool_size, n):  # the remaining entropy into every pool word
         for i_dst in range(pool_size):
-            value = int(entropy[i_src]) ^ hash_const
-            hash_const = (hash_const * _MULT_A) & _M32
-            value = (value * hash_const) & _M32
-            value ^= value >> _XSHIFT
-            mixed = (_MIX_MULT_L * int(pool[i_dst]) - _MIX_MULT_R * value) & _M32
-            pool[i_dst] = mixed ^ (mixed >> _XSHIFT)
+            value, hash_const = _hashmix(int(entropy[i_src]), hash_const, _MULT_A)
+            pool[i_dst] = _mix(int(pool[i_dst]), value)
     hash_const = _INIT_B
     for i in range(n_words):  # generate_state, cycling over the pool
-        value = int(pool[i % pool_size]) ^ hash_const
-        hash_const = (hash_const * _MULT_B) & _M32
-        value = (value * hash_const) & _M32
-        out[i] = value ^ (value >> _XSHIFT)
+        out[i], hash_const = _hashmix(int(pool[i % pool_size]), hash_const, _MULT_B)
 
 
 def _uint32_words(value: Any) -> list[int]:
