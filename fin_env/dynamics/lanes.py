@@ -67,7 +67,15 @@ from fin_env.dynamics.packing import (
 )
 from fin_env.dynamics.rigid_body import gravity_direction_body, quaternion_rate, rotate_body_to_ned, rotate_ned_to_body
 
-__all__ = ["LANES", "LANE_SHAPES", "lane_block", "lane_cycles", "n_lane_blocks"]
+__all__ = [
+    "LANES",
+    "LANE_SHAPES",
+    "lane_block",
+    "lane_cycles",
+    "lane_record_rows",
+    "n_lane_blocks",
+    "new_lane_record",
+]
 
 LANES = 16  # vehicles per block: one lane each (4 AVX2 / 2 AVX-512 vectors of float64)
 NARROW_LANES = 8  # a block of at most this many vehicles runs a kernel of this many lanes (half the work)
@@ -378,6 +386,7 @@ def _block_rk4(
     lanes: tuple[int, ...],
     record_x: np.ndarray,
     record_xdot: np.ndarray,
+    lane_record: np.ndarray,
 ) -> None:
     """One fin cycle of the vehicles ``v0 .. v0 + n_valid − 1`` (a block of ``len(lanes)`` lanes), as ``rk4_cycle``.
 
@@ -385,7 +394,9 @@ def _block_rk4(
     whose vehicles are all in still water skips the current's rotation (``_lane_derivative``'s ``still``).
 
     Transposes their states, parameters and fin tables into lane-last work arrays, runs the RK4 substeps over
-    ``_lane_derivative`` and writes the states and records of the valid lanes back.
+    ``_lane_derivative`` and writes the states of the valid lanes back, and the substep record: into ``record_x``
+    and ``record_xdot`` (one scalar store per vehicle and number), or, when ``lane_record`` is not empty, into it in
+    the lane layout (``lane_block``), with vector stores.
     """
     L = len(lanes)
     X = STATE_DIM * L  # floats in one (13, L) state block
@@ -413,10 +424,16 @@ def _block_rk4(
             still = still and params[v0 + ln, P_CURRENT + i] == 0.0
     n_sub = basis.shape[0]
     dt = params[v0, P_CYCLE] / n_sub
+    to_lanes = lane_record.shape[0] > 0
     for s in range(n_sub):
-        for i in range(STATE_DIM):
-            for ln in range(n_valid):
-                record_x[v0 + ln, s, i] = x[i * L + ln]
+        if to_lanes:  # lane ln of number i at i·LANES + ln, whatever the block's width
+            for i in range(STATE_DIM):
+                for ln in range(L):
+                    lane_record[0, s, i * LANES + ln] = x[i * L + ln]
+        else:
+            for i in range(STATE_DIM):
+                for ln in range(n_valid):
+                    record_x[v0 + ln, s, i] = x[i * L + ln]
         for i in range(X):
             stage_x[i] = x[i]
         for j in range(4):
@@ -426,9 +443,14 @@ def _block_rk4(
                 h = 0.5 * dt if j < 2 else dt
                 for i in range(X):
                     stage_x[i] = x[i] + h * k[j, i]
-        for i in range(STATE_DIM):
-            for ln in range(n_valid):
-                record_xdot[v0 + ln, s, i] = k[0, i * L + ln]
+        if to_lanes:
+            for i in range(STATE_DIM):
+                for ln in range(L):
+                    lane_record[1, s, i * LANES + ln] = k[0, i * L + ln]
+        else:
+            for i in range(STATE_DIM):
+                for ln in range(n_valid):
+                    record_xdot[v0 + ln, s, i] = k[0, i * L + ln]
         for i in range(X):
             x[i] += dt / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
         for ln in range(L):
@@ -461,24 +483,27 @@ def _block_cycle(
     n_coef: int,
     record_x: np.ndarray,
     record_xdot: np.ndarray,
+    lane_record: np.ndarray,
 ) -> None:
     """``_block_rk4`` specialised on the table shape (``LANE_SHAPES``) and the lane width, else the scalar kernel.
 
     A block of at most ``NARROW_LANES`` vehicles (a small batch, or the last block of a large one) runs the narrow
-    kernel: about 0.85× the time of a wide block with the same vehicles (measured at 8 vehicles).
+    kernel: about 0.85× the time of a wide block with the same vehicles (measured at 8 vehicles). The record goes
+    where ``_block_rk4`` puts it (the scalar kernel writes ``record_x`` and ``record_xdot``, copied into a
+    non-empty ``lane_record``).
     """
     # literal tuples: compile-time sizes inside (one specialisation per table shape and lane width)
     args = (states, params, tables, grid, basis, v0, n_valid, diagonal)
     if n_u == 3 and n_coef == 5 and n_fins == 2:
         if n_valid <= NARROW_LANES:
-            _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _NARROW, record_x, record_xdot)
+            _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _NARROW, record_x, record_xdot, lane_record)
         else:
-            _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _WIDE, record_x, record_xdot)
+            _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _WIDE, record_x, record_xdot, lane_record)
     elif n_u == 3 and n_coef == 5 and n_fins == 4:
         if n_valid <= NARROW_LANES:
-            _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _NARROW, record_x, record_xdot)
+            _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _NARROW, record_x, record_xdot, lane_record)
         else:
-            _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _WIDE, record_x, record_xdot)
+            _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _WIDE, record_x, record_xdot, lane_record)
     else:
         work = np.empty((WORK_ROWS, STATE_DIM))
         for v in range(v0, v0 + n_valid):
@@ -493,6 +518,11 @@ def _block_cycle(
                 record_xdot[v],
                 work,
             )
+            if lane_record.shape[0] > 0:  # into the lane layout of ``lane_block``
+                for s in range(basis.shape[0]):
+                    for i in range(STATE_DIM):
+                        lane_record[0, s, i * LANES + v - v0] = record_x[v, s, i]
+                        lane_record[1, s, i * LANES + v - v0] = record_xdot[v, s, i]
 
 
 @jit
@@ -513,8 +543,9 @@ def lane_cycles(plant: tuple[Any, ...]) -> None:
     ``plant`` is the tuple ``lane_block`` takes (``BatchPlant.lane_arguments``). Every per-vehicle array has the
     vehicle first, as in ``batch.step_cycles_batch``; the results equal that kernel's (see the module docstring).
     """
+    per_vehicle = np.empty((0, 0, 0))  # no lane record: each block writes the plant's record_x and record_xdot
     for b in prange(n_lane_blocks(plant[7].shape[0])):  # plant[7]: the (N, 13) states
-        lane_block(b, plant)
+        lane_block(b, plant, per_vehicle)
 
 
 @jit(inline=True)
@@ -523,12 +554,35 @@ def n_lane_blocks(n_vehicles: int) -> int:
     return (n_vehicles + LANES - 1) // LANES
 
 
+@jit(inline=True)
+def new_lane_record(plant: tuple[Any, ...]) -> np.ndarray:
+    """A block's substep record in the lane layout, for ``lane_block``: (2, n_sub, 13·``LANES``), uninitialised.
+
+    ``[0, s, i·LANES + ln]`` is number i of the state of the block's vehicle ln at the start of substep s,
+    ``[1, s, i·LANES + ln]`` its derivative (``record_x`` and ``record_xdot`` of that vehicle at [s, i]).
+    """
+    return np.empty((2, plant[10].shape[0], STATE_DIM * LANES))  # plant[10]: the basis, (n_sub, 3, n_coef)
+
+
+@jit(inline=True)
+def lane_record_rows(lane_record: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Views of a ``new_lane_record`` as per-vehicle records: (x, xdot), each (``LANES``, n_sub, 13), strided.
+
+    Row ln of each is what ``record_x[v0 + ln]`` and ``record_xdot[v0 + ln]`` would hold.
+    """
+    by_lane = lane_record.reshape((2, lane_record.shape[1], STATE_DIM, LANES)).transpose((0, 3, 1, 2))
+    return by_lane[0], by_lane[1]
+
+
 @jit
-def lane_block(b: int, plant: tuple[Any, ...]) -> tuple[int, int]:
+def lane_block(b: int, plant: tuple[Any, ...], lane_record: np.ndarray) -> tuple[int, int]:
     """Block ``b`` of ``lane_cycles``: latch the tables, integrate the cycle.
 
     For ``lane_cycles`` and for a caller that fuses more per-vehicle work into the same parallel loop while the
     block's record is in cache. ``plant`` is the tuple below, in this order (``BatchPlant.lane_arguments``).
+    ``lane_record``: empty (shape (0, 0, 0)) to write the substep record into ``record_x`` and ``record_xdot``, or a
+    ``new_lane_record`` that receives it instead, in the lane layout, with a quarter of the store instructions
+    (``lane_record_rows`` reads it back per vehicle); the plant's record is then left as it was.
 
     Args (the entries of ``plant``):
         library: the kinematics library's tables (n_sets, n_U, 2, n_coef).
@@ -598,5 +652,6 @@ def lane_block(b: int, plant: tuple[Any, ...]) -> tuple[int, int]:
         n_coef,
         record_x,
         record_xdot,
+        lane_record,
     )
     return v0, n_valid

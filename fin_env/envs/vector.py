@@ -34,7 +34,7 @@ from fin_env._compile import jit, prange, threads_for
 from fin_env.config import ConfigError
 from fin_env.degradation import ActiveDegradation, nominal_degradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
-from fin_env.dynamics.lanes import LANES, lane_block, n_lane_blocks
+from fin_env.dynamics.lanes import LANES, lane_block, lane_record_rows, n_lane_blocks, new_lane_record
 from fin_env.envs.base import FinUUVEnv, split_command
 from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
@@ -62,7 +62,7 @@ from fin_env.seeding import ChildGenerators
 from fin_env.sensing.attitude_batch import attitude_row
 from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, BatchInertialNavigation, navigation_row, supports
 from fin_env.sensing.navigation import fin_model_speed_row
-from fin_env.sensing.suite import sense_row, sense_scratch
+from fin_env.sensing.suite import N_TRUTH, lane_substep_truth, sense_row, sense_scratch, sense_truth_row
 
 __all__ = ["FinUUVVectorEnv", "make_climb", "make_straight", "make_turn"]
 
@@ -200,6 +200,7 @@ def _post_plant_rows(
     states: np.ndarray,
     record_x: np.ndarray,
     record_xdot: np.ndarray,
+    lane_record: np.ndarray,
     cycle_s: float,
     max_attitude_rad: float,
     max_depth_m: float,
@@ -258,6 +259,11 @@ def _post_plant_rows(
 ) -> tuple[int, int]:
     """Everything after the plant for vehicles ``v_start`` … ``v_stop − 1`` (the rest: the step's arrays).
 
+    ``record_x`` and ``record_xdot`` are these rows' substep records (row 0 is vehicle ``v_start``): slices of the
+    plant's, or in the fused kernel the views ``lanes.lane_record_rows`` of the block's ``lane_record``, from which
+    the sensors' substep truth is computed for the whole block at once (``suite.lane_substep_truth``); an empty
+    ``lane_record`` (shape (0, 0, 0)): each vehicle's sensors compute theirs from its record.
+
     Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
     attitude EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and
     the error integrals; then its reward, flags and info columns (``_outcome_row`` into ``outcomes`` = this step's
@@ -286,26 +292,42 @@ def _post_plant_rows(
         rate_weight,
     )
     truth_buf, buf, scratch = sense_scratch(record_x.shape[1], n_samples)
+    from_lanes = lane_record.shape[0] > 0
+    substep_truth = np.empty((LANES if from_lanes else 0, record_x.shape[1], N_TRUTH))
+    if from_lanes:
+        lane_substep_truth(lane_record, v_start, v_stop - v_start, sensor_params, substep_truth)
     obs_buf = np.empty(obs.shape[1])
     weights_buf, total_x = np.empty(library.shape[0]), np.empty(library.shape[1])
     _, terminated, truncated, _, _ = outcomes
     n_failed = 0
     n_done = 0
     for v in range(v_start, v_stop):
-        truth_row(states[v], record_x[v], cycle_s, truth[v])
+        truth_row(states[v], record_x[v - v_start], cycle_s, truth[v])
         failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
         if failure[v] == 0 and not skip[v]:
-            sense_row(
-                record_x[v],
-                record_xdot[v],
-                sensor_params[v],
-                sensor_state[v],
-                keys[v],
-                truth_buf,
-                buf,
-                scratch,
-                aggregates[v],
-            )
+            if from_lanes:
+                sense_truth_row(
+                    record_x[v - v_start],
+                    substep_truth[v - v_start],
+                    sensor_params[v],
+                    sensor_state[v],
+                    keys[v],
+                    buf,
+                    scratch,
+                    aggregates[v],
+                )
+            else:
+                sense_row(
+                    record_x[v - v_start],
+                    record_xdot[v - v_start],
+                    sensor_params[v],
+                    sensor_state[v],
+                    keys[v],
+                    truth_buf,
+                    buf,
+                    scratch,
+                    aggregates[v],
+                )
             attitude_row(
                 aggregates[v],
                 noise_params[v],
@@ -382,7 +404,11 @@ def _post_plant_batch(outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> tuple
     n_failed = 0
     n_done = 0
     for chunk in prange((n_veh + _CHUNK - 1) // _CHUNK):
-        failed, done = _post_plant_rows(chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK), outcomes, *post)
+        v0, v1 = chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)
+        per_vehicle = np.empty((0, 0, 0))  # no lane record: the sensors take their truth from the plant's record
+        failed, done = _post_plant_rows(
+            v0, v1, outcomes, post[0], post[1][v0:v1], post[2][v0:v1], per_vehicle, *post[3:]
+        )
         n_failed += failed
         n_done += done
     return n_failed, n_done
@@ -404,7 +430,8 @@ def _cycle_batch(
     arguments (``BatchPlant.lane_arguments``, whose command arrays are ``commands``' thrust, lift and bias),
     ``outcomes`` and ``post`` as for ``_post_plant_batch``. Each block of ``lanes.LANES`` vehicles is commanded,
     integrated (``lanes.lane_block``) and then sensed, filtered and scored while its substep record is still in
-    cache.
+    cache. The record stays in the block's lane layout (``lanes.new_lane_record``): the plant's ``record_x`` and
+    ``record_xdot`` are not written by this kernel.
 
     Returns:
         (vehicles that failed, vehicles whose episode ended); or (−1, row) and nothing changed when that row of
@@ -418,8 +445,12 @@ def _cycle_batch(
     n_done = 0
     for b in prange(n_lane_blocks(n_veh)):
         _command_rows(b * LANES, min(n_veh, (b + 1) * LANES), actions, commands)
-        v0, n_valid = lane_block(b, plant)
-        failed, done = _post_plant_rows(v0, v0 + n_valid, outcomes, *post)
+        lane_record = new_lane_record(plant)
+        v0, n_valid = lane_block(b, plant, lane_record)
+        record_x, record_xdot = lane_record_rows(lane_record)
+        failed, done = _post_plant_rows(
+            v0, v0 + n_valid, outcomes, post[0], record_x, record_xdot, lane_record, *post[3:]
+        )
         n_failed += failed
         n_done += done
     return n_failed, n_done

@@ -50,6 +50,7 @@ from fin_env.config import (
     SensorsConfig,
     VehicleConfig,
 )
+from fin_env.dynamics.lanes import LANES
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT
 from fin_env.dynamics.rigid_body import euler_from_quaternion, gravity_direction_body
 from fin_env.sensing.compass import Compass
@@ -91,12 +92,14 @@ __all__ = [
     "SensorSuite",
     "draw_sensor_keys",
     "init_sensor_row",
+    "lane_substep_truth",
     "pack_sensor_params",
     "reset_sensor_state",
     "sense_cycle",
     "sense_cycles_batch",
     "sense_row",
     "sense_scratch",
+    "sense_truth_row",
     "substep_truth",
 ]
 
@@ -293,15 +296,36 @@ def _sense(
         scratch: ≥ 4·n_sub + 1 float64.
         agg: the aggregates row (``N_AGGREGATES``), written.
     """
+    gravity = params[P_GRAVITY]
+    for k in range(record_x.shape[0]):
+        _truth_at(record_x, record_xdot, k, gravity, truth)
+        if full:
+            _euler_at(record_x, k, truth)
+    _sense_truth(record_x, params, state, keys, full, cycle_start_s, truth, buf, scratch, agg)
+
+
+@jit
+def _sense_truth(
+    record_x: np.ndarray,
+    params: np.ndarray,
+    state: np.ndarray,
+    keys: np.ndarray,
+    full: bool,
+    cycle_start_s: float,
+    truth: np.ndarray,
+    buf: np.ndarray,
+    scratch: np.ndarray,
+    agg: np.ndarray,
+) -> None:
+    """``_sense`` after the substep truth.
+
+    ``truth`` holds columns ``T_FX`` … ``T_Z`` of every substep (with ``full`` the Euler angles too); ``record_x`` is
+    read only for the Euler angles at the compass updates.
+    """
     n_sub = record_x.shape[0]
     stride = int(params[P_STRIDE])
     offset = int(params[P_OFFSET])
     n = int(params[P_N_SAMPLES])
-    gravity = params[P_GRAVITY]
-    for k in range(n_sub):
-        _truth_at(record_x, record_xdot, k, gravity, truth)
-        if full:
-            _euler_at(record_x, k, truth)
     if full:
         dt = params[P_DT]
         for j in range(n):
@@ -565,6 +589,71 @@ def sense_row(
 ) -> None:
     """One vehicle's row of ``sense_cycles_batch`` with caller-owned scratch (``sense_scratch``), for fused kernels."""
     _sense(record_x, record_xdot, params, state, keys, False, 0.0, truth, buf, scratch, aggregates_out)
+
+
+@jit(inline=True)
+def sense_truth_row(
+    record_x: np.ndarray,
+    truth: np.ndarray,
+    params: np.ndarray,
+    state: np.ndarray,
+    keys: np.ndarray,
+    buf: np.ndarray,
+    scratch: np.ndarray,
+    aggregates_out: np.ndarray,
+) -> None:
+    """``sense_row`` on a substep truth already in ``truth`` (n_sub, 9), e.g. from ``lane_substep_truth``.
+
+    The same numbers as ``sense_row`` on the record the truth came from; ``record_x`` is read only at the compass
+    updates (their Euler angles go into ``truth``).
+    """
+    _sense_truth(record_x, params, state, keys, False, 0.0, truth, buf, scratch, aggregates_out)
+
+
+@jit
+def lane_substep_truth(lane_record: np.ndarray, v0: int, n_valid: int, params: np.ndarray, out: np.ndarray) -> None:
+    """The substep truth of a block of ``LANES`` vehicles, from its lane record, one vehicle per SIMD lane.
+
+    ``out[ln, s]`` gets columns ``T_FX`` … ``T_Z`` of substep s of vehicle v0 + ln, as ``_truth_at`` computes them
+    from that vehicle's record, bit for bit (the same expressions, no fused multiply-add); rows ln ≥ ``n_valid``
+    (idle lanes) hold whatever their lanes held.
+
+    Args:
+        lane_record: the block's record in the lane layout (``lanes.new_lane_record``, written by
+            ``lanes.lane_block``).
+        v0: the block's first vehicle.
+        n_valid: its number of vehicles.
+        params: the sensor parameter rows of all vehicles (N, ``N_PARAMS``): the gravity of each.
+        out: (``LANES``, n_sub, ``N_TRUTH``), written.
+    """
+    gravity = np.empty(LANES)
+    for ln in range(LANES):
+        gravity[ln] = params[v0 + min(ln, n_valid - 1), P_GRAVITY]
+    x = lane_record[0]
+    xdot = lane_record[1]
+    for s in range(lane_record.shape[1]):
+        for ln in range(LANES):
+            q0 = x[s, I_QUAT * LANES + ln]
+            q1 = x[s, (I_QUAT + 1) * LANES + ln]
+            q2 = x[s, (I_QUAT + 2) * LANES + ln]
+            q3 = x[s, (I_QUAT + 3) * LANES + ln]
+            u = x[s, I_NU * LANES + ln]
+            v = x[s, (I_NU + 1) * LANES + ln]
+            w = x[s, (I_NU + 2) * LANES + ln]
+            p = x[s, (I_NU + 3) * LANES + ln]
+            q = x[s, (I_NU + 4) * LANES + ln]
+            r = x[s, (I_NU + 5) * LANES + ln]
+            g = gravity[ln]
+            dx, dy, dz = gravity_direction_body(q0, q1, q2, q3)
+            fx = xdot[s, I_NU * LANES + ln] + q * w - r * v - g * dx
+            fy = xdot[s, (I_NU + 1) * LANES + ln] + r * u - p * w - g * dy
+            fz = xdot[s, (I_NU + 2) * LANES + ln] + p * v - q * u - g * dz
+            out[ln, s, T_FX] = fx
+            out[ln, s, T_FY] = fy
+            out[ln, s, T_FZ] = fz
+            out[ln, s, T_P] = p
+            out[ln, s, T_Q] = q
+            out[ln, s, T_Z] = x[s, (I_POS + 2) * LANES + ln]
 
 
 _CHUNK = 16  # vehicles per parallel task (one scratch allocation each)

@@ -25,7 +25,15 @@ from fin_env.dynamics.batch import BatchPlant, build_command_tables, integrate_c
 from fin_env.dynamics.fins import build_command_table, harmonic_basis
 from fin_env.dynamics.integrate import integrate_cycle, integrate_cycle_reference
 from fin_env.dynamics.kernel import mass_matrices_are_diagonal, phase_basis_table
-from fin_env.dynamics.lanes import LANE_SHAPES, LANES, NARROW_LANES
+from fin_env.dynamics.lanes import (
+    LANE_SHAPES,
+    LANES,
+    NARROW_LANES,
+    lane_block,
+    lane_record_rows,
+    n_lane_blocks,
+    new_lane_record,
+)
 from fin_env.dynamics.packing import (
     I_NU,
     I_QUAT,
@@ -43,6 +51,7 @@ from fin_env.dynamics.packing import (
 )
 from fin_env.dynamics.plant import Plant
 from fin_env.dynamics.rigid_body import quaternion_from_euler
+from fin_env.sensing.suite import N_PARAMS, N_TRUTH, P_GRAVITY, T_Z, lane_substep_truth, substep_truth
 
 TOL = 1e-12
 SIMD_TOL = 1e-9
@@ -441,6 +450,49 @@ def test_batch_of_a_design_outside_the_lane_shapes_runs_the_scalar_kernel(
     for i, plant in enumerate(singles):
         batch.states[i] = plant.state[:] = STARTS[i % len(STARTS)]
     assert assert_batch_tracks_plants(batch, singles, rng, seconds=4.0) == 0.0
+
+
+@pytest.mark.parametrize("design", ["two_fin", "four_fin", "csv"])
+def test_lane_record_is_the_plant_record_in_the_lane_layout_bit_for_bit(
+    design: str, tmp_path: Path, rng: np.random.Generator
+) -> None:
+    """``lane_block`` with a lane record (the vector env's fused kernel) moves the vehicles exactly as with the
+    plant's record, and ``lane_record_rows`` reads back exactly the plant's record: a wide and a narrow block of a
+    lane shape, and the scalar kernel of a design outside the lane shapes. ``lane_substep_truth`` of the block then
+    equals the sensors' ``substep_truth`` of each vehicle's record, bit for bit."""
+    vehicle = csv_vehicle(tmp_path) if design == "csv" else load_vehicle(design)
+    n = LANES + NARROW_LANES - 3 if design != "csv" else 5
+    modifiers = varied_modifiers(n)
+    per_vehicle, in_lanes = BatchPlant(vehicle, n, modifiers), BatchPlant(vehicle, n, modifiers)
+    for i in range(n):
+        per_vehicle.states[i] = in_lanes.states[i] = STARTS[i % len(STARTS)]
+    sensor_params = np.zeros((n, N_PARAMS))
+    sensor_params[:, P_GRAVITY] = rng.uniform(9.7, 9.9, n)  # a different g per vehicle
+    truth_ref = np.empty((per_vehicle.n_sub, N_TRUTH))
+    for _ in range(3):
+        command = random_commands(rng, (n, per_vehicle.n_fins))
+        per_vehicle.step_cycle(*command)
+        plant = in_lanes.lane_arguments(*(np.ascontiguousarray(c) for c in command))
+        before_x, before_xdot = in_lanes.record_x.copy(), in_lanes.record_xdot.copy()
+        for b in range(n_lane_blocks(n)):
+            lane_record = new_lane_record(plant)
+            v0, n_valid = lane_block(b, plant, lane_record)
+            record_x, record_xdot = lane_record_rows(lane_record)
+            assert record_x.shape == (LANES, per_vehicle.n_sub, STATE_DIM)
+            assert np.array_equal(record_x[:n_valid], per_vehicle.record_x[v0 : v0 + n_valid])
+            assert np.array_equal(record_xdot[:n_valid], per_vehicle.record_xdot[v0 : v0 + n_valid])
+            truth = np.full((LANES, per_vehicle.n_sub, N_TRUTH), np.nan)
+            lane_substep_truth(lane_record, v0, n_valid, sensor_params, truth)
+            for ln in range(n_valid):
+                v = v0 + ln
+                substep_truth(
+                    per_vehicle.record_x[v], per_vehicle.record_xdot[v], sensor_params[v, P_GRAVITY], truth_ref
+                )
+                assert np.array_equal(truth[ln, :, : T_Z + 1], truth_ref[:, : T_Z + 1])
+        assert np.array_equal(in_lanes.states, per_vehicle.states)
+        if design != "csv":  # the lane kernel left the plant's record alone (the scalar kernel writes it)
+            assert np.array_equal(in_lanes.record_x, before_x) and np.array_equal(in_lanes.record_xdot, before_xdot)
+    assert np.ptp(per_vehicle.states[:, I_NU]) > 0.0
 
 
 def test_lane_arguments_check_new_command_arrays_and_follow_the_current_parameters() -> None:
