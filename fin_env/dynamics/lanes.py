@@ -16,11 +16,16 @@ length and no branch, so LLVM turns it into vector instructions (AVX2/AVX-512 on
   reference's (1 − f)·T[i0] + f·T[i1].
 - ``diagonal`` mass matrices are a flag per block, as in ``kernel``; a block with any dense vehicle takes the dense
   products, which equal the diagonal ones on a diagonal vehicle (the skipped terms are ±0).
-- No reassociation: every sum is accumulated in ``kernel``'s order. Fused multiply-add is allowed
-  (``_jit_contract``), so products and sums round once where the scalar kernel rounds twice.
+- One reassociation: a fin's force is its harmonic series summed at each speed-grid point and then interpolated in
+  inflow speed (``_phase_forces``, once per substep and stage time for all four RK4 stages), where ``kernel``
+  interpolates each coefficient and then sums the series; the interpolation is linear, so the two are the same sum
+  in another order (1.06× the speed of the two-fin block, 1.11× the four-fin one, measured). Every other sum is
+  accumulated in ``kernel``'s order. Fused multiply-add is allowed (``_jit_contract``), so products and sums round
+  once where the scalar kernel rounds twice.
 
 So for finite states vehicle v of ``lane_cycles`` equals ``kernel.command_and_integrate`` on the same inputs up to
-the fused roundings (about 1e-16 relative per operation); the tests hold it to 1e-9 against ``Plant``.
+roundings (about 1e-16 relative per operation; 15 s of 33 varied vehicles stayed within 1.3e-14 of ``Plant``); the
+tests hold it to 1e-9 against ``Plant``.
 
 Layout of a block's work arrays (flat, row-major, the lane last): state ``x`` and stage input (13, L), stage
 derivatives (4, 13, L), lane parameters (P, L), lane fin tables (n_fins, n_U, 2, n_coef, L). A block whose
@@ -126,11 +131,8 @@ def _row(
 def _lane_derivative(
     src: np.ndarray,
     lp: np.ndarray,
-    lt: np.ndarray,
+    ph: np.ndarray,
     grid: np.ndarray,
-    basis: np.ndarray,
-    s: int,
-    stage: int,
     diagonal: bool,
     still: bool,
     dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
@@ -145,11 +147,8 @@ def _lane_derivative(
     Args:
         src: (13·L,) the block's stage state, lane last.
         lp: (P·L,) the lanes' packed parameters, lane last.
-        lt: (n_fins·n_U·2·n_coef·L,) the lanes' fin force tables, lane last.
+        ph: (n_fins·n_U·2·L,) the lanes' fin forces at this stage's phase on each grid point (``_phase_forces``).
         grid: the shared inflow-speed grid (n_U,).
-        basis: the shared ``kernel.phase_basis_table`` (n_sub, 3, n_coef).
-        s: substep index.
-        stage: 0, 1 or 2 (stage time t, t + dt/2, t + dt).
         diagonal: every lane's mass matrices are diagonal.
         still: every lane's water current is zero (ν_r = ν, the current's rotation skipped, as ``kernel`` does).
         dims: three tuples of zeros whose lengths are (n_fins, n_U, n_coef): numba types a tuple by its length, so
@@ -163,7 +162,7 @@ def _lane_derivative(
     # the lane loops' trip count: LANES as a constant; in a narrow block the same number read at run time, since
     # LLVM unrolls a loop of a known count below 16 instead of vectorising it (measured: 1.2× slower than 16 lanes)
     n_ln = L if L == LANES else hw.shape[0] // 7
-    n_fins, n_u, n_coef = len(dims[0]), len(dims[1]), len(dims[2])
+    n_fins, n_u = len(dims[0]), len(dims[1])
     g_first = grid[0]
     g_last = grid[n_u - 1]
     for ln in range(n_ln):
@@ -307,17 +306,11 @@ def _lane_derivative(
                 frac = 0.0
             fx = 0.0
             fz = 0.0
-            for k in range(n_coef):
-                cx = 0.0
-                cz = 0.0
-                for j in range(n_u):
-                    wj = ((1.0 - frac) if j == i0 else 0.0) + (frac if j == i1 else 0.0)
-                    row = ((f * n_u + j) * 2 * n_coef + k) * L + ln
-                    cx += wj * lt[row]
-                    cz += wj * lt[row + n_coef * L]
-                b = basis[s, stage, k]
-                fx += cx * b
-                fz += cz * b
+            for j in range(n_u):
+                wj = ((1.0 - frac) if j == i0 else 0.0) + (frac if j == i1 else 0.0)
+                row = (f * n_u + j) * 2 * L + ln
+                fx += wj * ph[row]
+                fz += wj * ph[row + L]
             hw[ln] += fx
             hw[2 * L + ln] += fz
             hw[3 * L + ln] += ry * fz
@@ -373,6 +366,34 @@ def _lane_derivative(
 
 
 @_jit_contract
+def _phase_forces(
+    lt: np.ndarray,
+    basis: np.ndarray,
+    s: int,
+    dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
+    lanes: tuple[int, ...],
+    ph: np.ndarray,
+) -> None:
+    """Each lane's fin forces at the three stage times of substep ``s``, on every speed-grid point.
+
+    ``ph[stage, ((f·n_U + j)·2 + c)·L + ln]`` = Σ_k table[f, j, c, k]·basis[s, stage, k] of lane ln (c = 0: X,
+    1: Z): the harmonic series at the stage's phase, before the interpolation in inflow speed, which is linear, so
+    ``_lane_derivative`` then only weights the grid points. Summed over the coefficients first, where the scalar
+    kernel interpolates first: the same sum in another order (differences of rounding, ~1e-16 relative).
+    """
+    L = len(lanes)
+    n_rows = len(dims[0]) * len(dims[1]) * 2
+    n_coef = len(dims[2])
+    for stage in range(3):
+        for row in range(n_rows):
+            for ln in range(L):
+                acc = 0.0
+                for k in range(n_coef):
+                    acc += lt[(row * n_coef + k) * L + ln] * basis[s, stage, k]
+                ph[stage, row * L + ln] = acc
+
+
+@_jit_contract
 def _block_rk4(
     states: np.ndarray,
     params: np.ndarray,
@@ -425,7 +446,9 @@ def _block_rk4(
     n_sub = basis.shape[0]
     dt = params[v0, P_CYCLE] / n_sub
     to_lanes = lane_record.shape[0] > 0
+    ph = np.empty((3, n_fins * n_u * 2 * L))
     for s in range(n_sub):
+        _phase_forces(lt, basis, s, dims, lanes, ph)
         if to_lanes:  # lane ln of number i at i·LANES + ln, whatever the block's width
             for i in range(STATE_DIM):
                 for ln in range(L):
@@ -438,7 +461,7 @@ def _block_rk4(
             stage_x[i] = x[i]
         for j in range(4):
             stage_time = (j + 1) // 2  # stages at t, t + dt/2, t + dt/2, t + dt
-            _lane_derivative(stage_x, lp, lt, grid, basis, s, stage_time, diagonal, still, dims, lanes, hw, k[j])
+            _lane_derivative(stage_x, lp, ph[stage_time], grid, diagonal, still, dims, lanes, hw, k[j])
             if j < 3:
                 h = 0.5 * dt if j < 2 else dt
                 for i in range(X):
