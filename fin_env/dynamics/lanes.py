@@ -384,9 +384,10 @@ def _phase_forces(
     L = len(lanes)
     n_rows = len(dims[0]) * len(dims[1]) * 2
     n_coef = len(dims[2])
+    n_ln = L if L == LANES else ph.shape[1] // n_rows  # a narrow block's count read at run time: see _lane_derivative
     for stage in range(3):
         for row in range(n_rows):
-            for ln in range(L):
+            for ln in range(n_ln):
                 acc = 0.0
                 for k in range(n_coef):
                     acc += lt[(row * n_coef + k) * L + ln] * basis[s, stage, k]
@@ -446,12 +447,13 @@ def _block_rk4(
     n_sub = basis.shape[0]
     dt = params[v0, P_CYCLE] / n_sub
     to_lanes = lane_record.shape[0] > 0
+    n_ln = L if L == LANES else x.shape[0] // STATE_DIM  # a narrow block's count read at run time (vectorised)
     ph = np.empty((3, n_fins * n_u * 2 * L))
     for s in range(n_sub):
         _phase_forces(lt, basis, s, dims, lanes, ph)
         if to_lanes:  # lane ln of number i at i·LANES + ln, whatever the block's width
             for i in range(STATE_DIM):
-                for ln in range(L):
+                for ln in range(n_ln):
                     lane_record[0, s, i * LANES + ln] = x[i * L + ln]
         else:
             for i in range(STATE_DIM):
@@ -468,7 +470,7 @@ def _block_rk4(
                     stage_x[i] = x[i] + h * k[j, i]
         if to_lanes:
             for i in range(STATE_DIM):
-                for ln in range(L):
+                for ln in range(n_ln):
                     lane_record[1, s, i * LANES + ln] = k[0, i * L + ln]
         else:
             for i in range(STATE_DIM):
