@@ -12,7 +12,9 @@ of the array arguments of every call (about half the cost of a substep).
 ``jit(inline=True)`` inlines a small helper into its callers at numba's IR level; ``jit(parallel=True)`` compiles a
 kernel twice, with ``prange`` loops over vehicles run in parallel and run serially on the calling thread, and
 ``threads_for(n_rows)`` picks the serial one for small batches (``prange`` is ``range`` in the Python reference);
-``launch_parallel_threads`` starts the thread pool with sleeping rather than spinning idle workers.
+``launch_parallel_threads`` starts the thread pool with sleeping rather than spinning idle workers. A parallel loop
+that needs large scratch arrays takes them per thread (``thread_id``, ``max_threads``) rather than allocating them per
+iteration: a freed allocation of more than 128 KiB can make glibc give the memory back and fault it in again.
 """
 
 from __future__ import annotations
@@ -28,12 +30,22 @@ F = TypeVar("F", bound=Callable[..., Any])
 JIT_ENABLED = os.environ.get("FIN_ENV_JIT", "1") not in ("0", "false", "no")
 
 prange: Any  # numba.prange when compiling, the built-in range in the Python reference
+thread_id: Any  # the calling thread's index in numba's pool (0 … max_threads() − 1); 0 in the Python reference
 if JIT_ENABLED:
     import numba
 
     prange = numba.prange
+    thread_id = numba.get_thread_id
 else:
     prange = range
+
+    def thread_id() -> int:
+        return 0
+
+
+def max_threads() -> int:
+    """How many threads a parallel loop can run on (numba's pool size): the bound of ``thread_id``."""
+    return int(numba.config.NUMBA_NUM_THREADS) if JIT_ENABLED else 1  # type: ignore[attr-defined]
 
 
 @overload

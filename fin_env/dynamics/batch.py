@@ -184,7 +184,9 @@ class BatchPlant:
         tables: (N, n_fins, n_U, 2, n_coef) the last cycle's fin force tables.
         states: (N, 13) the vehicles' states ``[x, y, z, q0..q3, u, v, w, p, q, r]``.
         time_s: (N,) simulated time of each vehicle since its last reset.
-        record_x, record_xdot: (N, n_sub, 13) state and derivative at the start of each substep of the last cycle.
+        record_x, record_xdot: (N, n_sub, 13) state and derivative at the start of each substep of the last cycle
+            of ``step_cycle``. A caller that runs ``lanes.lane_block`` with a lane record (the vector env's fused
+            step) gets the record there instead, and these arrays keep what they held.
     """
 
     def __init__(

@@ -30,11 +30,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fin_env._compile import jit, prange, threads_for
+from fin_env._compile import jit, max_threads, prange, thread_id, threads_for
 from fin_env.config import ConfigError
 from fin_env.degradation import ActiveDegradation, nominal_degradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
-from fin_env.dynamics.lanes import LANES, lane_block, lane_record_rows, n_lane_blocks, new_lane_record
+from fin_env.dynamics.lanes import LANES, lane_block, lane_record_rows, n_lane_blocks
+from fin_env.dynamics.packing import STATE_DIM
 from fin_env.envs.base import FinUUVEnv, split_command
 from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
@@ -201,6 +202,7 @@ def _post_plant_rows(
     record_x: np.ndarray,
     record_xdot: np.ndarray,
     lane_record: np.ndarray,
+    substep_truth: np.ndarray,
     cycle_s: float,
     max_attitude_rad: float,
     max_depth_m: float,
@@ -261,8 +263,9 @@ def _post_plant_rows(
 
     ``record_x`` and ``record_xdot`` are these rows' substep records (row 0 is vehicle ``v_start``): slices of the
     plant's, or in the fused kernel the views ``lanes.lane_record_rows`` of the block's ``lane_record``, from which
-    the sensors' substep truth is computed for the whole block at once (``suite.lane_substep_truth``); an empty
-    ``lane_record`` (shape (0, 0, 0)): each vehicle's sensors compute theirs from its record.
+    the sensors' substep truth is computed for the whole block at once (``suite.lane_substep_truth``) into
+    ``substep_truth`` (``LANES``, n_sub, ``N_TRUTH``); an empty ``lane_record`` (shape (0, 0, 0)): each vehicle's
+    sensors compute theirs from its record.
 
     Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
     attitude EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and
@@ -293,7 +296,6 @@ def _post_plant_rows(
     )
     truth_buf, buf, scratch = sense_scratch(record_x.shape[1], n_samples)
     from_lanes = lane_record.shape[0] > 0
-    substep_truth = np.empty((LANES if from_lanes else 0, record_x.shape[1], N_TRUTH))
     if from_lanes:
         lane_substep_truth(lane_record, v_start, v_stop - v_start, sensor_params, substep_truth)
     obs_buf = np.empty(obs.shape[1])
@@ -407,7 +409,7 @@ def _post_plant_batch(outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> tuple
         v0, v1 = chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)
         per_vehicle = np.empty((0, 0, 0))  # no lane record: the sensors take their truth from the plant's record
         failed, done = _post_plant_rows(
-            v0, v1, outcomes, post[0], post[1][v0:v1], post[2][v0:v1], per_vehicle, *post[3:]
+            v0, v1, outcomes, post[0], post[1][v0:v1], post[2][v0:v1], per_vehicle, per_vehicle, *post[3:]
         )
         n_failed += failed
         n_done += done
@@ -421,6 +423,7 @@ def _cycle_batch(
     plant: tuple[Any, ...],
     outcomes: tuple[Any, ...],
     post: tuple[Any, ...],
+    scratch: tuple[np.ndarray, np.ndarray],
 ) -> tuple[int, int]:
     """Each block's commands, plant cycle and ``_post_plant_rows`` in one parallel loop, the record in cache.
 
@@ -431,7 +434,8 @@ def _cycle_batch(
     ``outcomes`` and ``post`` as for ``_post_plant_batch``. Each block of ``lanes.LANES`` vehicles is commanded,
     integrated (``lanes.lane_block``) and then sensed, filtered and scored while its substep record is still in
     cache. The record stays in the block's lane layout (``lanes.new_lane_record``): the plant's ``record_x`` and
-    ``record_xdot`` are not written by this kernel.
+    ``record_xdot`` are not written by this kernel. ``scratch`` (``lane_scratch``) holds each thread's lane record
+    and substep truth.
 
     Returns:
         (vehicles that failed, vehicles whose episode ended); or (−1, row) and nothing changed when that row of
@@ -445,15 +449,27 @@ def _cycle_batch(
     n_done = 0
     for b in prange(n_lane_blocks(n_veh)):
         _command_rows(b * LANES, min(n_veh, (b + 1) * LANES), actions, commands)
-        lane_record = new_lane_record(plant)
+        t = thread_id()
+        lane_record = scratch[0][t]
         v0, n_valid = lane_block(b, plant, lane_record)
         record_x, record_xdot = lane_record_rows(lane_record)
         failed, done = _post_plant_rows(
-            v0, v0 + n_valid, outcomes, post[0], record_x, record_xdot, lane_record, *post[3:]
+            v0, v0 + n_valid, outcomes, post[0], record_x, record_xdot, lane_record, scratch[1][t], *post[3:]
         )
         n_failed += failed
         n_done += done
     return n_failed, n_done
+
+
+def _lane_scratch(n_sub: int) -> tuple[np.ndarray, np.ndarray]:
+    """``_cycle_batch``'s work arrays, one per thread of numba's pool: a lane record and a substep truth.
+
+    The lane record as ``lanes.new_lane_record``, the substep truth (``LANES``, n_sub, ``N_TRUTH``). Allocated once
+    per env: allocating these 180 KiB per block and step made glibc return and re-fault the memory (the kernel at 8
+    envs 107 against 97 µs a step with ``MALLOC_TRIM_THRESHOLD_`` raised, one process).
+    """
+    n = max_threads()
+    return np.empty((n, 2, n_sub, STATE_DIM * LANES)), np.empty((n, LANES, n_sub, N_TRUTH))
 
 
 _CHUNK = 16  # vehicles per parallel task (one scratch allocation each)
@@ -697,6 +713,7 @@ class FinUUVVectorEnv(VectorEnv):
         self._issued_bias = np.zeros((n, nf))
         self._post_args: tuple[Any, ...] | None = None
         self._post_args_samples = -1
+        self._lane_scratch = _lane_scratch(self.plant.n_sub)  # _cycle_batch's per-thread work arrays
         self._commands = (  # _cycle_batch's command arguments (the actions' fin commands and issued bias)
             True,
             self._applied,
@@ -875,7 +892,8 @@ class FinUUVVectorEnv(VectorEnv):
             if self._has_delay:  # split beforehand: the kernel only writes the issued bias of the delayed command
                 commands = (False, *commands[1:2], command, *commands[3:])
             plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
-            n_failed, n_done = _cycle_batch(a, commands, plant_args, outcomes, self._post_plant_arguments())
+            post = self._post_plant_arguments()
+            n_failed, n_done = _cycle_batch(a, commands, plant_args, outcomes, post, self._lane_scratch)
             if n_failed < 0:  # a non-finite action, found before anything moved
                 self._raise_non_finite(a, n_done)
             return outcomes, n_failed, n_done

@@ -50,7 +50,7 @@ from fin_env.config import (
     SensorsConfig,
     VehicleConfig,
 )
-from fin_env.dynamics.lanes import LANES
+from fin_env.dynamics.lanes import LANES, NARROW_LANES
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT
 from fin_env.dynamics.rigid_body import euler_from_quaternion, gravity_direction_body
 from fin_env.sensing.compass import Compass
@@ -616,7 +616,7 @@ def lane_substep_truth(lane_record: np.ndarray, v0: int, n_valid: int, params: n
 
     ``out[ln, s]`` gets columns ``T_FX`` … ``T_Z`` of substep s of vehicle v0 + ln, as ``_truth_at`` computes them
     from that vehicle's record, bit for bit (the same expressions, no fused multiply-add); rows ln ≥ ``n_valid``
-    (idle lanes) hold whatever their lanes held.
+    (idle lanes) hold what their lanes held; beyond a narrow block's ``NARROW_LANES`` they are left as they were.
 
     Args:
         lane_record: the block's record in the lane layout (``lanes.new_lane_record``, written by
@@ -626,13 +626,14 @@ def lane_substep_truth(lane_record: np.ndarray, v0: int, n_valid: int, params: n
         params: the sensor parameter rows of all vehicles (N, ``N_PARAMS``): the gravity of each.
         out: (``LANES``, n_sub, ``N_TRUTH``), written.
     """
+    n_lanes = LANES if n_valid > NARROW_LANES else NARROW_LANES  # the lanes the block's kernel wrote
     gravity = np.empty(LANES)
-    for ln in range(LANES):
+    for ln in range(n_lanes):
         gravity[ln] = params[v0 + min(ln, n_valid - 1), P_GRAVITY]
     x = lane_record[0]
     xdot = lane_record[1]
     for s in range(lane_record.shape[1]):
-        for ln in range(LANES):
+        for ln in range(n_lanes):
             q0 = x[s, I_QUAT * LANES + ln]
             q1 = x[s, (I_QUAT + 1) * LANES + ln]
             q2 = x[s, (I_QUAT + 2) * LANES + ln]
