@@ -78,6 +78,7 @@ __all__ = [
     "lane_block",
     "lane_cycles",
     "lane_record_rows",
+    "lane_record_shape",
     "n_lane_blocks",
     "new_lane_record",
 ]
@@ -580,13 +581,19 @@ def n_lane_blocks(n_vehicles: int) -> int:
 
 
 @jit(inline=True)
-def new_lane_record(plant: tuple[Any, ...]) -> np.ndarray:
-    """A block's substep record in the lane layout, for ``lane_block``: (2, n_sub, 13·``LANES``), uninitialised.
+def lane_record_shape(n_sub: int) -> tuple[int, int, int]:
+    """The shape of a block's substep record in the lane layout: (2, n_sub, 13·``LANES``).
 
     ``[0, s, i·LANES + ln]`` is number i of the state of the block's vehicle ln at the start of substep s,
     ``[1, s, i·LANES + ln]`` its derivative (``record_x`` and ``record_xdot`` of that vehicle at [s, i]).
     """
-    return np.empty((2, plant[10].shape[0], STATE_DIM * LANES))  # plant[10]: the basis, (n_sub, 3, n_coef)
+    return (2, n_sub, STATE_DIM * LANES)
+
+
+@jit(inline=True)
+def new_lane_record(plant: tuple[Any, ...]) -> np.ndarray:
+    """A block's substep record in the lane layout (``lane_record_shape``), uninitialised, for ``lane_block``."""
+    return np.empty(lane_record_shape(plant[10].shape[0]))  # plant[10]: the basis, (n_sub, 3, n_coef)
 
 
 @jit(inline=True)

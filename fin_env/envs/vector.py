@@ -34,8 +34,7 @@ from fin_env._compile import jit, max_threads, prange, thread_id, threads_for
 from fin_env.config import ConfigError
 from fin_env.degradation import ActiveDegradation, nominal_degradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
-from fin_env.dynamics.lanes import LANES, lane_block, lane_record_rows, n_lane_blocks
-from fin_env.dynamics.packing import STATE_DIM
+from fin_env.dynamics.lanes import LANES, lane_block, lane_record_rows, lane_record_shape, n_lane_blocks
 from fin_env.envs.base import FinUUVEnv, split_command
 from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
@@ -469,7 +468,7 @@ def _lane_scratch(n_sub: int) -> tuple[np.ndarray, np.ndarray]:
     envs 107 against 97 µs a step with ``MALLOC_TRIM_THRESHOLD_`` raised, one process).
     """
     n = max_threads()
-    return np.empty((n, 2, n_sub, STATE_DIM * LANES)), np.empty((n, LANES, n_sub, N_TRUTH))
+    return np.empty((n, *lane_record_shape(n_sub))), np.empty((n, LANES, n_sub, N_TRUTH))
 
 
 _CHUNK = 16  # vehicles per parallel task (one scratch allocation each)
