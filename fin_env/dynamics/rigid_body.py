@@ -47,6 +47,7 @@ __all__ = [
     "quaternion_rate",
     "relative_velocity",
     "rotate_body_to_ned",
+    "specific_force_body",
 ]
 
 
@@ -73,6 +74,32 @@ def rotate_ned_to_body(
 def gravity_direction_body(q0: float, q1: float, q2: float, q3: float) -> tuple[float, float, float]:
     """R(q)ᵀ·[0, 0, 1]: the NED down direction in body axes, (−sin θ, cos θ sin φ, cos θ cos φ)."""
     return 2.0 * (q1 * q3 - q0 * q2), 2.0 * (q2 * q3 + q0 * q1), 1.0 - 2.0 * (q1 * q1 + q2 * q2)
+
+
+@jit
+def specific_force_body(
+    q0: float,
+    q1: float,
+    q2: float,
+    q3: float,
+    u: float,
+    v: float,
+    w: float,
+    p: float,
+    q: float,
+    r: float,
+    u_dot: float,
+    v_dot: float,
+    w_dot: float,
+    gravity: float,
+) -> tuple[float, float, float]:
+    """Body specific force at the origin, f_b = ν̇₁ + ω × ν₁ − g·R(q)ᵀe₃ (what an accelerometer there senses)."""
+    dx, dy, dz = gravity_direction_body(q0, q1, q2, q3)
+    return (
+        u_dot + q * w - r * v - gravity * dx,
+        v_dot + r * u - p * w - gravity * dy,
+        w_dot + p * v - q * u - gravity * dz,
+    )
 
 
 @jit

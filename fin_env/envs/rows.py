@@ -23,9 +23,9 @@ from fin_env._compile import jit, prange
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT
 from fin_env.dynamics.rigid_body import (
     euler_from_quaternion,
-    gravity_direction_body,
     quaternion_from_euler,
     rotate_ned_to_body,
+    specific_force_body,
 )
 from fin_env.envs.spaces import OBS_BOUND, Obs
 from fin_env.sensing.estimate import Estimate
@@ -124,10 +124,25 @@ def mean_specific_force(record_x: np.ndarray, record_xdot: np.ndarray, gravity: 
         x = record_x[s]
         u, v, w = x[I_NU], x[I_NU + 1], x[I_NU + 2]
         p, q, r = x[I_NU + 3], x[I_NU + 4], x[I_NU + 5]
-        dx, dy, dz = gravity_direction_body(x[I_QUAT], x[I_QUAT + 1], x[I_QUAT + 2], x[I_QUAT + 3])
-        fx += record_xdot[s, I_NU] + q * w - r * v - gravity * dx
-        fy += record_xdot[s, I_NU + 1] + r * u - p * w - gravity * dy
-        fz += record_xdot[s, I_NU + 2] + p * v - q * u - gravity * dz
+        ax, ay, az = specific_force_body(
+            x[I_QUAT],
+            x[I_QUAT + 1],
+            x[I_QUAT + 2],
+            x[I_QUAT + 3],
+            u,
+            v,
+            w,
+            p,
+            q,
+            r,
+            record_xdot[s, I_NU],
+            record_xdot[s, I_NU + 1],
+            record_xdot[s, I_NU + 2],
+            gravity,
+        )
+        fx += ax
+        fy += ay
+        fz += az
     out[NAV_ACCEL], out[NAV_ACCEL + 1], out[NAV_ACCEL + 2] = fx / n, fy / n, fz / n
 
 

@@ -52,7 +52,7 @@ from fin_env.config import (
 )
 from fin_env.dynamics.lanes import LANES, NARROW_LANES
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT
-from fin_env.dynamics.rigid_body import euler_from_quaternion, gravity_direction_body
+from fin_env.dynamics.rigid_body import euler_from_quaternion, specific_force_body
 from fin_env.sensing.compass import Compass
 from fin_env.sensing.layout import (
     A_ACCEL_MEAN,
@@ -181,10 +181,9 @@ def _truth_at(record_x: np.ndarray, record_xdot: np.ndarray, s: int, gravity: fl
     q0, q1, q2, q3 = record_x[s, I_QUAT], record_x[s, I_QUAT + 1], record_x[s, I_QUAT + 2], record_x[s, I_QUAT + 3]
     u, v, w = record_x[s, I_NU], record_x[s, I_NU + 1], record_x[s, I_NU + 2]
     p, q, r = record_x[s, I_NU + 3], record_x[s, I_NU + 4], record_x[s, I_NU + 5]
-    dx, dy, dz = gravity_direction_body(q0, q1, q2, q3)
-    out[s, T_FX] = record_xdot[s, I_NU] + q * w - r * v - gravity * dx
-    out[s, T_FY] = record_xdot[s, I_NU + 1] + r * u - p * w - gravity * dy
-    out[s, T_FZ] = record_xdot[s, I_NU + 2] + p * v - q * u - gravity * dz
+    du, dv, dw = record_xdot[s, I_NU], record_xdot[s, I_NU + 1], record_xdot[s, I_NU + 2]
+    fx, fy, fz = specific_force_body(q0, q1, q2, q3, u, v, w, p, q, r, du, dv, dw, gravity)
+    out[s, T_FX], out[s, T_FY], out[s, T_FZ] = fx, fy, fz
     out[s, T_P] = p
     out[s, T_Q] = q
     out[s, T_Z] = record_x[s, I_POS + 2]
@@ -644,11 +643,10 @@ def lane_substep_truth(lane_record: np.ndarray, v0: int, n_valid: int, params: n
             p = x[s, (I_NU + 3) * LANES + ln]
             q = x[s, (I_NU + 4) * LANES + ln]
             r = x[s, (I_NU + 5) * LANES + ln]
-            g = gravity[ln]
-            dx, dy, dz = gravity_direction_body(q0, q1, q2, q3)
-            fx = xdot[s, I_NU * LANES + ln] + q * w - r * v - g * dx
-            fy = xdot[s, (I_NU + 1) * LANES + ln] + r * u - p * w - g * dy
-            fz = xdot[s, (I_NU + 2) * LANES + ln] + p * v - q * u - g * dz
+            du = xdot[s, I_NU * LANES + ln]
+            dv = xdot[s, (I_NU + 1) * LANES + ln]
+            dw = xdot[s, (I_NU + 2) * LANES + ln]
+            fx, fy, fz = specific_force_body(q0, q1, q2, q3, u, v, w, p, q, r, du, dv, dw, gravity[ln])
             out[ln, s, T_FX] = fx
             out[ln, s, T_FY] = fy
             out[ln, s, T_FZ] = fz
