@@ -25,7 +25,7 @@ import numpy as np
 
 from fin_env._compile import jit, launch_parallel_threads, prange
 from fin_env.config import VehicleConfig
-from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table
+from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, command_table_row
 from fin_env.dynamics.kernel import (
     WORK_ROWS,
     command_and_integrate,
@@ -59,8 +59,9 @@ def build_command_tables(
 ) -> None:
     """``fins.build_command_table`` for every vehicle: commands (N, n_fins) into ``out`` (N, n_fins, n_U, 2, n_coef)."""
     for v in prange(out.shape[0]):
-        build_command_table(
-            library, thrust_membership[v], lift_membership[v], bias_rad[v], efficiency[v], composition, out[v]
+        weights = np.empty(library.shape[0])
+        command_table_row(
+            library, thrust_membership, lift_membership, bias_rad, efficiency, composition, out, v, weights
         )
 
 

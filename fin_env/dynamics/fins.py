@@ -36,6 +36,7 @@ __all__ = [
     "KinematicsLibrary",
     "add_fin_wrench",
     "build_command_table",
+    "command_table_row",
     "compose_weights",
 ]
 
@@ -205,14 +206,45 @@ def build_command_table(
     """One cycle's per-fin force table: η_i · R(β_i) · Σ_j w_ij · library_j, shape (n_fins, n_U, 2, n_coef).
 
     The bias β rotates the force vector in the body x–z plane, positive nose-up: X = X₀ cos β + Z₀ sin β,
-    Z = −X₀ sin β + Z₀ cos β (paper-model §4.2).
+    Z = −X₀ sin β + Z₀ cos β (paper-model §4.2). One vehicle's commands (n_fins,); ``command_table_row`` on row 0.
+    """
+    n_fins = out.shape[0]
+    command_table_row(
+        library,
+        thrust_membership.reshape((1, n_fins)),
+        lift_membership.reshape((1, n_fins)),
+        bias_rad.reshape((1, n_fins)),
+        efficiency.reshape((1, n_fins)),
+        composition,
+        out.reshape((1,) + out.shape),
+        0,
+        np.empty(library.shape[0]),
+    )
+
+
+@jit
+def command_table_row(
+    library: np.ndarray,
+    thrust_membership: np.ndarray,
+    lift_membership: np.ndarray,
+    bias_rad: np.ndarray,
+    efficiency: np.ndarray,
+    composition: int,
+    tables: np.ndarray,
+    v: int,
+    weights: np.ndarray,
+) -> None:
+    """``build_command_table`` of vehicle ``v``: row v of the (N, n_fins) commands into ``tables[v]``.
+
+    The batched kernels' form: whole arrays and a row index rather than row views (each view of an array costs
+    two atomic reference-count updates, which stall the vector code around them), with caller-owned ``weights``
+    (n_sets,) scratch.
     """
     n_sets, n_u, _, n_coef = library.shape
-    weights = np.empty(n_sets)
-    for f in range(out.shape[0]):
-        compose_weights(thrust_membership[f], lift_membership[f], composition, weights)
-        c, s = math.cos(bias_rad[f]), math.sin(bias_rad[f])
-        eta = efficiency[f]
+    for f in range(tables.shape[1]):
+        compose_weights(thrust_membership[v, f], lift_membership[v, f], composition, weights)
+        c, s = math.cos(bias_rad[v, f]), math.sin(bias_rad[v, f])
+        eta = efficiency[v, f]
         for i in range(n_u):
             for k in range(n_coef):
                 x0 = 0.0
@@ -220,8 +252,8 @@ def build_command_table(
                 for j in range(n_sets):
                     x0 += weights[j] * library[j, i, 0, k]
                     z0 += weights[j] * library[j, i, 1, k]
-                out[f, i, 0, k] = eta * (c * x0 + s * z0)
-                out[f, i, 1, k] = eta * (-s * x0 + c * z0)
+                tables[v, f, i, 0, k] = eta * (c * x0 + s * z0)
+                tables[v, f, i, 1, k] = eta * (-s * x0 + c * z0)
 
 
 @jit

@@ -42,7 +42,7 @@ from typing import Any, TypeVar, cast
 import numpy as np
 
 from fin_env._compile import JIT_ENABLED, jit, prange
-from fin_env.dynamics.fins import build_command_table
+from fin_env.dynamics.fins import command_table_row
 from fin_env.dynamics.kernel import WORK_ROWS, mass_matrices_are_diagonal, rk4_cycle
 from fin_env.dynamics.packing import (
     I_NU,
@@ -133,22 +133,28 @@ def _lane_derivative(
     src: np.ndarray,
     lp: np.ndarray,
     ph: np.ndarray,
+    stage: int,
     grid: np.ndarray,
     diagonal: bool,
     still: bool,
     dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
     lanes: tuple[int, ...],
     hw: np.ndarray,
-    dst: np.ndarray,
+    k: np.ndarray,
+    rk_stage: int,
 ) -> None:
-    """ẋ of the (13, L) block state ``src`` at stage ``stage`` of substep ``s``, into ``dst`` (13·L,).
+    """ẋ of the (13, L) block state ``src`` at the phase of ``ph[stage]``, into ``k[rk_stage]`` (13·L,).
 
-    Lane ln equals ``kernel.tabulated_derivative`` of vehicle ln (same expressions, same order).
+    Lane ln equals ``kernel.tabulated_derivative`` of vehicle ln (same expressions, same order). The stage's rows
+    of ``ph`` and ``k`` are indexed here rather than passed as views: a view costs two atomic reference-count
+    updates, which stall the vector code around them (the plant ×0.94 without the views of its substep loop).
 
     Args:
         src: (13·L,) the block's stage state, lane last.
         lp: (P·L,) the lanes' packed parameters, lane last.
-        ph: (n_fins·n_U·2·L,) the lanes' fin forces at this stage's phase on each grid point (``_phase_forces``).
+        ph: (3, n_fins·n_U·2·L) the lanes' fin forces at the three stage times on each grid point
+            (``_phase_forces``).
+        stage: the row of ``ph`` of this stage's time.
         grid: the shared inflow-speed grid (n_U,).
         diagonal: every lane's mass matrices are diagonal.
         still: every lane's water current is zero (ν_r = ν, the current's rotation skipped, as ``kernel`` does).
@@ -157,7 +163,8 @@ def _lane_derivative(
             coefficients (which would otherwise stop the lane loop from vectorising).
         lanes: a tuple of zeros whose length is the block's lane count L (``_WIDE`` or ``_NARROW``).
         hw: (7·L,) scratch: the wrench τ (6, L) and u_r (L,) between the hull, fin and output loops.
-        dst: (13·L,) receives ẋ, lane last.
+        k: (4, 13·L) the stage derivatives; row ``rk_stage`` receives ẋ, lane last.
+        rk_stage: the RK4 stage (0–3).
     """
     L = len(lanes)
     # the lane loops' trip count: LANES as a constant; in a narrow block the same number read at run time, since
@@ -310,8 +317,8 @@ def _lane_derivative(
             for j in range(n_u):
                 wj = ((1.0 - frac) if j == i0 else 0.0) + (frac if j == i1 else 0.0)
                 row = (f * n_u + j) * 2 * L + ln
-                fx += wj * ph[row]
-                fz += wj * ph[row + L]
+                fx += wj * ph[stage, row]
+                fz += wj * ph[stage, row + L]
             hw[ln] += fx
             hw[2 * L + ln] += fz
             hw[3 * L + ln] += ry * fz
@@ -336,14 +343,14 @@ def _lane_derivative(
         t4 = hw[4 * L + ln]
         t5 = hw[5 * L + ln]
         e0, e1, e2 = rotate_body_to_ned(q0, q1, q2, q3, u, v, w)
-        dst[I_POS * L + ln] = e0
-        dst[(I_POS + 1) * L + ln] = e1
-        dst[(I_POS + 2) * L + ln] = e2
+        k[rk_stage, I_POS * L + ln] = e0
+        k[rk_stage, (I_POS + 1) * L + ln] = e1
+        k[rk_stage, (I_POS + 2) * L + ln] = e2
         dq0, dq1, dq2, dq3 = quaternion_rate(q0, q1, q2, q3, p, q, r)
-        dst[I_QUAT * L + ln] = dq0
-        dst[(I_QUAT + 1) * L + ln] = dq1
-        dst[(I_QUAT + 2) * L + ln] = dq2
-        dst[(I_QUAT + 3) * L + ln] = dq3
+        k[rk_stage, I_QUAT * L + ln] = dq0
+        k[rk_stage, (I_QUAT + 1) * L + ln] = dq1
+        k[rk_stage, (I_QUAT + 2) * L + ln] = dq2
+        k[rk_stage, (I_QUAT + 3) * L + ln] = dq3
         if diagonal:
             n0 = lp[P_MINV * L + ln] * t0
             n1 = lp[(P_MINV + 7) * L + ln] * t1
@@ -358,12 +365,12 @@ def _lane_derivative(
             n3 = _row(lp, P_MINV + 18, ln, L, t0, t1, t2, t3, t4, t5)
             n4 = _row(lp, P_MINV + 24, ln, L, t0, t1, t2, t3, t4, t5)
             n5 = _row(lp, P_MINV + 30, ln, L, t0, t1, t2, t3, t4, t5)
-        dst[I_NU * L + ln] = n0
-        dst[(I_NU + 1) * L + ln] = n1
-        dst[(I_NU + 2) * L + ln] = n2
-        dst[(I_NU + 3) * L + ln] = n3
-        dst[(I_NU + 4) * L + ln] = n4
-        dst[(I_NU + 5) * L + ln] = n5
+        k[rk_stage, I_NU * L + ln] = n0
+        k[rk_stage, (I_NU + 1) * L + ln] = n1
+        k[rk_stage, (I_NU + 2) * L + ln] = n2
+        k[rk_stage, (I_NU + 3) * L + ln] = n3
+        k[rk_stage, (I_NU + 4) * L + ln] = n4
+        k[rk_stage, (I_NU + 5) * L + ln] = n5
 
 
 @_jit_contract
@@ -438,9 +445,13 @@ def _block_rk4(
             x[i * L + ln] = states[v, i]
         for i in range(n_par):
             lp[i * L + ln] = params[v, i]
-        flat = tables[v].ravel()
-        for i in range(n_tab):
-            lt[i * L + ln] = flat[i]
+        i = 0  # the table in row-major order (indexed, not through a view of it: see _lane_derivative)
+        for f in range(n_fins):
+            for j in range(n_u):
+                for c in range(2):
+                    for kk in range(n_coef):
+                        lt[i * L + ln] = tables[v, f, j, c, kk]
+                        i += 1
     still = True
     for ln in range(n_valid):
         for i in range(3):
@@ -464,7 +475,7 @@ def _block_rk4(
             stage_x[i] = x[i]
         for j in range(4):
             stage_time = (j + 1) // 2  # stages at t, t + dt/2, t + dt/2, t + dt
-            _lane_derivative(stage_x, lp, ph[stage_time], grid, diagonal, still, dims, lanes, hw, k[j])
+            _lane_derivative(stage_x, lp, ph, stage_time, grid, diagonal, still, dims, lanes, hw, k, j)
             if j < 3:
                 h = 0.5 * dt if j < 2 else dt
                 for i in range(X):
@@ -660,15 +671,10 @@ def lane_block(b: int, plant: tuple[Any, ...], lane_record: np.ndarray) -> tuple
     ) = plant
     v0 = b * LANES
     n_valid = min(LANES, states.shape[0] - v0)
+    weights = np.empty(library.shape[0])
     for v in range(v0, v0 + n_valid):
-        build_command_table(
-            library,
-            thrust_membership[v],
-            lift_membership[v],
-            bias_rad[v],
-            efficiency[v],
-            composition,
-            tables[v],
+        command_table_row(
+            library, thrust_membership, lift_membership, bias_rad, efficiency, composition, tables, v, weights
         )
     _block_cycle(
         states,

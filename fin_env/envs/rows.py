@@ -84,8 +84,19 @@ N_SLOTS = len(Obs)  # named observation slots before the previous action
 
 @jit(inline=True)
 def wrap(angle: float) -> float:
-    """Wrap to (−π, π] as atan2(sin, cos)."""
-    return math.atan2(math.sin(angle), math.cos(angle))
+    """Wrap to (−π, π]; NaN for a NaN or infinite angle.
+
+    An angle already in range is returned unchanged (the usual case: a difference of two wrapped headings), any
+    other is shifted by whole turns. No transcendental call (``atan2(sin, cos)`` took three, four times a vehicle
+    and cycle).
+    """
+    if -math.pi < angle <= math.pi:
+        return angle
+    if not math.isfinite(angle):
+        return math.nan
+    turn = 2.0 * math.pi
+    r = angle % turn  # in [0, 2π]
+    return r - turn if r > math.pi else r
 
 
 @jit

@@ -303,23 +303,27 @@ def _post_plant_rows(
     n_failed = 0
     n_done = 0
     for v in range(v_start, v_stop):
-        truth_row(states[v], record_x[v - v_start], cycle_s, truth[v])
-        failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
+        # each row view once: a view costs two atomic reference-count updates (see lanes._lane_derivative)
+        state_v, truth_v, agg_v, attitude_v = states[v], truth[v], aggregates[v], attitude[v]
+        est_v, cmd_v, applied_v, integrals_v = est[v], cmd[v], applied[v], integrals[v]
+        rec_v = record_x[v - v_start]
+        truth_row(state_v, rec_v, cycle_s, truth_v)
+        failure[v] = physical_failure(state_v, truth_v, max_attitude_rad, max_depth_m)
         if failure[v] == 0 and not skip[v]:
             if from_lanes:
                 sense_truth_row(
-                    record_x[v - v_start],
+                    rec_v,
                     substep_truth[v - v_start],
                     sensor_params[v],
                     sensor_state[v],
                     keys[v],
                     buf,
                     scratch,
-                    aggregates[v],
+                    agg_v,
                 )
             else:
                 sense_row(
-                    record_x[v - v_start],
+                    rec_v,
                     record_xdot[v - v_start],
                     sensor_params[v],
                     sensor_state[v],
@@ -327,10 +331,10 @@ def _post_plant_rows(
                     truth_buf,
                     buf,
                     scratch,
-                    aggregates[v],
+                    agg_v,
                 )
             attitude_row(
-                aggregates[v],
+                agg_v,
                 noise_params[v],
                 n_samples,
                 cycle_s,
@@ -339,7 +343,7 @@ def _post_plant_rows(
                 x[v],
                 p[v],
                 prev_half[v],
-                attitude[v],
+                attitude_v,
                 covariance[v],
             )
             cycles[v] += 1
@@ -362,15 +366,15 @@ def _post_plant_rows(
             )
             speed[v] = end
             navigation_row(
-                aggregates[v],
-                attitude[v],
+                agg_v,
+                attitude_v,
                 raw_attitude,
                 mean,
                 cycle_s,
                 False,
                 dr,
                 time_s[v],
-                states[v],
+                state_v,
                 fix_noise,
                 fix_count,
                 depth_prev,
@@ -378,17 +382,17 @@ def _post_plant_rows(
                 variance,
                 next_fix_s,
                 v,
-                est[v],
+                est_v,
             )
-            streak[v] = task_step_row(task, truth[v], cmd[v], applied[v], weights, streak[v], terms[v])
-            integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
+            streak[v] = task_step_row(task, truth_v, cmd_v, applied_v, weights, streak[v], terms[v])
+            integrate_errors(est_v, cmd_v, decay, cycle_s, integrals_v)
         else:
             for k in range(terms.shape[1]):
                 terms[v, k] = 0.0
         _outcome_row(v, scoring, outcomes)
         for i in range(applied.shape[1]):
             prev_action[v, i] = applied[v, i]
-        fill_observation_into(est[v], cmd[v], integrals[v], applied[v], obs_buf, obs[v])
+        fill_observation_into(est_v, cmd_v, integrals_v, applied_v, obs_buf, obs[v])
         n_failed += failure[v] != 0
         n_done += terminated[v] or truncated[v]
     return n_failed, n_done

@@ -164,7 +164,7 @@ def navigation_row(
     depth_prev[v] = a[A_DEPTH_MEAN]
     heading = a[A_HEADING_LAST]
     row[_ROLL], row[_PITCH] = roll, pitch
-    row[_HEADING] = math.atan2(math.sin(heading), math.cos(heading))
+    row[_HEADING] = math.pi if heading <= -math.pi else heading  # the compass's [−π, π) as (−π, π] (NaN kept)
     row[_P], row[_Q], row[_R] = a[A_RATE_MEAN], a[A_RATE_MEAN + 1], a[A_YAW_RATE_CYCLE]
     row[_DEPTH], row[_DEPTH_RATE], row[_SPEED] = a[A_DEPTH_LAST], depth_rate, mean_speed
     for i in range(3):

@@ -210,7 +210,20 @@ def substep_truth(record_x: np.ndarray, record_xdot: np.ndarray, gravity: float,
 
 @jit
 def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    """Wrap to [−π, π) as (angle + π) mod 2π − π, with Python's float modulo.
+
+    Within one turn of the range the modulo is a subtraction or addition of 2π that gives the same bits (fmod is
+    exact, and x − 2π is exact for x in [2π, 4π)); only other angles call it.
+    """
+    x = angle + math.pi
+    turn = 2.0 * math.pi
+    if 0.0 <= x < turn:
+        return x - math.pi
+    if turn <= x < 2.0 * turn:
+        return (x - turn) - math.pi
+    if -turn <= x < 0.0:
+        return (x + turn) - math.pi
+    return x % turn - math.pi
 
 
 @jit
