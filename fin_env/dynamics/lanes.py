@@ -100,11 +100,27 @@ def _jit_contract(func: F) -> F:
     the scalar kernel's in the last bits (the tests hold vehicles to 1e-9 against ``Plant``). The Python reference
     (``FIN_ENV_JIT=0``) rounds twice, as the scalar kernel does.
     """
+    return _contracted(func, False)
+
+
+def _jit_contract_inline(func: F) -> F:
+    """``_jit_contract``, inlined into its caller at numba's IR level (``_lane_derivative`` into ``_block_rk4``).
+
+    A call passes each array argument as a structure of seven words, built on the stack four times a substep; inlined,
+    the plant took 0.90× the time (two orders of an in-process comparison).
+    """
+    return _contracted(func, True)
+
+
+def _contracted(func: F, inline: bool) -> F:
     if not JIT_ENABLED:
         return func
     import numba
 
-    return cast(F, numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})(func))
+    options: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
+    if inline:
+        options["inline"] = "always"
+    return cast(F, numba.njit(**options)(func))
 
 
 # the lane counts as tuples of that length: numba types a tuple by its length, so ``len(lanes)`` is a
@@ -128,7 +144,7 @@ def _row(
     return acc
 
 
-@_jit_contract
+@_jit_contract_inline
 def _lane_derivative(
     src: np.ndarray,
     lp: np.ndarray,
