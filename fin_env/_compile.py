@@ -162,3 +162,92 @@ class threads_for:  # noqa: N801  (used as a function: ``with threads_for(n):``)
     def __exit__(self, *exc: object) -> None:
         if self._switch:
             _SERIAL.active = False
+
+
+def _python_row(array: Any, index: int) -> Any:
+    return array[index]
+
+
+def _python_borrow(array: Any) -> Any:
+    return array
+
+
+# Views that compiled code does not reference-count. A view of an array (a row a[i], a slice) takes a reference to
+# the array's memory, and numba counts it with atomic updates (lock-prefixed instructions, which also wait for the
+# core's pending stores): in the vector env's per-vehicle loops these were 4 % of a step's samples. A borrowed view
+# has no memory-info pointer, so its reference counting does nothing; it must not outlive the array it views (in
+# the fused kernels the arrays outlive the call). In the Python reference both are the plain view or the array.
+row_view: Any  # row_view(a, i): a[i] of an array of ndim ≥ 2, borrowed
+borrow: Any  # borrow(a): the whole array a, borrowed (for scratch arrays passed to many calls); see retain
+if JIT_ENABLED:
+    from numba.core import cgutils
+    from numba.core import types as nb_types
+    from numba.extending import intrinsic
+    from numba.np.arrayobj import make_array
+
+    @intrinsic
+    def _borrowed_row(typingctx: Any, array: Any, index: Any) -> Any:
+        if not isinstance(array, nb_types.Array) or array.ndim < 2 or not isinstance(index, nb_types.Integer):
+            return None
+        row_type = array.copy(ndim=array.ndim - 1, layout="C" if array.layout == "C" else "A")
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            parent_type = signature.args[0]
+            parent = make_array(parent_type)(context, builder, args[0])
+            index_value = context.cast(builder, args[1], signature.args[1], nb_types.intp)
+            shape = cgutils.unpack_tuple(builder, parent.shape)
+            strides = cgutils.unpack_tuple(builder, parent.strides)
+            data = cgutils.pointer_add(builder, parent.data, builder.mul(index_value, strides[0]))
+            out = make_array(signature.return_type)(context, builder)
+            context.populate_array(
+                out,
+                data=builder.bitcast(data, out.data.type),
+                shape=cgutils.pack_array(builder, shape[1:]),
+                strides=cgutils.pack_array(builder, strides[1:]),
+                itemsize=parent.itemsize,
+                meminfo=None,
+                parent=None,
+            )
+            return out._getvalue()
+
+        return row_type(array, index), codegen
+
+    @intrinsic
+    def _borrowed(typingctx: Any, array: Any) -> Any:
+        if not isinstance(array, nb_types.Array):
+            return None
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            array_type = signature.args[0]
+            parent = make_array(array_type)(context, builder, args[0])
+            out = make_array(signature.return_type)(context, builder)
+            context.populate_array(
+                out,
+                data=parent.data,
+                shape=parent.shape,
+                strides=parent.strides,
+                itemsize=parent.itemsize,
+                meminfo=None,
+                parent=None,
+            )
+            return out._getvalue()
+
+        return array(array), codegen
+
+    row_view = _borrowed_row
+    borrow = _borrowed
+else:
+    row_view = _python_row
+    borrow = _python_borrow
+
+
+def retain(*arrays: Any) -> None:
+    """Keep arrays alive to this point of a compiled function: after the last use of views ``borrow``ed from them.
+
+    Compiled code releases an array after its last use; a borrowed view does not hold it, so the owner of a
+    borrowed scratch array is passed here at the end of the function that borrows from it.
+    """
+
+
+if JIT_ENABLED:
+    retain = numba.njit(cache=True, nogil=True)(retain)

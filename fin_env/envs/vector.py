@@ -30,7 +30,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fin_env._compile import jit, max_threads, prange, thread_id, threads_for
+from fin_env._compile import borrow, jit, max_threads, prange, retain, row_view, thread_id, threads_for
 from fin_env.config import ConfigError
 from fin_env.degradation import ActiveDegradation, nominal_degradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
@@ -85,14 +85,21 @@ def _command_row(
 
     Returns the index of the action's first non-finite entry, or −1.
     """
-    bad = clip_action(actions[v], applied[v])
+    bad = clip_action(row_view(actions, v), row_view(applied, v))
     for i in range(applied.shape[1]):
         command[v, i] = applied[v, i]
     for f in range(thrust.shape[1]):
         if stuck[v, f]:
             for k in range(3):
                 command[v, 3 * f + k] = stuck_action[v, f, k]
-    split_command(command[v], bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
+    split_command(
+        row_view(command, v),
+        bias_limit_rad,
+        row_view(bias_offset_rad, v),
+        row_view(thrust, v),
+        row_view(lift, v),
+        row_view(bias_rad, v),
+    )
     return bad
 
 
@@ -118,12 +125,25 @@ def _command_rows(v_start: int, v_stop: int, actions: np.ndarray, commands: tupl
     ``_cycle_batch``). With ``commands[0]`` (``with_commands``) each row's action becomes its fin commands
     (``_command_row``); without (a delayed command, split beforehand) only the issued bias is written.
     """
-    with_commands, _, command, _, _, bias_limit_rad, _, _, _, _, issued_bias, steps, time_s, cycle_s = commands
-    for v in range(v_start, v_stop):
+    with_commands, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad = commands[:7]
+    thrust, lift, bias_rad, issued_bias, steps, time_s, cycle_s = commands[7:]
+    for v in range(v_start, v_stop):  # the tuple unpacked once, not per row (see _outcome_rows)
         steps[v] += 1
         time_s[v] += cycle_s  # the clock first: dead reckoning reads the cycle-end time
         if with_commands:
-            _command_row(v, actions, *commands[1:10])
+            _command_row(
+                v,
+                actions,
+                applied,
+                command,
+                stuck,
+                stuck_action,
+                bias_limit_rad,
+                bias_offset_rad,
+                thrust,
+                lift,
+                bias_rad,
+            )
         for f in range(issued_bias.shape[1]):
             issued_bias[v, f] = command[v, 3 * f + 2] * bias_limit_rad
 
@@ -268,7 +288,7 @@ def _post_plant_rows(
 
     Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
     attitude EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and
-    the error integrals; then its reward, flags and info columns (``_outcome_row`` into ``outcomes`` = this step's
+    the error integrals; then its reward, flags and info columns (``_outcome_rows`` into ``outcomes`` = this step's
     rewards, terminated, truncated, success and ``INFO_COLUMNS`` arrays), ``applied`` as its previous action, and
     its observation. The row kernels of the staged path (and of the single env), in the same order. One call per
     block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
@@ -293,30 +313,33 @@ def _post_plant_rows(
         prev_action,
         rate_weight,
     )
-    truth_buf, buf, scratch = sense_scratch(record_x.shape[1], n_samples)
+    # scratch, passed to the per-vehicle calls as borrowed views (``_compile.borrow``; released by ``retain`` below)
+    truth_own, buf_own, scratch_own = sense_scratch(record_x.shape[1], n_samples)
+    obs_own, weights_own, total_own = np.empty(obs.shape[1]), np.empty(library.shape[0]), np.empty(library.shape[1])
+    truth_buf, buf, scratch = borrow(truth_own), borrow(buf_own), borrow(scratch_own)
+    obs_buf, weights_buf, total_x = borrow(obs_own), borrow(weights_own), borrow(total_own)
     from_lanes = lane_record.shape[0] > 0
     if from_lanes:
         lane_substep_truth(lane_record, v_start, v_stop - v_start, sensor_params, substep_truth)
-    obs_buf = np.empty(obs.shape[1])
-    weights_buf, total_x = np.empty(library.shape[0]), np.empty(library.shape[1])
     _, terminated, truncated, _, _ = outcomes
     n_failed = 0
     n_done = 0
     for v in range(v_start, v_stop):
-        # each row view once: a view costs two atomic reference-count updates (see lanes._lane_derivative)
-        state_v, truth_v, agg_v, attitude_v = states[v], truth[v], aggregates[v], attitude[v]
-        est_v, cmd_v, applied_v, integrals_v = est[v], cmd[v], applied[v], integrals[v]
-        rec_v = record_x[v - v_start]
+        # the rows as views that are not reference-counted (``_compile.row_view``; see lanes._lane_derivative)
+        state_v, truth_v, agg_v = row_view(states, v), row_view(truth, v), row_view(aggregates, v)
+        attitude_v, est_v, cmd_v = row_view(attitude, v), row_view(est, v), row_view(cmd, v)
+        applied_v, integrals_v = row_view(applied, v), row_view(integrals, v)
+        rec_v = row_view(record_x, v - v_start)
         truth_row(state_v, rec_v, cycle_s, truth_v)
         failure[v] = physical_failure(state_v, truth_v, max_attitude_rad, max_depth_m)
         if failure[v] == 0 and not skip[v]:
             if from_lanes:
                 sense_truth_row(
                     rec_v,
-                    substep_truth[v - v_start],
-                    sensor_params[v],
-                    sensor_state[v],
-                    keys[v],
+                    row_view(substep_truth, v - v_start),
+                    row_view(sensor_params, v),
+                    row_view(sensor_state, v),
+                    row_view(keys, v),
                     buf,
                     scratch,
                     agg_v,
@@ -324,10 +347,10 @@ def _post_plant_rows(
             else:
                 sense_row(
                     rec_v,
-                    record_xdot[v - v_start],
-                    sensor_params[v],
-                    sensor_state[v],
-                    keys[v],
+                    row_view(record_xdot, v - v_start),
+                    row_view(sensor_params, v),
+                    row_view(sensor_state, v),
+                    row_view(keys, v),
                     truth_buf,
                     buf,
                     scratch,
@@ -335,24 +358,24 @@ def _post_plant_rows(
                 )
             attitude_row(
                 agg_v,
-                noise_params[v],
+                row_view(noise_params, v),
                 n_samples,
                 cycle_s,
                 alignment,
                 cycles[v] == 0,
-                x[v],
-                p[v],
-                prev_half[v],
+                row_view(x, v),
+                row_view(p, v),
+                row_view(prev_half, v),
                 attitude_v,
-                covariance[v],
+                row_view(covariance, v),
             )
             cycles[v] += 1
             end, mean = fin_model_speed_row(
                 library,
-                thrust[v],
-                lift[v],
-                issued_bias[v],
-                ones[v],
+                row_view(thrust, v),
+                row_view(lift, v),
+                row_view(issued_bias, v),
+                row_view(ones, v),
                 composition,
                 speed_grid,
                 cycle_s,
@@ -384,17 +407,21 @@ def _post_plant_rows(
                 v,
                 est_v,
             )
-            streak[v] = task_step_row(task, truth_v, cmd_v, applied_v, weights, streak[v], terms[v])
+            streak[v] = task_step_row(task, truth_v, cmd_v, applied_v, weights, streak[v], row_view(terms, v))
             integrate_errors(est_v, cmd_v, decay, cycle_s, integrals_v)
         else:
             for k in range(terms.shape[1]):
                 terms[v, k] = 0.0
-        _outcome_row(v, scoring, outcomes)
+    _outcome_rows(v_start, v_stop, scoring, outcomes)
+    for v in range(v_start, v_stop):
+        applied_v, est_v = row_view(applied, v), row_view(est, v)
+        cmd_v, integrals_v = row_view(cmd, v), row_view(integrals, v)
         for i in range(applied.shape[1]):
             prev_action[v, i] = applied[v, i]
-        fill_observation_into(est_v, cmd_v, integrals_v, applied_v, obs_buf, obs[v])
+        fill_observation_into(est_v, cmd_v, integrals_v, applied_v, obs_buf, row_view(obs, v))
         n_failed += failure[v] != 0
         n_done += terminated[v] or truncated[v]
+    retain(truth_own, buf_own, scratch_own, obs_own, weights_own, total_own)
     return n_failed, n_done
 
 
@@ -489,14 +516,17 @@ INFO_COLUMNS = (
 
 
 @jit
-def _outcome_row(v: int, scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
-    """Vehicle ``v``'s reward, flags and ``INFO_COLUMNS`` after a step (a single env's ``step`` return).
+def _outcome_rows(v_start: int, v_stop: int, scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
+    """Each vehicle's reward, flags and ``INFO_COLUMNS`` after a step (a single env's ``step`` return).
+
+    Vehicles ``v_start`` … ``v_stop − 1``.
 
     ``scoring`` = (truth, est, cmd, terms, failure, streak, steps, skip, success_window, terminate_on_success,
     max_episode_steps, cycle_s, applied, prev_action, rate_weight): the step's rows, counters and settings.
-    ``outcomes`` = (rewards, terminated, truncated, success, info) receive row ``v``. The last reward term is the
+    ``outcomes`` = (rewards, terminated, truncated, success, info) receive the rows. The last reward term is the
     shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle, as the task's terms are),
-    from ``applied`` and the previous action ``prev_action``.
+    from ``applied`` and the previous action ``prev_action``. The tuples are unpacked once per call: unpacking
+    references each array (two atomic reference-count updates each, see ``lanes._lane_derivative``).
     """
     (
         truth,
@@ -518,28 +548,29 @@ def _outcome_row(v: int, scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, .
     rewards, terminated, truncated, success, info = outcomes
     deg = 180.0 / math.pi
     last = terms.shape[1] - 1
-    failed = failure[v] > 0
-    terms[v, last] = 0.0 if failed or skip[v] else -rate_weight * action_rate(applied[v], prev_action[v])
-    success[v] = streak[v] >= success_window and not failed and not skip[v]
-    terminated[v] = failed or (success[v] and terminate_on_success)
-    truncated[v] = steps[v] >= max_episode_steps
-    total = 0.0
-    for k in range(terms.shape[1]):
-        total += terms[v, k]
-    rewards[v] = total - (10.0 if failed else 0.0)
-    info[v, 0] = steps[v] * cycle_s
-    info[v, 1] = deg * wrap(cmd[v, CMD_HEADING] - truth[v, NAV_HEADING])
-    info[v, 2] = cmd[v, CMD_SPEED] - truth[v, NAV_SPEED]
-    info[v, 3] = deg * truth[v, NAV_ROLL]
-    info[v, 4] = deg * truth[v, NAV_PITCH]
-    info[v, 5] = deg * math.hypot(est[v, NAV_ROLL] - truth[v, NAV_ROLL], est[v, NAV_PITCH] - truth[v, NAV_PITCH])
+    for v in range(v_start, v_stop):
+        failed = failure[v] > 0
+        rate = action_rate(row_view(applied, v), row_view(prev_action, v))
+        terms[v, last] = 0.0 if failed or skip[v] else -rate_weight * rate
+        success[v] = streak[v] >= success_window and not failed and not skip[v]
+        terminated[v] = failed or (success[v] and terminate_on_success)
+        truncated[v] = steps[v] >= max_episode_steps
+        total = 0.0
+        for k in range(terms.shape[1]):
+            total += terms[v, k]
+        rewards[v] = total - (10.0 if failed else 0.0)
+        info[v, 0] = steps[v] * cycle_s
+        info[v, 1] = deg * wrap(cmd[v, CMD_HEADING] - truth[v, NAV_HEADING])
+        info[v, 2] = cmd[v, CMD_SPEED] - truth[v, NAV_SPEED]
+        info[v, 3] = deg * truth[v, NAV_ROLL]
+        info[v, 4] = deg * truth[v, NAV_PITCH]
+        info[v, 5] = deg * math.hypot(est[v, NAV_ROLL] - truth[v, NAV_ROLL], est[v, NAV_PITCH] - truth[v, NAV_PITCH])
 
 
 @jit
 def _outcomes_batch(scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
-    """``_outcome_row`` of every vehicle (the staged path; the batched INS kernels do it per row)."""
-    for v in range(outcomes[0].shape[0]):
-        _outcome_row(v, scoring, outcomes)
+    """``_outcome_rows`` of every vehicle (the staged path; the batched INS kernels do it per block)."""
+    _outcome_rows(0, outcomes[0].shape[0], scoring, outcomes)
 
 
 class _RowPlant:
@@ -925,7 +956,7 @@ class FinUUVVectorEnv(VectorEnv):
         return rows, final_obs
 
     def _outcomes_staged(self, skip: np.ndarray, outcomes: tuple[np.ndarray, ...]) -> tuple[int, int]:
-        """The staged path's ``_outcome_row`` of every vehicle; returns the numbers that failed and that are done."""
+        """The staged path's ``_outcome_rows`` of every vehicle; returns the numbers that failed and that are done."""
         scoring = (
             self._truth,
             self._est,

@@ -44,6 +44,7 @@ __all__ = [
     "Key",
     "NoiseSource",
     "fill_standard_normal",
+    "fill_standard_normal_head",
     "fill_uniform",
     "raw_bits",
     "standard_normal",
@@ -176,14 +177,23 @@ def fill_standard_normal(key: Key, start: float, out: np.ndarray) -> None:
     test with no call or branch (the values overlap in the CPU), NaN marking the ≈ 1.2 % that miss, then
     ``standard_normal`` for those. About 0.7× the time of the one-at-a-time loop.
     """
+    fill_standard_normal_head(key, start, out, out.shape[0])
+
+
+@jit
+def fill_standard_normal_head(key: Key, start: float, out: np.ndarray, n: int) -> None:
+    """``fill_standard_normal`` into the first ``n`` entries of ``out``, for compiled callers with a larger buffer.
+
+    A slice ``out[:n]`` would be a new view, whose reference counting costs two atomic updates per call.
+    """
     base = _u64(_i64(start))
-    for i in range(out.shape[0]):
+    for i in range(n):
         word = raw_bits(key, base + _u64(i))
         idx = word & _LOW8
         x = float(_i64(word >> _S11)) * _ZIG_SCALE[idx]
         signed = -x if ((word >> _S8) & _ONE) == _ONE else x
         out[i] = signed if x < _ZIG_INNER[idx] else math.nan
-    for i in range(out.shape[0]):
+    for i in range(n):
         if math.isnan(out[i]):
             out[i] = standard_normal(key, start + i)
 

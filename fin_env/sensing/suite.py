@@ -66,7 +66,12 @@ from fin_env.sensing.layout import (
     A_YAW_RATE_CYCLE,
     N_AGGREGATES,
 )
-from fin_env.sensing.noise import CounterStream, fill_standard_normal, standard_normal, uniform
+from fin_env.sensing.noise import (
+    CounterStream,
+    fill_standard_normal_head,
+    standard_normal,
+    uniform,
+)
 from fin_env.sensing.sensors import DEG, STANDARD_GRAVITY, _stationary_std, lowpass_coefficients
 
 __all__ = [
@@ -247,7 +252,7 @@ def _filter_block(
     """
     a, b0, b1, g = params[p_coef], params[p_coef + 1], params[p_coef + 2], params[p_coef + 3]
     n_sub = truth.shape[0]
-    fill_standard_normal(key, ctr, analog[: n_sub * n_ch])  # the draws first (they overlap), then the recursions
+    fill_standard_normal_head(key, ctr, analog, n_sub * n_ch)  # the draws first (they overlap), then the recursions
     for k in range(n_sub):
         for c in range(n_ch):
             x = truth[k, col + c]
@@ -345,7 +350,7 @@ def _sense_truth(
             kk = j * stride + offset
             for col in range(N_TRUTH):
                 buf[_B_TRUTH * n + j * N_TRUTH + col] = truth[kk, col]
-    analog = scratch[: 3 * n_sub]
+    analog = scratch  # its first 3·n_sub entries (indexed, not sliced: a slice is a reference-counted view)
 
     # accelerometer
     mode = params[P_ACC_MODE]
@@ -444,7 +449,7 @@ def _sense_truth(
     draw_uniform = mode == MODE_HARDWARE
     draw_normal = mode == MODE_GAUSSIAN or (mode == MODE_HARDWARE and gm_gain > 0.0)
     ctr_normal = ctr + n_upd if draw_uniform else ctr
-    heading = scratch[3 * n_sub : 3 * n_sub + n_upd + 1]
+    h0 = 3 * n_sub  # the headings at the updates: scratch[h0 + i], i = 0 … n_upd
     for i in range(n_upd):
         k = up_offset + i * up_stride
         if not full:
@@ -468,10 +473,10 @@ def _sense_truth(
                 resolution = params[P_CMP_RESOLUTION]
                 if resolution > 0.0:
                     value = math.floor(value / resolution + 0.5) * resolution
-        heading[i + 1] = _wrap(value)
+        scratch[h0 + i + 1] = _wrap(value)
     state[S_CTR_CMP] = ctr_normal + n_upd if draw_normal else ctr_normal
     first_block = state[S_CMP + 1] == 0.0
-    heading[0] = heading[1] if first_block else state[S_CMP]
+    scratch[h0] = scratch[h0 + 1] if first_block else state[S_CMP]
     out_h, out_r = _B_HEADING * n, _B_YAW * n
     sin_sum = 0.0
     cos_sum = 0.0
@@ -482,17 +487,17 @@ def _sense_truth(
         i = min(n_upd, (kk - up_offset) // up_stride + 1) if kk >= up_offset else 0
         if i != last:
             last = i
-            sin_h = math.sin(heading[i])
-            cos_h = math.cos(heading[i])
-            rate = state[S_CMP + 3] if i == 0 else _wrap(heading[i] - heading[i - 1]) / update_dt
-        buf[out_h + j] = heading[i]
+            sin_h = math.sin(scratch[h0 + i])
+            cos_h = math.cos(scratch[h0 + i])
+            rate = state[S_CMP + 3] if i == 0 else _wrap(scratch[h0 + i] - scratch[h0 + i - 1]) / update_dt
+        buf[out_h + j] = scratch[h0 + i]
         buf[out_r + j] = rate
         sin_sum += sin_h
         cos_sum += cos_h
     n_intervals = n_upd - 1 if first_block else n_upd
-    total = _wrap(heading[n_upd] - heading[0])
-    state[S_CMP + 3] = _wrap(heading[n_upd] - heading[n_upd - 1]) / update_dt
-    state[S_CMP] = heading[n_upd]
+    total = _wrap(scratch[h0 + n_upd] - scratch[h0])
+    state[S_CMP + 3] = _wrap(scratch[h0 + n_upd] - scratch[h0 + n_upd - 1]) / update_dt
+    state[S_CMP] = scratch[h0 + n_upd]
     state[S_CMP + 1] = 1.0
     agg[A_YAW_RATE_CYCLE] = total / (n_intervals * update_dt) if n_intervals > 0 else 0.0
     agg[A_HEADING_MEAN] = math.atan2(sin_sum, cos_sum)
