@@ -44,7 +44,7 @@ __all__ = [
     "Key",
     "NoiseSource",
     "fill_standard_normal",
-    "fill_standard_normal_head",
+    "fill_standard_normal_at",
     "fill_uniform",
     "raw_bits",
     "standard_normal",
@@ -177,14 +177,14 @@ def fill_standard_normal(key: Key, start: float, out: np.ndarray) -> None:
     test with no call or branch (the values overlap in the CPU), NaN marking the ≈ 1.2 % that miss, then
     ``standard_normal`` for those. About 0.7× the time of the one-at-a-time loop.
     """
-    fill_standard_normal_head(key, start, out, out.shape[0])
+    fill_standard_normal_at(key, start, out, 0, out.shape[0])
 
 
 @jit
-def fill_standard_normal_head(key: Key, start: float, out: np.ndarray, n: int) -> None:
-    """``fill_standard_normal`` into the first ``n`` entries of ``out``, for compiled callers with a larger buffer.
+def fill_standard_normal_at(key: Key, start: float, out: np.ndarray, first: int, n: int) -> None:
+    """``fill_standard_normal`` of ``n`` values into ``out[first : first + n]``, for compiled callers' scratch.
 
-    A slice ``out[:n]`` would be a new view, whose reference counting costs two atomic updates per call.
+    A slice of ``out`` would be a new view, whose reference counting costs two atomic updates per call.
     """
     base = _u64(_i64(start))
     for i in range(n):
@@ -192,10 +192,10 @@ def fill_standard_normal_head(key: Key, start: float, out: np.ndarray, n: int) -
         idx = word & _LOW8
         x = float(_i64(word >> _S11)) * _ZIG_SCALE[idx]
         signed = -x if ((word >> _S8) & _ONE) == _ONE else x
-        out[i] = signed if x < _ZIG_INNER[idx] else math.nan
+        out[first + i] = signed if x < _ZIG_INNER[idx] else math.nan
     for i in range(n):
-        if math.isnan(out[i]):
-            out[i] = standard_normal(key, start + i)
+        if math.isnan(out[first + i]):
+            out[first + i] = standard_normal(key, start + i)
 
 
 @jit

@@ -68,7 +68,7 @@ from fin_env.sensing.layout import (
 )
 from fin_env.sensing.noise import (
     CounterStream,
-    fill_standard_normal_head,
+    fill_standard_normal_at,
     standard_normal,
     uniform,
 )
@@ -252,7 +252,7 @@ def _filter_block(
     """
     a, b0, b1, g = params[p_coef], params[p_coef + 1], params[p_coef + 2], params[p_coef + 3]
     n_sub = truth.shape[0]
-    fill_standard_normal_head(key, ctr, analog, n_sub * n_ch)  # the draws first (they overlap), then the recursions
+    fill_standard_normal_at(key, ctr, analog, 0, n_sub * n_ch)  # the draws first (they overlap), then the recursions
     for k in range(n_sub):
         for c in range(n_ch):
             x = truth[k, col + c]
