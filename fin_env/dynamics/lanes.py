@@ -158,6 +158,7 @@ def _lane_derivative(
     hw: np.ndarray,
     k: np.ndarray,
     rk_stage: int,
+    n_ln: int,
 ) -> None:
     """ẋ of the (13, L) block state ``src`` at the phase of ``ph[stage]``, into ``k[rk_stage]`` (13·L,).
 
@@ -181,11 +182,9 @@ def _lane_derivative(
         hw: (7·L,) scratch: the wrench τ (6, L) and u_r (L,) between the hull, fin and output loops.
         k: (4, 13·L) the stage derivatives; row ``rk_stage`` receives ẋ, lane last.
         rk_stage: the RK4 stage (0–3).
+        n_ln: the lane loops' trip count, L; in a narrow block a number the compiler cannot see (``_block_rk4``).
     """
     L = len(lanes)
-    # the lane loops' trip count: LANES as a constant; in a narrow block the same number read at run time, since
-    # LLVM unrolls a loop of a known count below 16 instead of vectorising it (measured: 1.2× slower than 16 lanes)
-    n_ln = L if L == LANES else hw.shape[0] // 7
     n_fins, n_u = len(dims[0]), len(dims[1])
     g_first = grid[0]
     g_last = grid[n_u - 1]
@@ -408,7 +407,7 @@ def _phase_forces(
     L = len(lanes)
     n_rows = len(dims[0]) * len(dims[1]) * 2
     n_coef = len(dims[2])
-    n_ln = L if L == LANES else ph.shape[1] // n_rows  # a narrow block's count read at run time: see _lane_derivative
+    n_ln = L if L == LANES else ph.shape[1] // n_rows  # a narrow block's count read at run time: see _block_rk4
     for stage in range(3):
         for row in range(n_rows):
             for ln in range(n_ln):
@@ -475,7 +474,11 @@ def _block_rk4(
     n_sub = basis.shape[0]
     dt = params[v0, P_CYCLE] / n_sub
     to_lanes = lane_record.shape[0] > 0
-    n_ln = L if L == LANES else x.shape[0] // STATE_DIM  # a narrow block's count read at run time (vectorised)
+    # the lane loops' trip count: LANES as a constant; in a narrow block the same number, but from the states' shape,
+    # which the compiler cannot see: LLVM unrolls a loop of a known count below 16 instead of vectorising it
+    # (measured: 1.2× slower than 16 lanes; 1.4× at 8 vehicles with the count of a local array's shape, which the
+    # inlined derivative lets LLVM fold)
+    n_ln = L if L == LANES else (states.shape[1] * L) // STATE_DIM
     ph = np.empty((3, n_fins * n_u * 2 * L))
     for s in range(n_sub):
         _phase_forces(lt, basis, s, dims, lanes, ph)
@@ -491,7 +494,7 @@ def _block_rk4(
             stage_x[i] = x[i]
         for j in range(4):
             stage_time = (j + 1) // 2  # stages at t, t + dt/2, t + dt/2, t + dt
-            _lane_derivative(stage_x, lp, ph, stage_time, grid, diagonal, still, dims, lanes, hw, k, j)
+            _lane_derivative(stage_x, lp, ph, stage_time, grid, diagonal, still, dims, lanes, hw, k, j, n_ln)
             if j < 3:
                 h = 0.5 * dt if j < 2 else dt
                 for i in range(X):
