@@ -141,7 +141,7 @@ class InertialNavigation:
         return Estimate(
             roll=float(roll),
             pitch=float(pitch),
-            heading=math.atan2(math.sin(heading), math.cos(heading)),
+            heading=math.pi if heading <= -math.pi else heading,  # the compass's [−π, π) as (−π, π], as ins_batch
             roll_rate=float(samples.rate_mean[0]),
             pitch_rate=float(samples.rate_mean[1]),
             yaw_rate=float(samples.yaw_rate_cycle),
