@@ -15,6 +15,8 @@ kernel twice, with ``prange`` loops over vehicles run in parallel and run serial
 ``launch_parallel_threads`` starts the thread pool with sleeping rather than spinning idle workers. A parallel loop
 that needs large scratch arrays takes them per thread (``thread_id``, ``max_threads``) rather than allocating them per
 iteration: a freed allocation of more than 128 KiB can make glibc give the memory back and fault it in again.
+Per-row loops pass rows as ``row_view(a, v)`` and scratch as ``borrow(a)`` (with ``retain`` of the owner after its
+last use): views without reference counting, whose atomic updates otherwise stall the vector code around them.
 """
 
 from __future__ import annotations
@@ -174,9 +176,10 @@ def _python_borrow(array: Any) -> Any:
 
 # Views that compiled code does not reference-count. A view of an array (a row a[i], a slice) takes a reference to
 # the array's memory, and numba counts it with atomic updates (lock-prefixed instructions, which also wait for the
-# core's pending stores): in the vector env's per-vehicle loops these were 4 % of a step's samples. A borrowed view
-# has no memory-info pointer, so its reference counting does nothing; it must not outlive the array it views (in
-# the fused kernels the arrays outlive the call). In the Python reference both are the plain view or the array.
+# core's pending stores): in the vector env's per-vehicle loops these were about 4 % of a step's samples. A
+# borrowed view has no memory-info pointer, so its reference counting does nothing; it must not outlive the array it
+# views (in the fused kernels the arrays outlive the call). In the Python reference both are the plain view or the
+# array.
 row_view: Any  # row_view(a, i): a[i] of an array of ndim ≥ 2, borrowed
 borrow: Any  # borrow(a): the whole array a, borrowed (for scratch arrays passed to many calls); see retain
 if JIT_ENABLED:
