@@ -164,7 +164,7 @@ def _lane_derivative(
 
     Lane ln equals ``kernel.tabulated_derivative`` of vehicle ln (same expressions, same order). The stage's rows
     of ``ph`` and ``k`` are indexed here rather than passed as views: a view costs two atomic reference-count
-    updates, which stall the vector code around them (the plant ×0.94 without the views of its substep loop).
+    updates, which stall the vector code around them (the plant ×0.94 without these and the per-vehicle table views).
 
     Args:
         src: (13·L,) the block's stage state, lane last.

@@ -550,8 +550,10 @@ def _outcome_rows(v_start: int, v_stop: int, scoring: tuple[Any, ...], outcomes:
     last = terms.shape[1] - 1
     for v in range(v_start, v_stop):
         failed = failure[v] > 0
-        rate = action_rate(row_view(applied, v), row_view(prev_action, v))
-        terms[v, last] = 0.0 if failed or skip[v] else -rate_weight * rate
+        if failed or skip[v]:
+            terms[v, last] = 0.0
+        else:
+            terms[v, last] = -rate_weight * action_rate(row_view(applied, v), row_view(prev_action, v))
         success[v] = streak[v] >= success_window and not failed and not skip[v]
         terminated[v] = failed or (success[v] and terminate_on_success)
         truncated[v] = steps[v] >= max_episode_steps
