@@ -62,10 +62,19 @@ class Plant:
         self._params = np.ascontiguousarray(params, dtype=np.float64)
         self._diagonal = bool(mass_matrices_are_diagonal(self._params))
         phase_basis_table(float(self._params[P_CYCLE]), self.n_sub, self.basis)
+        self._packed_for: PlantModifiers | None = None
 
     def set_modifiers(self, modifiers: PlantModifiers | None) -> None:
-        """Repack the physical parameters (e.g. a new drag scale for the next episode)."""
+        """Repack the physical parameters (e.g. a new drag scale for the next episode).
+
+        The parameters packed by the last call are kept when ``modifiers`` equals its (an episode reset with the
+        same modifiers costs a comparison); assigning ``params`` directly always takes effect.
+        """
+        modifiers = modifiers if modifiers is not None else PlantModifiers()
+        if modifiers == self._packed_for:
+            return
         self.params = pack_params(self.vehicle, modifiers)
+        self._packed_for = modifiers
 
     def reset(
         self,

@@ -89,18 +89,30 @@ class InertialNavigation:
         self.navigation: DeadReckoning | None = None
         self._depth_prev = 0.0
         self.last_samples: CycleSamples | None = None
+        self._built_for: tuple[InsConfig, float] | None = None  # (config, noise scale) of the suite and estimator
+        self._dead_reckoning = self.config.dead_reckoning
 
     def reset(
         self, plant: Plant, sensor_rng: np.random.Generator, fix_rng: np.random.Generator, noise_scale: float = 1.0
     ) -> Estimate:
-        """Start an episode: sensor keys from ``sensor_rng``, fix noise from ``fix_rng``, a pre-launch cycle."""
-        config = scale_sensor_noise(self.config, noise_scale)
-        self.suite = SensorSuite(config.sensors, self.vehicle, sensor_rng)
-        g = self.vehicle.water.gravity_m_s2
-        self.attitude = AttitudeEstimator(
-            config.ekf, config.sensors, g, plant.cycle_s, self.suite.sample_dt_s, self.suite.compass.update_dt_s
-        )
-        self.navigation = DeadReckoning(config.dead_reckoning, fix_rng)
+        """Start an episode: sensor keys from ``sensor_rng``, fix noise from ``fix_rng``, a pre-launch cycle.
+
+        The sensor suite and the attitude estimator of the last episode are restarted rather than rebuilt when the
+        configuration and the noise scale are the same (the same state either way; a rebuild repacks both).
+        """
+        if self.suite is None or self.attitude is None or (self.config, noise_scale) != self._built_for:
+            config = scale_sensor_noise(self.config, noise_scale)
+            self.suite = SensorSuite(config.sensors, self.vehicle, sensor_rng)
+            g = self.vehicle.water.gravity_m_s2
+            self.attitude = AttitudeEstimator(
+                config.ekf, config.sensors, g, plant.cycle_s, self.suite.sample_dt_s, self.suite.compass.update_dt_s
+            )
+            self._dead_reckoning = config.dead_reckoning
+            self._built_for = (self.config, noise_scale)
+        else:
+            self.suite.restart(sensor_rng)
+            self.attitude.reset()
+        self.navigation = DeadReckoning(self._dead_reckoning, fix_rng)
         self.navigation.reset(plant.position_ned_m)
         self.speed_model.reset(float(plant.state[I_NU]))
         held = np.repeat(plant.state[None, :], plant.n_sub, axis=0)

@@ -959,14 +959,7 @@ class SensorSuite:
         self.stride = int(self.params[P_STRIDE])
         self.offset = int(self.params[P_OFFSET])
         self.sample_dt_s = self.stride * self.dt_s
-        self.compass = Compass(
-            config.compass,
-            CounterStream(int(self.keys[K_COMPASS])),
-            self.dt_s,
-            self.stride,
-            self.offset,
-            update_stride=int(self.params[P_CMP_UPDATE_STRIDE]),
-        )
+        self.compass = self._reference_compass()
         self._truth = np.zeros((self.n_sub, N_TRUTH))
         self._scratch = np.zeros(4 * self.n_sub + 1)
         n = self.n_samples
@@ -992,9 +985,30 @@ class SensorSuite:
         """The true values of the last cycle at every substep, columns ``T_*`` (a buffer reused by the next cycle)."""
         return self._truth
 
+    def _reference_compass(self) -> Compass:
+        return Compass(
+            self.config.compass,
+            CounterStream(int(self.keys[K_COMPASS])),
+            self.dt_s,
+            self.stride,
+            self.offset,
+            update_stride=int(self.params[P_CMP_UPDATE_STRIDE]),
+        )
+
     def reset(self) -> None:
         """Start a new run: clear filter states and held values, redraw per-run constants (biases)."""
         reset_sensor_state(self.params, self.state, self.keys)
+
+    def restart(self, rng: np.random.Generator) -> None:
+        """Start a new run with new stream keys from ``rng``: the same state as ``SensorSuite(config, vehicle, rng)``.
+
+        The packed parameters are kept (they depend on the configuration only), so an episode reset costs four
+        raw draws and the state reset instead of a repack.
+        """
+        self.keys[:] = draw_sensor_keys(rng)
+        self.state[:] = 0.0
+        reset_sensor_state(self.params, self.state, self.keys)
+        self.compass = self._reference_compass()
 
     def measure_cycle(self, record_x: np.ndarray, record_xdot: np.ndarray, cycle_start_s: float) -> CycleSamples:
         """Sample one fin cycle from the plant's substep record (``Plant.record_x``, ``Plant.record_xdot``).

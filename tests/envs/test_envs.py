@@ -189,6 +189,27 @@ def test_an_empty_degradation_spec_draws_nothing_and_shares_a_read_only_nominal_
     assert drawn is not nominal and drawn.is_nominal and rng.bit_generator.state != state
 
 
+def test_an_episode_on_a_used_env_matches_the_same_episode_on_a_fresh_env() -> None:
+    """Resets restart the sensors, estimator and packed plant of the last episode; nothing of it may leak."""
+    changed = {"degradation": [{"kind": "drag_scale", "scale": 1.85}, {"kind": "sensor_noise", "scale": 2.0}]}
+
+    def episode(env: gym.Env, seed: int, options: dict | None = None) -> bytes:
+        rng = np.random.default_rng(seed)
+        out = [env.reset(seed=seed, options=options)[0]]
+        for _ in range(25):
+            out.append(env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))[0])
+        return np.array(out).tobytes()
+
+    used = gym.make("FinUUV-Straight-v0")
+    fresh_nominal = episode(gym.make("FinUUV-Straight-v0"), 9)
+    fresh_changed = episode(gym.make("FinUUV-Straight-v0"), 9, changed)
+    assert fresh_nominal != fresh_changed
+    episode(used, 5)
+    assert episode(used, 9) == fresh_nominal  # the same configuration again: restarted, not rebuilt
+    assert episode(used, 9, changed) == fresh_changed  # a new noise scale and drag: rebuilt and repacked
+    assert episode(used, 9) == fresh_nominal  # and back
+
+
 def test_stuck_and_dead_fins_change_the_motion() -> None:
     def heading_after(degradation: list) -> float:
         env = gym.make("FinUUV-Straight-v0", obs_mode="truth")
