@@ -42,7 +42,6 @@ from fin_env.envs.rows import (
     integrate_errors,
     mean_specific_force,
     physical_failure,
-    row_from_estimate,
     truth_row,
 )
 from fin_env.envs.spaces import (
@@ -267,8 +266,8 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         held = self.plant.state[None, :]
         self._update_truth(held, np.zeros_like(held))
         if self.obs_mode != "truth":
-            estimate = self._ins.reset(self.plant, sensor_rng, fix_rng, self.active_degradation.sensor_noise_scale)
-            row_from_estimate(estimate, self._est_row)
+            scale = self.active_degradation.sensor_noise_scale
+            self._ins.reset_row(self.plant, sensor_rng, fix_rng, scale, self._est_row)
         self._prev_action = np.zeros(3 * self.n_fins)
         self._error_integrals = np.zeros(2)
         deg = self.active_degradation
@@ -320,8 +319,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         failure = FAILURES[code]
         if failure is None and self.obs_mode != "truth":
             issued_bias = command[2::3] * self.bias_limit_rad
-            estimate = self._ins.update(self.plant, self._thrust, self._lift, issued_bias)
-            row_from_estimate(estimate, self._est_row)
+            self._ins.update_row(self.plant, self._thrust, self._lift, issued_bias, self._est_row)
         previous, self._prev_action = self._prev_action, applied
         if failure is None:
             terms = self._reward_terms(applied)

@@ -2,8 +2,9 @@
 
 A fin-cycle step of a FinUUV env reduces, per vehicle, to a few float64 rows:
 
-- a **navigation row** (``NAV_*``, ``N_NAV`` columns) for the true state (rewards, metrics, failures) and, in the same
-  layout, for what the vehicle estimates (the observation);
+- a **navigation row** (``NAV_*``, ``N_NAV`` columns; the layout is the ``Estimate``'s, ``fin_env.sensing.estimate``)
+  for the true state (rewards, metrics, failures) and, in the same layout, for what the vehicle estimates (the
+  observation);
 - a **command row** (``CMD_*``, ``N_CMD``): what the task asks for this cycle; NaN marks a quantity the task does not
   hold (depth, target position);
 - the **observation** (``spaces.Obs`` slots, then the previous action).
@@ -28,7 +29,22 @@ from fin_env.dynamics.rigid_body import (
     specific_force_body,
 )
 from fin_env.envs.spaces import OBS_BOUND, Obs
-from fin_env.sensing.estimate import Estimate
+from fin_env.sensing.estimate import (
+    N_NAV,
+    NAV_ACCEL,
+    NAV_DEPTH,
+    NAV_DEPTH_RATE,
+    NAV_HEADING,
+    NAV_P,
+    NAV_PITCH,
+    NAV_POS,
+    NAV_Q,
+    NAV_R,
+    NAV_ROLL,
+    NAV_SPEED,
+    estimate_from_row,
+    row_from_estimate,
+)
 
 __all__ = [
     "CMD_DEPTH",
@@ -62,14 +78,6 @@ __all__ = [
     "truth_row",
     "wrap",
 ]
-
-NAV_ROLL, NAV_PITCH, NAV_HEADING = 0, 1, 2  # φ, θ, ψ (rad)
-NAV_P, NAV_Q, NAV_R = 3, 4, 5  # body rates over the last cycle (rad/s)
-NAV_DEPTH, NAV_DEPTH_RATE = 6, 7  # m, m/s
-NAV_SPEED = 8  # forward speed u (m/s)
-NAV_POS = 9  # 3 columns: NED position (m)
-NAV_ACCEL = 12  # 3 columns: cycle-mean body specific force (m/s²)
-N_NAV = 15
 
 CMD_SPEED, CMD_HEADING, CMD_PITCH, CMD_DEPTH = 0, 1, 2, 3  # m/s, rad, rad, m (NaN: not held)
 CMD_TARGET = 4  # 3 columns: target NED position (m), NaN when the task holds none
@@ -251,30 +259,3 @@ def fill_observation_rows(
     buf = np.empty(out.shape[1])
     for v in rows:
         fill_observation_into(est[v], cmd[v], integrals[v], prev_action[v], buf, out[v])
-
-
-def estimate_from_row(row: np.ndarray, with_accel: bool = True) -> Estimate:
-    """The ``Estimate`` view of a navigation row (copies)."""
-    return Estimate(
-        roll=float(row[NAV_ROLL]),
-        pitch=float(row[NAV_PITCH]),
-        heading=float(row[NAV_HEADING]),
-        roll_rate=float(row[NAV_P]),
-        pitch_rate=float(row[NAV_Q]),
-        yaw_rate=float(row[NAV_R]),
-        depth=float(row[NAV_DEPTH]),
-        depth_rate=float(row[NAV_DEPTH_RATE]),
-        speed=float(row[NAV_SPEED]),
-        position_ned=row[NAV_POS : NAV_POS + 3].copy(),
-        accel=row[NAV_ACCEL : NAV_ACCEL + 3].copy() if with_accel else None,
-    )
-
-
-def row_from_estimate(estimate: Estimate, out: np.ndarray) -> np.ndarray:
-    """Write an ``Estimate`` into a navigation row (missing position/accel → 0); returns ``out``."""
-    out[NAV_ROLL], out[NAV_PITCH], out[NAV_HEADING] = estimate.roll, estimate.pitch, estimate.heading
-    out[NAV_P], out[NAV_Q], out[NAV_R] = estimate.roll_rate, estimate.pitch_rate, estimate.yaw_rate
-    out[NAV_DEPTH], out[NAV_DEPTH_RATE], out[NAV_SPEED] = estimate.depth, estimate.depth_rate, estimate.speed
-    out[NAV_POS : NAV_POS + 3] = 0.0 if estimate.position_ned is None else estimate.position_ned
-    out[NAV_ACCEL : NAV_ACCEL + 3] = 0.0 if estimate.accel is None else estimate.accel
-    return out

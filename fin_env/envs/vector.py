@@ -609,10 +609,8 @@ class _LoopINS:
     """The onboard INS of every vehicle as N ``InertialNavigation`` objects (the path for any INS configuration)."""
 
     def __init__(self, template: FinUUVEnv, plant: BatchPlant) -> None:
-        from fin_env.envs.rows import row_from_estimate
         from fin_env.sensing.ins import InertialNavigation
 
-        self._row_from_estimate = row_from_estimate
         self._view = _RowPlant(plant)
         raw = template.obs_mode == "raw_sensors"
         self._ins = [
@@ -625,8 +623,7 @@ class _LoopINS:
     ) -> None:
         for v, sensor_rng, fix_rng, scale in zip(rows.tolist(), sensor_rngs, fix_rngs, noise_scales, strict=True):
             self._view.row = v
-            estimate = self._ins[v].reset(self._view, sensor_rng, fix_rng, scale)
-            self._row_from_estimate(estimate, est[v])
+            self._ins[v].reset_row(self._view, sensor_rng, fix_rng, scale, est[v])  # type: ignore[arg-type]
 
     def update(
         self,
@@ -642,8 +639,7 @@ class _LoopINS:
     ) -> None:
         for v in np.flatnonzero(active):
             self._view.row = int(v)
-            estimate = self._ins[v].update(self._view, thrust[v], lift[v], issued_bias_rad[v])  # type: ignore[arg-type]
-            self._row_from_estimate(estimate, est[v])
+            self._ins[v].update_row(self._view, thrust[v], lift[v], issued_bias_rad[v], est[v])  # type: ignore[arg-type]
 
 
 class FinUUVVectorEnv(VectorEnv):

@@ -8,7 +8,6 @@ at its initial state (a pre-launch calibration cycle) so the EKF starts from the
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -18,9 +17,8 @@ from fin_env.config import ConfigError, InsConfig, VehicleConfig, format_validat
 from fin_env.dynamics.packing import I_NU
 from fin_env.dynamics.plant import Plant
 from fin_env.sensing.attitude import AttitudeEstimator
-from fin_env.sensing.ekf import attitude_from_accel
-from fin_env.sensing.estimate import Estimate
-from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed
+from fin_env.sensing.estimate import N_NAV, Estimate, estimate_from_row
+from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed, navigation_row
 from fin_env.sensing.suite import CycleSamples, SensorSuite
 
 __all__ = ["InertialNavigation", "parse_ins_config", "scale_sensor_noise"]
@@ -87,15 +85,22 @@ class InertialNavigation:
         self.suite: SensorSuite | None = None
         self.attitude: AttitudeEstimator | None = None
         self.navigation: DeadReckoning | None = None
-        self._depth_prev = 0.0
+        self._depth_prev = np.zeros(1)  # the last cycle's mean depth (m), as navigation_row keeps it
         self.last_samples: CycleSamples | None = None
         self._built_for: tuple[InsConfig, float] | None = None  # (config, noise scale) of the suite and estimator
         self._dead_reckoning = self.config.dead_reckoning
 
-    def reset(
-        self, plant: Plant, sensor_rng: np.random.Generator, fix_rng: np.random.Generator, noise_scale: float = 1.0
-    ) -> Estimate:
+    def reset_row(
+        self,
+        plant: Plant,
+        sensor_rng: np.random.Generator,
+        fix_rng: np.random.Generator,
+        noise_scale: float,
+        out: np.ndarray,
+    ) -> np.ndarray:
         """Start an episode: sensor keys from ``sensor_rng``, fix noise from ``fix_rng``, a pre-launch cycle.
+
+        Writes the navigation row of the pre-launch cycle into ``out`` (``N_NAV``,) and returns it.
 
         The sensor suite and the attitude estimator of the last episode are restarted rather than rebuilt when the
         configuration and the noise scale are the same (the same state either way; a rebuild repacks both).
@@ -118,48 +123,42 @@ class InertialNavigation:
         held = np.repeat(plant.state[None, :], plant.n_sub, axis=0)
         samples = self.suite.measure_cycle(held, np.zeros_like(held), -plant.cycle_s)
         self.attitude.step_cycle(samples)
-        self._depth_prev = float(samples.depth_mean_m)
-        return self._estimate(samples, float(plant.state[I_NU]), 0.0)
+        return self._navigation_row(samples, float(plant.state[I_NU]), plant, True, out)
 
-    def update(self, plant: Plant, thrust: np.ndarray, lift: np.ndarray, bias_rad: np.ndarray) -> Estimate:
-        """After ``plant.step_cycle`` with the command the vehicle issued (it does not know its degradation)."""
+    def update_row(
+        self, plant: Plant, thrust: np.ndarray, lift: np.ndarray, bias_rad: np.ndarray, out: np.ndarray
+    ) -> np.ndarray:
+        """After ``plant.step_cycle`` with the command the vehicle issued (it does not know its degradation).
+
+        Writes the navigation row (``fin_env.sensing.estimate`` layout) into ``out`` (``N_NAV``,) and returns it.
+        """
         assert self.suite is not None and self.attitude is not None and self.navigation is not None, "reset first"
         samples = self.suite.measure_cycle(plant.record_x, plant.record_xdot, plant.time_s - plant.cycle_s)
         self.attitude.step_cycle(samples)
         speed = self.speed_model.step_cycle(thrust, lift, bias_rad)
-        pitch = float(self._attitude(samples)[1])
-        self.navigation.step_cycle(
-            speed,
-            samples.heading_mean_rad,
-            pitch,
-            float(samples.depth_m[-1]),
-            plant.cycle_s,
-            samples.t_end_s,
-            plant.position_ned_m,
-        )
-        depth_rate = (float(samples.depth_mean_m) - self._depth_prev) / plant.cycle_s
-        self._depth_prev = float(samples.depth_mean_m)
-        return self._estimate(samples, speed, depth_rate)
+        self.navigation.draw_due_fix(samples.t_end_s)
+        return self._navigation_row(samples, speed, plant, False, out)
 
-    def _attitude(self, samples: CycleSamples) -> np.ndarray:
-        assert self.attitude is not None
-        return attitude_from_accel(samples.accel_mean) if self.raw_attitude else self.attitude.estimate
+    def reset(
+        self, plant: Plant, sensor_rng: np.random.Generator, fix_rng: np.random.Generator, noise_scale: float = 1.0
+    ) -> Estimate:
+        """``reset_row`` as an ``Estimate``."""
+        return estimate_from_row(self.reset_row(plant, sensor_rng, fix_rng, noise_scale, np.zeros(N_NAV)))
 
-    def _estimate(self, samples: CycleSamples, speed: float, depth_rate: float) -> Estimate:
-        assert self.navigation is not None
+    def update(self, plant: Plant, thrust: np.ndarray, lift: np.ndarray, bias_rad: np.ndarray) -> Estimate:
+        """``update_row`` as an ``Estimate``."""
+        return estimate_from_row(self.update_row(plant, thrust, lift, bias_rad, np.zeros(N_NAV)))
+
+    def _navigation_row(
+        self, samples: CycleSamples, speed: float, plant: Plant, first: bool, out: np.ndarray
+    ) -> np.ndarray:
+        """Dead reckoning (not at the pre-launch cycle) and the row, in one compiled call (``navigation_row``)."""
+        assert self.attitude is not None and self.navigation is not None
+        nav = self.navigation
         self.last_samples = samples
-        roll, pitch = self._attitude(samples)
-        heading = float(samples.heading_rad[-1])
-        return Estimate(
-            roll=float(roll),
-            pitch=float(pitch),
-            heading=math.pi if heading <= -math.pi else heading,  # the compass's [−π, π) as (−π, π], as ins_batch
-            roll_rate=float(samples.rate_mean[0]),
-            pitch_rate=float(samples.rate_mean[1]),
-            yaw_rate=float(samples.yaw_rate_cycle),
-            depth=float(samples.depth_m[-1]),
-            depth_rate=depth_rate,
-            speed=speed,
-            position_ned=self.navigation.position_ned_m.copy(),
-            accel=samples.accel_mean.copy(),
-        )
+        navigation_row(
+            samples.aggregates, self.attitude.estimate, self.raw_attitude, speed, plant.cycle_s, first, nav.dr,
+            samples.t_end_s, plant.state, nav.fix_noise, nav.fix_count, self._depth_prev, nav.position,
+            nav.variance, nav.next_fix_s, 0, out,
+        )  # fmt: skip
+        return out

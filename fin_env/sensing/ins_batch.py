@@ -2,10 +2,10 @@
 
 Per fin cycle, for all vehicles at once: the four sensors and the cycle aggregates (``suite.sense_cycles_batch``), the
 cycle-mode attitude EKF (``attitude_batch.attitude_cycles_batch``, held to filterpy's numbers to 1e-9), the fin-model
-speed (``navigation.fin_model_speed_batch``) and dead reckoning, written as navigation rows (``fin_env.envs.rows``
-layout, which this module fills but does not import). Row v, reset with the generator an ``InertialNavigation`` would
-get, reproduces that ``InertialNavigation``: the same draws from the generator in the same order, the same
-counter-based sensor streams, the same pre-launch (held) cycle at reset.
+speed (``navigation.fin_model_speed_batch``) and dead reckoning, written as navigation rows
+(``navigation.navigation_row``, whose one-vehicle form ``InertialNavigation`` runs). Row v, reset with the generator
+an ``InertialNavigation`` would get, reproduces that ``InertialNavigation``: the same draws from the generator in the
+same order, the same counter-based sensor streams, the same pre-launch (held) cycle at reset.
 
 Supported: the cycle-mode EKF (either alignment, either noise policy), ``ekf`` and ``raw_sensors`` attitude, dead
 reckoning with or without periodic position fixes (an episode's fix noise is drawn at reset, ``max_fixes`` pairs, from
@@ -26,16 +26,9 @@ from fin_env.sensing.attitude import NoisePolicy
 from fin_env.sensing.attitude_batch import N_NOISE_PARAMS, alignment_code, attitude_cycles_batch, pack_noise_policy
 from fin_env.sensing.ins import scale_sensor_noise
 from fin_env.sensing.layout import (
-    A_ACCEL_MEAN,
-    A_DEPTH_LAST,
-    A_DEPTH_MEAN,
-    A_HEADING_LAST,
-    A_HEADING_MEAN,
-    A_RATE_MEAN,
-    A_YAW_RATE_CYCLE,
     N_AGGREGATES,
 )
-from fin_env.sensing.navigation import fin_model_speed_batch
+from fin_env.sensing.navigation import fin_model_speed_batch, navigation_row
 from fin_env.sensing.suite import (
     N_KEYS,
     N_PARAMS,
@@ -50,8 +43,6 @@ from fin_env.sensing.suite import (
 
 __all__ = ["FIN_MODEL_SUBSTEPS", "BatchInertialNavigation", "navigation_row", "supports"]
 
-# navigation-row columns (``fin_env.envs.rows``), repeated here so the sensing room does not import the envs
-_ROLL, _PITCH, _HEADING, _P, _Q, _R, _DEPTH, _DEPTH_RATE, _SPEED, _POS, _ACCEL = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 12
 FIN_MODEL_SUBSTEPS = 8
 
 
@@ -95,81 +86,6 @@ def _reset_ins_rows(
 def supports(config: InsConfig) -> bool:
     """True if ``BatchInertialNavigation`` runs this INS configuration (a cycle-mode EKF)."""
     return config.ekf.mode != "sensor_rate"
-
-
-@jit(inline=True)
-def navigation_row(
-    a: np.ndarray,
-    attitude: np.ndarray,
-    raw_attitude: bool,
-    mean_speed: float,
-    cycle_s: float,
-    first: bool,
-    dr: np.ndarray,
-    t_end_s: float,
-    true_position: np.ndarray,
-    fix_noise: np.ndarray,
-    fix_count: np.ndarray,
-    depth_prev: np.ndarray,
-    position: np.ndarray,
-    variance: np.ndarray,
-    next_fix_s: np.ndarray,
-    v: int,
-    row: np.ndarray,
-) -> None:
-    """Dead reckoning and the navigation row of vehicle ``v`` (``InertialNavigation.update``/``_estimate``).
-
-    Args:
-        a: the vehicle's cycle aggregates (``N_AGGREGATES``,).
-        attitude: its EKF cycle-end [φ̂, θ̂] (rad).
-        raw_attitude: use the accelerometer tilt of the cycle mean instead.
-        mean_speed: its fin-model cycle-mean speed (m/s).
-        cycle_s: fin cycle T (s).
-        first: the pre-launch cycle of a reset: no dead-reckoning step, zero depth rate.
-        dr: (speed error σ (m/s), heading error σ (rad), fix σ (m), fix interval (s, inf = none)).
-        t_end_s: the vehicle's time since reset at the end of the cycle (s).
-        true_position: its true NED position (m), read by a position fix.
-        fix_noise: (N, max_fixes, 2) pre-drawn fix noise; a fix uses ``fix_noise[v, fix_count[v]]``.
-        fix_count: (N,) fixes used so far, updated.
-        depth_prev: (N,) last cycle's mean depth (m), updated.
-        position: (N, 3) dead-reckoned NED position (m), updated.
-        variance: (N,) its horizontal variance (m²), updated.
-        next_fix_s: (N,) time of each vehicle's next fix (s), updated.
-        v: the vehicle's index into the per-vehicle arrays.
-        row: out, its navigation row (``fin_env.envs.rows`` layout).
-    """
-    ax, ay, az = a[A_ACCEL_MEAN], a[A_ACCEL_MEAN + 1], a[A_ACCEL_MEAN + 2]
-    if raw_attitude:
-        roll, pitch = math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az))
-    else:
-        roll, pitch = attitude[0], attitude[1]
-    if first:
-        depth_rate = 0.0
-    else:
-        horizontal = mean_speed * cycle_s * math.cos(pitch)
-        position[v, 0] += horizontal * math.cos(a[A_HEADING_MEAN])
-        position[v, 1] += horizontal * math.sin(a[A_HEADING_MEAN])
-        position[v, 2] = a[A_DEPTH_LAST]
-        variance[v] += (dr[0] * cycle_s) ** 2 + (horizontal * dr[1]) ** 2
-        if t_end_s >= next_fix_s[v] - 1e-9 and fix_count[v] < fix_noise.shape[1]:
-            k = fix_count[v]
-            gain = variance[v] / (variance[v] + dr[2] ** 2)
-            for i in range(2):
-                fix = true_position[i] + dr[2] * fix_noise[v, k, i]
-                position[v, i] += gain * (fix - position[v, i])
-            variance[v] *= 1.0 - gain
-            fix_count[v] = k + 1
-            next_fix_s[v] += dr[3]
-        depth_rate = (a[A_DEPTH_MEAN] - depth_prev[v]) / cycle_s
-    depth_prev[v] = a[A_DEPTH_MEAN]
-    heading = a[A_HEADING_LAST]
-    row[_ROLL], row[_PITCH] = roll, pitch
-    row[_HEADING] = math.pi if heading <= -math.pi else heading  # the compass's [−π, π) as (−π, π] (NaN kept)
-    row[_P], row[_Q], row[_R] = a[A_RATE_MEAN], a[A_RATE_MEAN + 1], a[A_YAW_RATE_CYCLE]
-    row[_DEPTH], row[_DEPTH_RATE], row[_SPEED] = a[A_DEPTH_LAST], depth_rate, mean_speed
-    for i in range(3):
-        row[_POS + i] = position[v, i]
-        row[_ACCEL + i] = a[A_ACCEL_MEAN + i]
 
 
 @jit

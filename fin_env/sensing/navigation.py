@@ -26,6 +26,28 @@ import numpy as np
 from fin_env._compile import jit, prange
 from fin_env.config import DeadReckoningConfig, VehicleConfig
 from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table, compose_weights
+from fin_env.sensing.estimate import (
+    NAV_ACCEL,
+    NAV_DEPTH,
+    NAV_DEPTH_RATE,
+    NAV_HEADING,
+    NAV_P,
+    NAV_PITCH,
+    NAV_POS,
+    NAV_Q,
+    NAV_R,
+    NAV_ROLL,
+    NAV_SPEED,
+)
+from fin_env.sensing.layout import (
+    A_ACCEL_MEAN,
+    A_DEPTH_LAST,
+    A_DEPTH_MEAN,
+    A_HEADING_LAST,
+    A_HEADING_MEAN,
+    A_RATE_MEAN,
+    A_YAW_RATE_CYCLE,
+)
 from fin_env.sensing.sensors import DEG
 
 __all__ = [
@@ -34,6 +56,7 @@ __all__ = [
     "fin_model_speed_batch",
     "fin_model_speed_cycle",
     "fin_model_speed_row",
+    "navigation_row",
 ]
 
 
@@ -232,6 +255,81 @@ def fin_model_speed_row(
     return _surge_cycle(speed_mps, total_x, speed_grid, cycle_s, substeps, surge_mass_kg, x_u, x_uu)
 
 
+@jit(inline=True)
+def navigation_row(
+    a: np.ndarray,
+    attitude: np.ndarray,
+    raw_attitude: bool,
+    mean_speed: float,
+    cycle_s: float,
+    first: bool,
+    dr: np.ndarray,
+    t_end_s: float,
+    true_position: np.ndarray,
+    fix_noise: np.ndarray,
+    fix_count: np.ndarray,
+    depth_prev: np.ndarray,
+    position: np.ndarray,
+    variance: np.ndarray,
+    next_fix_s: np.ndarray,
+    v: int,
+    row: np.ndarray,
+) -> None:
+    """Dead reckoning and the navigation row of vehicle ``v`` (``InertialNavigation.update``/``_estimate``).
+
+    Args:
+        a: the vehicle's cycle aggregates (``N_AGGREGATES``,).
+        attitude: its EKF cycle-end [φ̂, θ̂] (rad).
+        raw_attitude: use the accelerometer tilt of the cycle mean instead.
+        mean_speed: its fin-model cycle-mean speed (m/s).
+        cycle_s: fin cycle T (s).
+        first: the pre-launch cycle of a reset: no dead-reckoning step, zero depth rate.
+        dr: (speed error σ (m/s), heading error σ (rad), fix σ (m), fix interval (s, inf = none)).
+        t_end_s: the vehicle's time since reset at the end of the cycle (s).
+        true_position: its true NED position (m), read by a position fix.
+        fix_noise: (N, max_fixes, 2) pre-drawn fix noise; a fix uses ``fix_noise[v, fix_count[v]]``.
+        fix_count: (N,) fixes used so far, updated.
+        depth_prev: (N,) last cycle's mean depth (m), updated.
+        position: (N, 3) dead-reckoned NED position (m), updated.
+        variance: (N,) its horizontal variance (m²), updated.
+        next_fix_s: (N,) time of each vehicle's next fix (s), updated.
+        v: the vehicle's index into the per-vehicle arrays.
+        row: out, its navigation row (``fin_env.sensing.estimate`` layout).
+    """
+    ax, ay, az = a[A_ACCEL_MEAN], a[A_ACCEL_MEAN + 1], a[A_ACCEL_MEAN + 2]
+    if raw_attitude:
+        roll, pitch = math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az))
+    else:
+        roll, pitch = attitude[0], attitude[1]
+    if first:
+        depth_rate = 0.0
+    else:
+        horizontal = mean_speed * cycle_s * math.cos(pitch)
+        position[v, 0] += horizontal * math.cos(a[A_HEADING_MEAN])
+        position[v, 1] += horizontal * math.sin(a[A_HEADING_MEAN])
+        position[v, 2] = a[A_DEPTH_LAST]
+        variance[v] += (dr[0] * cycle_s) ** 2 + (horizontal * dr[1]) ** 2
+        if t_end_s >= next_fix_s[v] - 1e-9 and fix_count[v] < fix_noise.shape[1]:
+            k = fix_count[v]
+            gain = variance[v] / (variance[v] + dr[2] ** 2)
+            for i in range(2):
+                fix = true_position[i] + dr[2] * fix_noise[v, k, i]
+                position[v, i] += gain * (fix - position[v, i])
+            variance[v] *= 1.0 - gain
+            fix_count[v] = k + 1
+            next_fix_s[v] += dr[3]
+        depth_rate = (a[A_DEPTH_MEAN] - depth_prev[v]) / cycle_s
+    depth_prev[v] = a[A_DEPTH_MEAN]
+    heading = a[A_HEADING_LAST]
+    row[NAV_ROLL], row[NAV_PITCH] = roll, pitch
+    row[NAV_HEADING] = math.pi if heading <= -math.pi else heading  # the compass's [−π, π) as (−π, π] (NaN kept)
+    row[NAV_P], row[NAV_Q], row[NAV_R] = a[A_RATE_MEAN], a[A_RATE_MEAN + 1], a[A_YAW_RATE_CYCLE]
+    row[NAV_DEPTH], row[NAV_DEPTH_RATE], row[NAV_SPEED] = a[A_DEPTH_LAST], depth_rate, mean_speed
+    for i in range(3):
+        row[NAV_POS + i] = position[v, i]
+        row[NAV_ACCEL + i] = a[A_ACCEL_MEAN + i]
+
+
 class FinModelSpeed:
     """Surge speed predicted from the commanded fin memberships and the nominal vehicle model.
 
@@ -291,28 +389,75 @@ class FinModelSpeed:
 class DeadReckoning:
     """Horizontal position from speed, heading and pitch, depth from the depth sensor, optional position fixes.
 
+    The state is kept in the one-vehicle form of the batched INS's arrays, so the compiled navigation row
+    (``ins_batch.navigation_row``) steps it in place; ``step_cycle`` is the readable form of the same update.
+
     Args:
         config: the dead-reckoning configuration (fix interval, noise levels).
         rng: generator of the position-fix noise.
         use_fixes: fuse the periodic fixes (``config.fix_interval_s`` must be set for any to happen).
+
+    Attributes:
+        dr: (speed error σ (m/s), heading error σ (rad), fix σ (m), fix interval (s, inf = none)).
+        position, variance, next_fix_s, fix_count: (1, 3) estimate (NED, m), (1,) its horizontal variance (m²),
+            (1,) time of the next fix (s), (1,) fixes fused.
+        fix_noise: (1, k, 2) the standard-normal noise of fix ``i`` at ``[0, i]``, drawn when the fix falls due.
     """
 
     def __init__(self, config: DeadReckoningConfig, rng: np.random.Generator, use_fixes: bool = True) -> None:
         self.config = config
         self.rng = rng
         self.use_fixes = use_fixes and config.fix_interval_s is not None
-        self.position_ned_m = np.zeros(3)
-        self.variance_m2 = 0.0
-        self._next_fix_s = math.inf
-        self.fixes = 0
+        interval = math.inf if config.fix_interval_s is None else config.fix_interval_s
+        self.dr = np.array([config.speed_error_std_mps, config.heading_error_std_deg * DEG, config.fix_std_m, interval])
+        self.position = np.zeros((1, 3))
+        self.variance = np.zeros(1)
+        self.next_fix_s = np.full(1, math.inf)
+        self.fix_count = np.zeros(1, dtype=np.int64)
+        self.fix_noise = np.zeros((1, 0, 2))
+
+    @property
+    def position_ned_m(self) -> np.ndarray:
+        """The position estimate (NED, m), a view of ``position``."""
+        return self.position[0]
+
+    @position_ned_m.setter
+    def position_ned_m(self, value: np.ndarray) -> None:
+        self.position[0] = value
+
+    @property
+    def variance_m2(self) -> float:
+        """The horizontal variance of the estimate (m²)."""
+        return float(self.variance[0])
+
+    @variance_m2.setter
+    def variance_m2(self, value: float) -> None:
+        self.variance[0] = value
+
+    @property
+    def fixes(self) -> int:
+        """Position fixes fused since ``reset``."""
+        return int(self.fix_count[0])
 
     def reset(self, position_ned_m: np.ndarray) -> None:
         """Start from a known position (m)."""
-        self.position_ned_m = np.array(position_ned_m, dtype=float)
-        self.variance_m2 = 0.0
-        self.fixes = 0
-        interval = self.config.fix_interval_s
-        self._next_fix_s = interval if (self.use_fixes and interval is not None) else math.inf
+        self.position[0] = position_ned_m
+        self.variance[0] = 0.0
+        self.fix_count[0] = 0
+        self.next_fix_s[0] = self.dr[3] if self.use_fixes else math.inf
+
+    def draw_due_fix(self, t_end_s: float) -> None:
+        """Draw the noise of the fix that falls due at ``t_end_s``, if one does, into ``fix_noise[0, fixes]``.
+
+        The compiled row reads it there; drawing as the fix falls due keeps the generator's order of ``step_cycle``.
+        """
+        if t_end_s >= self.next_fix_s[0] - 1e-9:
+            k = int(self.fix_count[0])
+            if k >= self.fix_noise.shape[1]:
+                grown = np.zeros((1, 2 * k + 4, 2))
+                grown[:, :k] = self.fix_noise[:, :k]
+                self.fix_noise = grown
+            self.fix_noise[0, k] = self.rng.standard_normal(2)
 
     def step_cycle(
         self,
@@ -328,17 +473,18 @@ class DeadReckoning:
 
         ``true_position_ned_m`` is read only to simulate a fix (true position plus fix noise).
         """
-        cfg = self.config
+        sigma_u, sigma_psi, sigma_fix, interval = self.dr.tolist()
+        position = self.position[0]
         horizontal = speed_mps * dt_s * math.cos(pitch_rad)
-        self.position_ned_m[0] += horizontal * math.cos(heading_rad)
-        self.position_ned_m[1] += horizontal * math.sin(heading_rad)
-        self.position_ned_m[2] = depth_m
-        self.variance_m2 += (cfg.speed_error_std_mps * dt_s) ** 2 + (horizontal * cfg.heading_error_std_deg * DEG) ** 2
-        if t_end_s >= self._next_fix_s - 1e-9:
-            fix = np.asarray(true_position_ned_m[:2], dtype=float) + cfg.fix_std_m * self.rng.standard_normal(2)
-            gain = self.variance_m2 / (self.variance_m2 + cfg.fix_std_m**2)
-            self.position_ned_m[:2] += gain * (fix - self.position_ned_m[:2])
-            self.variance_m2 *= 1.0 - gain
-            self.fixes += 1
-            self._next_fix_s += cfg.fix_interval_s or math.inf
-        return self.position_ned_m
+        position[0] += horizontal * math.cos(heading_rad)
+        position[1] += horizontal * math.sin(heading_rad)
+        position[2] = depth_m
+        self.variance[0] += (sigma_u * dt_s) ** 2 + (horizontal * sigma_psi) ** 2
+        if t_end_s >= self.next_fix_s[0] - 1e-9:
+            fix = np.asarray(true_position_ned_m[:2], dtype=float) + sigma_fix * self.rng.standard_normal(2)
+            gain = self.variance[0] / (self.variance[0] + sigma_fix**2)
+            position[:2] += gain * (fix - position[:2])
+            self.variance[0] *= 1.0 - gain
+            self.fix_count[0] += 1
+            self.next_fix_s[0] += interval
+        return position
