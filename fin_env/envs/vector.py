@@ -623,7 +623,7 @@ class _LoopINS:
     ) -> None:
         for v, sensor_rng, fix_rng, scale in zip(rows.tolist(), sensor_rngs, fix_rngs, noise_scales, strict=True):
             self._view.row = v
-            self._ins[v].reset_row(self._view, sensor_rng, fix_rng, scale, est[v])  # type: ignore[arg-type]
+            self._ins[v].reset_row(self._view, sensor_rng, fix_rng, scale, est[v])
 
     def update(
         self,
