@@ -15,6 +15,9 @@ scalar, so the compiled code keeps them in registers. What makes it fast, withou
   water ν_r = ν exactly, and the current's rotation is skipped.
 - No array views, no allocation and no exception branch inside the substep loop: numba can then prune the
   reference counting of the array arguments of ``tabulated_derivative``, which was half the cost of a substep.
+- ``tabulated_derivative`` is inlined into the RK4 loop (as ``lanes._lane_derivative`` is into the lanes' loop): a
+  call passed each of its five arrays as a seven-word structure four times a substep. ``Plant.step_cycle`` took
+  11.9–12.6 µs against 13.9–16.7 µs called (medians of 15 × 2 000 cycles, three processes each).
 """
 
 from __future__ import annotations
@@ -231,7 +234,7 @@ def _hull_terms(
     return ur, vr, wr, t0, t1, t2, t3, t4, t5
 
 
-@jit
+@jit(inline=True)
 def tabulated_derivative(
     src: np.ndarray,
     src_row: int,

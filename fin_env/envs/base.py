@@ -51,6 +51,7 @@ from fin_env.envs.spaces import (
     clip_action,
     observation_space,
 )
+from fin_env.envs.task_kernels import score_step_row
 from fin_env.sensing.estimate import Estimate
 
 __all__ = ["Commands", "FinUUVEnv"]
@@ -160,6 +161,16 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._error_integrals = np.zeros(2)
         self._error_decay = math.exp(-self.plant.cycle_s / self.error_integral_time_s)
         self._syncs_commands = type(self)._update_commands is not FinUUVEnv._update_commands
+        cls = type(self)
+        # a task with kernels and the base hooks scores its step in one compiled call (task_kernels.score_step_row)
+        self._scores_in_kernel = (
+            cls.task_code is not None
+            and not self._syncs_commands
+            and cls._reward_terms is FinUUVEnv._reward_terms
+            and cls._task_status is FinUUVEnv._task_status
+        )
+        self._step_terms = np.zeros(len(self._term_names))
+        self._obs_size = len(Obs) + 3 * self.n_fins
         self._queue: deque[np.ndarray] = deque()
         self._steps = 0
         self._history: dict[str, list[Any]] = {}
@@ -180,7 +191,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     # A task whose reward and success condition are compiled kernels (``fin_env.envs.task_kernels``) names them here;
     # a task with richer state overrides ``_reward_terms`` and ``_task_status`` instead.
     reward_kernel: ClassVar[Any] = None
-    task_code: ClassVar[int | None] = None  # the task's branch of ``task_kernels.task_step_batch`` (vector env)
+    task_code: ClassVar[int | None] = None  # the task's branch of ``task_kernels.task_step_row`` (both envs)
     status_kernel: ClassVar[Any] = None
     success_window: ClassVar[int] = 1
     terminate_on_success: ClassVar[bool] = False
@@ -321,16 +332,30 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             issued_bias = command[2::3] * self.bias_limit_rad
             self._ins.update_row(self.plant, self._thrust, self._lift, issued_bias, self._est_row)
         previous, self._prev_action = self._prev_action, applied
-        if failure is None:
-            terms = self._reward_terms(applied)
-            terms["action_rate"] = -self.reward_weights["action_rate"] * action_rate(applied, previous)
+        if self._scores_in_kernel:
+            obs = np.empty(self._obs_size, dtype=np.float32)
+            self._streak = score_step_row(
+                type(self).task_code, failure is not None, self._truth_row, self._cmd_row, self._est_row, applied,
+                previous, self._weights, self.reward_weights["action_rate"], self._streak, self._error_decay,
+                self.plant.cycle_s, self._error_integrals, self._step_terms, obs,
+            )  # fmt: skip
+            terms = dict(zip(self._term_names, self._step_terms.tolist(), strict=True))
+            success, stop_on_success = (
+                failure is None and self._streak >= self.success_window,
+                self.terminate_on_success,
+            )
         else:
-            terms = dict.fromkeys(self._term_names, 0.0)
-        success, stop_on_success = self._task_status() if failure is None else (False, False)
-        self._update_commands()
-        if self._syncs_commands:
-            self._sync_commands()
-        integrate_errors(self._est_row, self._cmd_row, self._error_decay, self.plant.cycle_s, self._error_integrals)
+            if failure is None:
+                terms = self._reward_terms(applied)
+                terms["action_rate"] = -self.reward_weights["action_rate"] * action_rate(applied, previous)
+            else:
+                terms = dict.fromkeys(self._term_names, 0.0)
+            success, stop_on_success = self._task_status() if failure is None else (False, False)
+            self._update_commands()
+            if self._syncs_commands:
+                self._sync_commands()
+            integrate_errors(self._est_row, self._cmd_row, self._error_decay, self.plant.cycle_s, self._error_integrals)
+            obs = self._observation()
         terminated = failure is not None or (success and stop_on_success)
         reason = failure if failure is not None else ("success" if terminated else None)
         reward = float(sum(terms.values())) - (10.0 if failure is not None else 0.0)
@@ -340,12 +365,12 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             info["termination_reason"] = reason
         if self.render_mode == "human":
             self.render()
-        return self._observation(), reward, terminated, False, info
+        return obs, reward, terminated, False, info
 
     # ---------------------------------------------------------------------------------------------------------------
 
     def _observation(self) -> np.ndarray:
-        obs = np.empty(len(Obs) + 3 * self.n_fins, dtype=np.float32)
+        obs = np.empty(self._obs_size, dtype=np.float32)
         fill_observation(self._est_row, self._cmd_row, self._error_integrals, self._prev_action, obs)
         return obs
 

@@ -2,8 +2,9 @@
 
 Each task's reward terms (in the order of its ``default_reward_weights``) and its per-cycle success condition are
 written once here, over the flat rows of ``fin_env.envs.rows`` (true navigation row, command row, applied action).
-``FinUUVEnv`` calls a task's scalar kernels on its one row; ``FinUUVVectorEnv`` calls ``task_step_batch``, which
-dispatches on the task code and loops the same kernels over every vehicle. Tasks with state beyond a success streak
+``FinUUVEnv`` calls ``score_step_row`` on its one row (the task's kernels by task code, then the rest of the step's
+arithmetic); ``FinUUVVectorEnv`` calls ``task_step_batch``, which dispatches on the task code and loops the same
+kernels over every vehicle. Tasks with state beyond a success streak
 (hover, waypoint) keep their Python hooks and have no native vector env.
 
 A status kernel returns the new success streak: ``streak + 1`` when the cycle meets the task's condition, else 0;
@@ -17,7 +18,7 @@ import math
 import numpy as np
 
 from fin_env._compile import jit
-from fin_env.envs.rewards import bounded_square, effort
+from fin_env.envs.rewards import action_rate, bounded_square, effort
 from fin_env.envs.rows import (
     CMD_HEADING,
     CMD_PITCH,
@@ -27,6 +28,8 @@ from fin_env.envs.rows import (
     NAV_R,
     NAV_ROLL,
     NAV_SPEED,
+    fill_observation,
+    integrate_errors,
     wrap,
 )
 
@@ -36,6 +39,7 @@ __all__ = [
     "TASK_TURN",
     "climb_reward",
     "climb_status",
+    "score_step_row",
     "straight_reward",
     "straight_status",
     "task_step_batch",
@@ -144,3 +148,38 @@ def task_step_row(
         return turn_status(truth, cmd, streak)
     climb_reward(truth, cmd, action, w, terms)
     return climb_status(truth, cmd, streak)
+
+
+@jit
+def score_step_row(
+    task: int,
+    failed: bool,
+    truth: np.ndarray,
+    cmd: np.ndarray,
+    est: np.ndarray,
+    applied: np.ndarray,
+    previous: np.ndarray,
+    weights: np.ndarray,
+    rate_weight: float,
+    streak: int,
+    decay: float,
+    cycle_s: float,
+    integrals: np.ndarray,
+    terms: np.ndarray,
+    obs: np.ndarray,
+) -> int:
+    """The rest of a single env's step after its INS, for a task with kernels (``FinUUVEnv.step``), in one call.
+
+    Writes the reward terms (the task's, then the shared ``action_rate`` = −``rate_weight``·``action_rate``; all
+    zero for a ``failed`` vehicle) into ``terms``, advances the error ``integrals`` on the estimate and fills the
+    observation ``obs`` (with ``applied`` as its previous action). Returns the new success streak (kept on failure).
+    """
+    if failed:
+        for k in range(terms.shape[0]):
+            terms[k] = 0.0
+    else:
+        streak = task_step_row(task, truth, cmd, applied, weights, streak, terms)
+        terms[terms.shape[0] - 1] = -rate_weight * action_rate(applied, previous)
+    integrate_errors(est, cmd, decay, cycle_s, integrals)
+    fill_observation(est, cmd, integrals, applied, obs)
+    return streak
