@@ -210,6 +210,31 @@ def test_an_episode_on_a_used_env_matches_the_same_episode_on_a_fresh_env() -> N
     assert episode(used, 9) == fresh_nominal  # and back
 
 
+@pytest.mark.parametrize("env_id", ["FinUUV-Straight-v0", "FinUUV-Turn-v0", "FinUUV-Climb-v0"])
+def test_the_compiled_scoring_of_a_step_equals_the_task_hooks(env_id: str) -> None:
+    """``task_kernels.score_step_row`` against the Python path (reward and status hooks, integrals, observation)."""
+    weights = {"action_rate": 0.5}
+    fused, hooks = gym.make(env_id, reward_weights=weights), gym.make(env_id, reward_weights=weights)
+    assert fused.unwrapped._scores_in_kernel
+    hooks.unwrapped._scores_in_kernel = False
+    rng = np.random.default_rng(2)
+    for env in (fused, hooks):
+        env.reset(seed=4)
+    ends = 0
+    for _ in range(120):
+        action = rng.uniform(-1, 1, fused.action_space.shape).astype(np.float32)
+        a, b = fused.step(action), hooks.step(action)
+        assert a[0].tobytes() == b[0].tobytes() and a[1:4] == b[1:4]
+        assert fused.unwrapped._streak == hooks.unwrapped._streak
+        assert {k: v for k, v in a[4].items() if k != "position_ned_m"} == {
+            k: v for k, v in b[4].items() if k != "position_ned_m"
+        }
+        if a[2] or a[3]:
+            ends += 1
+            assert fused.reset()[0].tobytes() == hooks.reset()[0].tobytes()
+    assert ends > 0  # failures (zero terms, the streak kept) are exercised
+
+
 def test_stuck_and_dead_fins_change_the_motion() -> None:
     def heading_after(degradation: list) -> float:
         env = gym.make("FinUUV-Straight-v0", obs_mode="truth")
