@@ -169,6 +169,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             and cls._reward_terms is FinUUVEnv._reward_terms
             and cls._task_status is FinUUVEnv._task_status
         )
+        self._task_code = -1 if cls.task_code is None else cls.task_code
         self._step_terms = np.zeros(len(self._term_names))
         self._obs_size = len(Obs) + 3 * self.n_fins
         self._queue: deque[np.ndarray] = deque()
@@ -335,7 +336,7 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         if self._scores_in_kernel:
             obs = np.empty(self._obs_size, dtype=np.float32)
             self._streak = score_step_row(
-                type(self).task_code, failure is not None, self._truth_row, self._cmd_row, self._est_row, applied,
+                self._task_code, failure is not None, self._truth_row, self._cmd_row, self._est_row, applied,
                 previous, self._weights, self.reward_weights["action_rate"], self._streak, self._error_decay,
                 self.plant.cycle_s, self._error_integrals, self._step_terms, obs,
             )  # fmt: skip
