@@ -10,8 +10,10 @@ import pytest
 from fin_env.characterisation import thrust_drag_curve
 from fin_env.config import DeadReckoningConfig, InsConfig, VehicleConfig
 from fin_env.dynamics.fins import build_command_table
+from fin_env.sensing.estimate import N_NAV, NAV_POS
 from fin_env.sensing.experiment import InsRun, run_ins_experiment
-from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed, fin_model_speed_batch
+from fin_env.sensing.layout import A_DEPTH_LAST, A_HEADING_MEAN, N_AGGREGATES
+from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed, fin_model_speed_batch, navigation_row
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +52,33 @@ def test_position_update_and_fix_fusion(rng: np.random.Generator) -> None:
     fused.step_cycle(0.0, 0.0, 0.0, 0.0, 0.4, 0.4, np.array([1.0, -1.0, 0.0]))
     np.testing.assert_allclose(fused.position_ned_m[:2], [0.5, -0.5], atol=1e-6)
     assert fused.fixes == 1
+
+
+def test_the_compiled_navigation_row_steps_dead_reckoning_as_step_cycle_does() -> None:
+    """``navigation_row`` (the INS's path) against ``DeadReckoning.step_cycle``: a fix every cycle, so the noise
+    buffer that ``draw_due_fix`` fills as fixes fall due grows several times; the same generator order."""
+    cfg = DeadReckoningConfig(fix_interval_s=0.4, fix_std_m=0.05, speed_error_std_mps=0.02, heading_error_std_deg=3.0)
+    compiled, reference = DeadReckoning(cfg, np.random.default_rng(7)), DeadReckoning(cfg, np.random.default_rng(7))
+    start = np.array([1.0, -2.0, 3.0])
+    for nav in (compiled, reference):
+        nav.reset(start)
+    aggregates, row, depth_prev = np.zeros(N_AGGREGATES), np.zeros(N_NAV), np.zeros(1)
+    attitude = np.array([0.01, 0.05])
+    true_state = np.zeros(13)
+    for k in range(30):
+        speed, heading, depth, t_end = 0.3 + 0.001 * k, 0.1 * k - 1.0, 3.0 + 0.01 * k, 0.4 * (k + 1)
+        true_state[:3] = start + [0.1 * k, 0.05 * k, 0.0]
+        aggregates[A_HEADING_MEAN], aggregates[A_DEPTH_LAST] = heading, depth
+        compiled.draw_due_fix(t_end)
+        navigation_row(
+            aggregates, attitude, False, speed, 0.4, False, compiled.dr, t_end, true_state, compiled.fix_noise,
+            compiled.fix_count, depth_prev, compiled.position, compiled.variance, compiled.next_fix_s, 0, row,
+        )  # fmt: skip
+        expected = reference.step_cycle(speed, heading, float(attitude[1]), depth, 0.4, t_end, true_state[:3])
+        assert compiled.position_ned_m.tolist() == expected.tolist()
+        assert compiled.variance_m2 == reference.variance_m2
+        assert row[NAV_POS : NAV_POS + 3].tolist() == expected.tolist()
+    assert compiled.fixes == reference.fixes == 30 and compiled.fix_noise.shape[1] >= 30
 
 
 def test_drift_without_fixes_is_bounded_and_grows(default_run: InsRun) -> None:
