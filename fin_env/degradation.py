@@ -24,6 +24,7 @@ from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
 from fin_env.config import ConfigError, StrictModel, format_validation_error
 from fin_env.dynamics.packing import PlantModifiers
+from fin_env.seeding import uniform
 
 __all__ = [
     "ActiveDegradation",
@@ -52,7 +53,7 @@ Value = float | Uniform
 
 def _draw(value: Value, rng: np.random.Generator) -> float:
     if isinstance(value, Uniform):
-        return float(rng.uniform(*value.uniform))
+        return uniform(rng, *value.uniform)
     return float(value)
 
 

@@ -6,6 +6,7 @@ episode, so how much one episode draws does not shift the next). NumPy builds th
 the same children, the same PCG64 states, from NumPy's documented algorithms (``numpy.random.SeedSequence``,
 O'Neill's seed_seq hash; ``PCG64``'s seeding from four words of ``generate_state``), with the hashing compiled and
 one ``Generator`` reused per sub-env: only its state is set. Tests compare every state with NumPy's own spawn.
+``uniform`` is an episode's scalar uniform draw, bit for bit, without NumPy's broadcasting machinery.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 
 from fin_env._compile import jit
 
-__all__ = ["ChildGenerators", "child_state_words"]
+__all__ = ["ChildGenerators", "child_state_words", "uniform"]
 
 # numpy/random/bit_generator.pyx (SeedSequence): the hash constants, all uint32
 _INIT_A = 0x43B0D7E5
@@ -140,3 +141,13 @@ class ChildGenerators:
         self._inner["inc"] = inc
         self._bit_generator.state = self._state
         return self._child
+
+
+def uniform(rng: np.random.Generator, low: float, high: float) -> float:
+    """``float(rng.uniform(low, high))`` for scalar bounds, bit for bit: low + (high − low)·``rng.random()``.
+
+    NumPy's ``uniform`` computes exactly that (the range high − low times the generator's next double, plus low),
+    but a scalar call still goes through its broadcasting machinery: 1.2–2.3 µs a draw against 0.36 µs. The tasks
+    draw three or four at every episode reset, once per vehicle in a vector env.
+    """
+    return low + (high - low) * rng.random()

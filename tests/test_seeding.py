@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 from gymnasium.utils import seeding
 
-from fin_env.seeding import ChildGenerators
+from fin_env.seeding import ChildGenerators, uniform
 
 SEEDS = [0, 1, 7, 12345, 2**32 - 1, 2**32, 2**40 + 7, 2**64 + 5, 2**128 + 3, None]
 
@@ -73,3 +74,12 @@ def test_the_python_reference_gives_the_same_children() -> None:
     )
     numpy_side = np.random.default_rng(2**70 + 9)
     assert out.stdout.strip() == str([numpy_side.spawn(1)[0].bit_generator.state["state"]["state"] for _ in range(3)])
+
+
+def test_uniform_is_numpys_scalar_uniform_bit_for_bit() -> None:
+    ours, numpys = np.random.default_rng(11), np.random.default_rng(11)
+    bounds = [(-math.pi, math.pi), (-math.radians(20.0), math.radians(20.0)), (0.15, 0.25), (-5.0, 5.0), (2.0, 2.0)]
+    for k in range(20_000):
+        low, high = bounds[k % len(bounds)]
+        assert uniform(ours, low, high) == float(numpys.uniform(low, high))
+    assert ours.bit_generator.state == numpys.bit_generator.state

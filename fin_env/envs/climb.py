@@ -10,6 +10,7 @@ import numpy as np
 from fin_env.envs.base import Commands, FinUUVEnv
 from fin_env.envs.docs import task_docstring
 from fin_env.envs.task_kernels import TASK_CLIMB, climb_reward, climb_status
+from fin_env.seeding import uniform
 
 __all__ = ["ClimbEnv"]
 
@@ -29,8 +30,8 @@ class ClimbEnv(FinUUVEnv):
         if "pitch_command_deg" in options:
             theta_d = math.radians(options.pop("pitch_command_deg"))
         else:
-            theta_d = rng.uniform(math.radians(10.0), math.radians(20.0))
-        psi0 = math.radians(options.pop("heading_deg")) if "heading_deg" in options else rng.uniform(-math.pi, math.pi)
+            theta_d = uniform(rng, math.radians(10.0), math.radians(20.0))
+        psi0 = math.radians(options.pop("heading_deg")) if "heading_deg" in options else uniform(rng, -math.pi, math.pi)
         u0 = float(options.pop("initial_speed", 0.35))
         speed = float(options.pop("speed_command", 1.0))
         self.commands = Commands(speed=speed, heading=psi0, pitch=theta_d)

@@ -10,6 +10,7 @@ import numpy as np
 from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
 from fin_env.envs.docs import task_docstring
 from fin_env.envs.rewards import bounded_square, effort
+from fin_env.seeding import uniform
 
 __all__ = ["HoverEnv"]
 
@@ -28,9 +29,12 @@ class HoverEnv(FinUUVEnv):
         return {"position": 1.0, "attitude": 0.5, "heading": 0.5, "effort": 0.05}
 
     def _sample_task(self, rng: np.random.Generator, options: dict[str, Any]) -> dict[str, Any]:
-        psi_d = math.radians(options.pop("heading_deg")) if "heading_deg" in options else rng.uniform(-math.pi, math.pi)
-        psi0 = psi_d + math.radians(float(options.pop("heading_offset_deg", rng.uniform(-5.0, 5.0))))
-        u0 = float(options.pop("initial_speed", rng.uniform(-0.03, 0.03)))
+        if "heading_deg" in options:
+            psi_d = math.radians(options.pop("heading_deg"))
+        else:
+            psi_d = uniform(rng, -math.pi, math.pi)
+        psi0 = psi_d + math.radians(float(options.pop("heading_offset_deg", uniform(rng, -5.0, 5.0))))
+        u0 = float(options.pop("initial_speed", uniform(rng, -0.03, 0.03)))
         self.home = np.array([0.0, 0.0, 2.0])
         self.commands = Commands(speed=0.0, heading=psi_d, depth=2.0, target_ned=self.home.copy())
         self.max_drift_m, self.max_attitude_after_settle = 0.0, 0.0

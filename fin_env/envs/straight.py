@@ -10,6 +10,7 @@ import numpy as np
 from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
 from fin_env.envs.docs import task_docstring
 from fin_env.envs.task_kernels import TASK_STRAIGHT, straight_reward, straight_status
+from fin_env.seeding import uniform
 
 __all__ = ["StraightEnv"]
 
@@ -26,10 +27,10 @@ class StraightEnv(FinUUVEnv):
         return {"heading": 1.0, "speed": 1.0, "attitude": 0.5, "effort": 0.05}
 
     def _sample_task(self, rng: np.random.Generator, options: dict[str, Any]) -> dict[str, Any]:
-        psi0 = math.radians(options.pop("heading_deg")) if "heading_deg" in options else rng.uniform(-math.pi, math.pi)
-        offset = rng.uniform(-math.radians(20.0), math.radians(20.0))
+        psi0 = math.radians(options.pop("heading_deg")) if "heading_deg" in options else uniform(rng, -math.pi, math.pi)
+        offset = uniform(rng, -math.radians(20.0), math.radians(20.0))
         psi_d = math.radians(options.pop("heading_command_deg")) if "heading_command_deg" in options else psi0 + offset
-        speed = float(options.pop("speed_command")) if "speed_command" in options else rng.uniform(0.15, 0.25)
+        speed = float(options.pop("speed_command")) if "speed_command" in options else uniform(rng, 0.15, 0.25)
         self.commands = Commands(speed=speed, heading=wrap_angle(psi_d))
         self._streak = 0
         return {"position_ned_m": (0.0, 0.0, 2.0), "euler_rad": (0.0, 0.0, psi0)}

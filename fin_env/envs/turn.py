@@ -10,6 +10,7 @@ import numpy as np
 from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
 from fin_env.envs.docs import task_docstring
 from fin_env.envs.task_kernels import TASK_TURN, turn_reward, turn_status
+from fin_env.seeding import uniform
 
 __all__ = ["TurnEnv"]
 
@@ -27,11 +28,11 @@ class TurnEnv(FinUUVEnv):
         return {"heading": 1.0, "attitude": 0.5, "drift": 0.5, "effort": 0.05}
 
     def _sample_task(self, rng: np.random.Generator, options: dict[str, Any]) -> dict[str, Any]:
-        psi0 = math.radians(options.pop("heading_deg")) if "heading_deg" in options else rng.uniform(-math.pi, math.pi)
+        psi0 = math.radians(options.pop("heading_deg")) if "heading_deg" in options else uniform(rng, -math.pi, math.pi)
         if "turn_deg" in options:
             turn = math.radians(options.pop("turn_deg"))
         else:
-            turn = rng.choice([-1.0, 1.0]) * rng.uniform(math.radians(45.0), math.radians(180.0))
+            turn = rng.choice([-1.0, 1.0]) * uniform(rng, math.radians(45.0), math.radians(180.0))
         self.commands = Commands(speed=0.0, heading=wrap_angle(psi0 + turn) if abs(turn) < math.pi else psi0 + turn)
         self._streak = 0
         return {"position_ned_m": (0.0, 0.0, 2.0), "euler_rad": (0.0, 0.0, psi0)}
