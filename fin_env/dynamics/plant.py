@@ -67,7 +67,7 @@ class Plant:
     def set_modifiers(self, modifiers: PlantModifiers | None) -> None:
         """Repack the physical parameters (e.g. a new drag scale for the next episode).
 
-        The parameters packed by the last call are kept when ``modifiers`` equals its (an episode reset with the
+        The packed parameters are kept when ``modifiers`` equals the last call's (an episode reset with the
         same modifiers costs a comparison); assigning ``params`` directly always takes effect.
         """
         modifiers = modifiers if modifiers is not None else PlantModifiers()

@@ -4,8 +4,8 @@ Each task's reward terms (in the order of its ``default_reward_weights``) and it
 written once here, over the flat rows of ``fin_env.envs.rows`` (true navigation row, command row, applied action).
 ``FinUUVEnv`` calls ``score_step_row`` on its one row (the task's kernels by task code, then the rest of the step's
 arithmetic); ``FinUUVVectorEnv`` calls ``task_step_batch``, which dispatches on the task code and loops the same
-kernels over every vehicle. Tasks with state beyond a success streak
-(hover, waypoint) keep their Python hooks and have no native vector env.
+kernels over every vehicle. Tasks with state beyond a success streak (hover, waypoint) keep their Python hooks and
+have no native vector env.
 
 A status kernel returns the new success streak: ``streak + 1`` when the cycle meets the task's condition, else 0;
 the task succeeds once the streak reaches its window.

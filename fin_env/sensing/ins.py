@@ -1,9 +1,11 @@
 """The onboard INS as the environment uses it: sensors → cycle averages → attitude EKF, compass, depth, dead reckoning.
 
-``InertialNavigation`` turns each fin cycle of the plant's substep record into the ``Estimate`` the observation is
-built from, using only what the vehicle can know: sensor samples, its own fin commands (for the fin-model speed
-estimate, which assumes healthy fins) and its launch point. At ``reset`` the vehicle is sampled for one cycle held
-at its initial state (a pre-launch calibration cycle) so the EKF starts from the accelerometer like the paper's.
+``InertialNavigation`` turns each fin cycle of the plant's substep record into the navigation row (or ``Estimate``)
+the observation is built from, using only what the vehicle can know: sensor samples, its own fin commands (for the
+fin-model speed estimate, which assumes healthy fins) and its launch point. At ``reset`` the vehicle is sampled for
+one cycle held at its initial state (a pre-launch calibration cycle) so the EKF starts from the accelerometer like
+the paper's. Per cycle: the compiled sensor kernel, filterpy's EKF (staged by ``AttitudeEstimator``), the
+fin-model speed and, in one compiled call, dead reckoning and the row (``navigation.navigation_row``).
 """
 
 from __future__ import annotations

@@ -275,7 +275,9 @@ def navigation_row(
     v: int,
     row: np.ndarray,
 ) -> None:
-    """Dead reckoning and the navigation row of vehicle ``v`` (``InertialNavigation.update``/``_estimate``).
+    """Dead reckoning and the navigation row of vehicle ``v`` (``InertialNavigation`` and the batched INS).
+
+    ``InertialNavigation`` passes its one-vehicle arrays with ``v`` = 0; the batched INS runs it on every row.
 
     Args:
         a: the vehicle's cycle aggregates (``N_AGGREGATES``,).
@@ -287,7 +289,9 @@ def navigation_row(
         dr: (speed error σ (m/s), heading error σ (rad), fix σ (m), fix interval (s, inf = none)).
         t_end_s: the vehicle's time since reset at the end of the cycle (s).
         true_position: its true NED position (m), read by a position fix.
-        fix_noise: (N, max_fixes, 2) pre-drawn fix noise; a fix uses ``fix_noise[v, fix_count[v]]``.
+        fix_noise: (N, k, 2) standard-normal fix noise; a fix uses ``fix_noise[v, fix_count[v]]`` (a fix due
+            beyond the last entry is skipped: the batched INS draws an episode's at reset, ``DeadReckoning`` each
+            as it falls due).
         fix_count: (N,) fixes used so far, updated.
         depth_prev: (N,) last cycle's mean depth (m), updated.
         position: (N, 3) dead-reckoned NED position (m), updated.
@@ -389,8 +393,8 @@ class FinModelSpeed:
 class DeadReckoning:
     """Horizontal position from speed, heading and pitch, depth from the depth sensor, optional position fixes.
 
-    The state is kept in the one-vehicle form of the batched INS's arrays, so the compiled navigation row
-    (``ins_batch.navigation_row``) steps it in place; ``step_cycle`` is the readable form of the same update.
+    The state is kept in the one-vehicle form of the batched INS's arrays, so the compiled ``navigation_row`` steps
+    it in place (``InertialNavigation``); ``step_cycle`` is the readable form of the same update, bit for bit.
 
     Args:
         config: the dead-reckoning configuration (fix interval, noise levels).
