@@ -90,7 +90,6 @@ class InertialNavigation:
         self._depth_prev = np.zeros(1)  # the last cycle's mean depth (m), as navigation_row keeps it
         self.last_samples: CycleSamples | None = None
         self._built_for: tuple[InsConfig, float] | None = None  # (config, noise scale) of the suite and estimator
-        self._dead_reckoning = self.config.dead_reckoning
 
     def reset_row(
         self,
@@ -114,12 +113,11 @@ class InertialNavigation:
             self.attitude = AttitudeEstimator(
                 config.ekf, config.sensors, g, plant.cycle_s, self.suite.sample_dt_s, self.suite.compass.update_dt_s
             )
-            self._dead_reckoning = config.dead_reckoning
             self._built_for = (self.config, noise_scale)
         else:
             self.suite.restart(sensor_rng)
             self.attitude.reset()
-        self.navigation = DeadReckoning(self._dead_reckoning, fix_rng)
+        self.navigation = DeadReckoning(self.config.dead_reckoning, fix_rng)  # the noise scale leaves it unchanged
         self.navigation.reset(plant.position_ned_m)
         self.speed_model.reset(float(plant.state[I_NU]))
         held = np.repeat(plant.state[None, :], plant.n_sub, axis=0)

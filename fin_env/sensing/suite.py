@@ -100,6 +100,7 @@ __all__ = [
     "lane_substep_truth",
     "pack_sensor_params",
     "reset_sensor_state",
+    "restart_sensor_row",
     "sense_cycle",
     "sense_cycles_batch",
     "sense_row",
@@ -874,6 +875,13 @@ def init_sensor_row(
         keys_row: (``N_KEYS``,) uint64, written.
     """
     params_row[:] = pack_sensor_params(config, vehicle)
+    restart_sensor_row(rng, params_row, state_row, keys_row)
+
+
+def restart_sensor_row(
+    rng: np.random.Generator, params_row: np.ndarray, state_row: np.ndarray, keys_row: np.ndarray
+) -> None:
+    """``init_sensor_row`` on rows whose parameters are packed already: new stream keys from ``rng``, state from 0."""
     keys_row[:] = draw_sensor_keys(rng)
     state_row[:] = 0.0
     reset_sensor_state(params_row, state_row, keys_row)
@@ -1005,9 +1013,7 @@ class SensorSuite:
         The packed parameters are kept (they depend on the configuration only), so an episode reset costs four
         raw draws and the state reset instead of a repack.
         """
-        self.keys[:] = draw_sensor_keys(rng)
-        self.state[:] = 0.0
-        reset_sensor_state(self.params, self.state, self.keys)
+        restart_sensor_row(rng, self.params, self.state, self.keys)
         self.compass = self._reference_compass()
 
     def measure_cycle(self, record_x: np.ndarray, record_xdot: np.ndarray, cycle_start_s: float) -> CycleSamples:
