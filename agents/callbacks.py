@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections import defaultdict
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["RewardTermsCallback", "SaveBestVecNormalize"]
+__all__ = ["CriticWarmup", "RewardTermsCallback", "SaveBestVecNormalize"]
 
 
 class RewardTermsCallback(BaseCallback):
@@ -52,4 +53,49 @@ class SaveBestVecNormalize(BaseCallback):
         normalizer = self.model.get_vec_normalize_env()
         if normalizer is not None:
             normalizer.save(f"{self.folder}/best_model_vecnormalize.pkl")
+        return True
+
+
+class CriticWarmup(BaseCallback):
+    """Hold the actor still for the first ``rollouts`` PPO updates, so that only the value function learns.
+
+    A residual on the controller (or a behaviour-cloned actor) starts from a good policy and an untrained critic;
+    PPO's first updates then follow advantages computed from that critic's noise and walk the policy away from
+    where it started. With the actor's parameters (its MLP, action head and log-std) frozen for the first updates,
+    the critic is fitted to the starting policy's returns before the policy moves. rl-zoo3 form:
+    ``callback: [agents.callbacks.CriticWarmup: {rollouts: 10}]``.
+    """
+
+    def __init__(self, rollouts: int = 10, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if rollouts < 0:
+            raise ValueError(f"CriticWarmup: rollouts = {rollouts!r} must be ≥ 0")
+        self.rollouts = int(rollouts)
+        self._seen = 0
+
+    def _actor_parameters(self) -> list[Any]:
+        policy: Any = self.model.policy
+        params = [*policy.action_net.parameters()]
+        if getattr(policy, "log_std", None) is not None:
+            params.append(policy.log_std)
+        params += list(policy.mlp_extractor.policy_net.parameters())
+        return params
+
+    def _set_frozen(self, frozen: bool) -> None:
+        for param in self._actor_parameters():
+            param.requires_grad_(not frozen)
+
+    def _on_training_start(self) -> None:
+        model: Any = self.model
+        already = model.num_timesteps // max(1, model.n_steps * model.n_envs)
+        self._seen = int(already)  # a resumed run counts the updates it already made
+        self._set_frozen(self._seen < self.rollouts)
+
+    def _on_rollout_end(self) -> None:
+        # runs before the update of the rollout just collected: the first `rollouts` updates train the critic only
+        self._seen += 1
+        self._set_frozen(self._seen <= self.rollouts)
+        self.logger.record("train/actor_frozen", float(self._seen <= self.rollouts))
+
+    def _on_step(self) -> bool:
         return True

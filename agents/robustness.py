@@ -84,6 +84,8 @@ CSV_COLUMNS = (
     "duration_s",
     "heading_rms_deg",
     "speed_error_rms_mps",
+    "heading_mean_abs_deg",
+    "speed_error_mean_abs_mps",
     "max_attitude_deg",
     "final_heading_error_deg",
     "energy",
@@ -95,6 +97,9 @@ CSV_COLUMNS = (
 # configuration
 
 
+Severity = float | str  # a value of the swept parameter: a number, or a fin name (``dead_fin``'s ``fin``)
+
+
 class Sweep(StrictModel):
     """One degradation item with one of its parameters set to each severity in turn (mild to severe)."""
 
@@ -102,7 +107,12 @@ class Sweep(StrictModel):
     description: str = Field(default="", description="One line for the report.")
     item: dict[str, Any] = Field(description="A fin_env.degradation item without the swept parameter.")
     parameter: str = Field(description="The item field the severities set (e.g. 'efficiency').")
-    severities: list[float] = Field(min_length=1, description="Values of the parameter, mild to severe.")
+    severities: list[float] | list[str] = Field(
+        min_length=1, description="Values of the parameter, mild to severe: numbers, or fin names for 'fin'."
+    )
+    tasks: list[str] | None = Field(
+        default=None, description="The tasks the sweep runs on (default: every task of the grid)."
+    )
 
     @model_validator(mode="after")
     def _parameter_not_in_item(self) -> Sweep:
@@ -112,9 +122,20 @@ class Sweep(StrictModel):
             raise ValueError(f"parameter {self.parameter!r} is also set in item {self.item!r}; set it in one place")
         if len(set(self.severities)) != len(self.severities):
             raise ValueError(f"severities = {self.severities}: values must be distinct")
+        if isinstance(self.severities[0], str) and self.parameter != "fin":
+            raise ValueError(f"severities = {self.severities}: names are only allowed for parameter 'fin'")
         return self
 
-    def items_at(self, severity: float) -> list[dict[str, Any]]:
+    @property
+    def numeric(self) -> bool:
+        """True when the severities are numbers (they can be plotted on an axis)."""
+        return not isinstance(self.severities[0], str)
+
+    def runs_on(self, task: str) -> bool:
+        """True when the sweep has cells on ``task``."""
+        return self.tasks is None or task in self.tasks
+
+    def items_at(self, severity: Severity) -> list[dict[str, Any]]:
         """The degradation spec of the cell at ``severity`` (one item)."""
         return [{**self.item, self.parameter: severity}]
 
@@ -127,50 +148,15 @@ class BootstrapConfig(StrictModel):
     seed: int = Field(default=0, ge=0, description="Seed of the bootstrap generator (≥ 0).")
 
 
-def _default_sweeps() -> list[Sweep]:
-    return [
-        Sweep(
-            name="left_fin_efficiency",
-            description="left-fin thrust efficiency (all of its forces scaled by eta)",
-            item={"kind": "fin_efficiency", "fin": "left"},
-            parameter="efficiency",
-            severities=[1.0, 0.8, 0.6, 0.4, 0.2],
-        ),
-        Sweep(
-            name="stuck_left_fin",
-            description="left fin frozen at zero thrust and lift, whatever the policy commands",
-            item={"kind": "stuck_fin", "fin": "left", "lift": 0.0, "bias": 0.0},
-            parameter="thrust",
-            severities=[0.0],
-        ),
-        Sweep(
-            name="drag",
-            description="hull drag +85 % (the experiment's Styrofoam and wiring)",
-            item={"kind": "drag_scale"},
-            parameter="scale",
-            severities=[1.85],
-        ),
-        Sweep(
-            name="cross_current",
-            description="constant water current flowing towards 90 deg (east)",
-            item={"kind": "water_current", "direction_deg": 90.0},
-            parameter="speed_mps",
-            severities=[0.05],
-        ),
-    ]
-
-
 class RobustnessConfig(StrictModel):
-    """The benchmark grid (``configs/robustness.yaml``; the defaults here are that file's values)."""
+    """A benchmark grid (the shipped one is ``configs/robustness.yaml``, read by ``load_robustness_config``)."""
 
     policies: list[str] = Field(
         default_factory=lambda: ["membership", "ppo-{task}"],
         min_length=1,
         description="Policy names: membership, random, a bundled policy, a model .zip; '{task}' expands per task.",
     )
-    tasks: list[str] = Field(
-        default_factory=lambda: ["FinUUV-Straight-v0", "FinUUV-Turn-v0"], min_length=1, description="Env IDs."
-    )
+    tasks: list[str] = Field(min_length=1, description="Env IDs.")
     episodes: int = Field(default=20, ge=1, le=100_000, description="Episodes per cell and policy, in [1, 100 000].")
     seed_base: int = Field(
         default=DEFAULT_SEED_BASE,
@@ -178,7 +164,7 @@ class RobustnessConfig(StrictModel):
         le=2**31 - 1,
         description=f"First evaluation seed, in [{TRAINING_SEED_LIMIT}, 2**31 - 1] (training seeds are below).",
     )
-    degradations: list[Sweep] = Field(default_factory=_default_sweeps, min_length=1, description="Sweeps.")
+    degradations: list[Sweep] = Field(min_length=1, description="Sweeps (every task needs one).")
     bootstrap: BootstrapConfig = Field(default_factory=BootstrapConfig, description="Confidence intervals.")
     representative_episode: int = Field(default=0, ge=0, description="Episode index whose trajectories are plotted.")
 
@@ -207,6 +193,12 @@ class RobustnessConfig(StrictModel):
             raise ValueError(f"degradations: names {names} must be distinct")
         if self.seed_base + self.episodes - 1 > 2**31 - 1:
             raise ValueError(f"seed_base + episodes - 1 = {self.seed_base + self.episodes - 1} exceeds 2**31 - 1")
+        for sweep in self.degradations:
+            unknown = sorted(set(sweep.tasks or ()) - set(self.tasks))
+            if unknown:
+                raise ValueError(f"degradations: {sweep.name}: tasks {unknown} are not in the grid's tasks")
+        if not all(any(s.runs_on(t) for s in self.degradations) for t in self.tasks):
+            raise ValueError("degradations: every task needs at least one sweep")
         if self.representative_episode >= self.episodes:
             raise ValueError(
                 f"representative_episode = {self.representative_episode} must be < episodes = {self.episodes}"
@@ -227,17 +219,21 @@ def _validate(data: Any, source: str) -> RobustnessConfig:
 
 def _check_degradations(config: RobustnessConfig, source: str) -> None:
     """Every cell's degradation must be valid for every task's vehicle (fin names, ranges)."""
+    from agents.robustness_report import format_severity
     from fin_env.degradation import parse_degradation
 
     for task in config.tasks:
         fin_names = _task_fin_names(task)
         for i, sweep in enumerate(config.degradations):
+            if not sweep.runs_on(task):
+                continue
             for severity in sweep.severities:
                 try:
                     parse_degradation(sweep.items_at(severity), fin_names)
                 except ConfigError as exc:
                     raise ConfigError(
-                        f"{source}: degradations.{i} ({sweep.name}), {sweep.parameter} = {severity:g} on {task}: {exc}"
+                        f"{source}: degradations.{i} ({sweep.name}), {sweep.parameter} = {format_severity(severity)} "
+                        f"on {task}: {exc}"
                     ) from None
 
 
@@ -253,27 +249,22 @@ def load_robustness_config(path: str | Path | None = None, **overrides: Any) -> 
     """Read and validate a benchmark config (``yaml.safe_load``; unknown keys are errors).
 
     Args:
-        path: a YAML file; ``None`` reads the shipped ``configs/robustness.yaml`` (or, when the package is installed
-            without it, uses the same defaults from ``RobustnessConfig``).
+        path: a YAML file; ``None`` reads the shipped ``configs/robustness.yaml``.
         **overrides: top-level fields replacing the file's (``episodes=3``, ``policies=[...]``); ``None`` values are
             ignored.
 
     Raises:
         ConfigError: naming the file, the field, the value and the allowed range.
     """
-    if path is None and not DEFAULT_CONFIG.is_file():
-        data: Any = {}
-        source = "built-in robustness defaults"
-    else:
-        file = Path(path) if path is not None else DEFAULT_CONFIG
-        source = str(file)
-        if not file.is_file():
-            raise ConfigError(f"--config {file}: no such file")
-        try:
-            data = yaml.safe_load(file.read_text())
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{source}: not valid YAML ({exc})") from None
-        data = {} if data is None else data
+    file = Path(path) if path is not None else DEFAULT_CONFIG
+    source = str(file)
+    if not file.is_file():
+        raise ConfigError(f"--config {file}: no such file")
+    try:
+        data: Any = yaml.safe_load(file.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML ({exc})") from None
+    data = {} if data is None else data
     if isinstance(data, dict):
         data = {**data, **{k: v for k, v in overrides.items() if v is not None}}
     return _validate(data, source)
@@ -290,7 +281,7 @@ class Cell:
     task: str
     degradation: str
     parameter: str
-    severity: float
+    severity: Severity
     items: tuple[dict[str, Any], ...]
     order: tuple[int, int, int]  # (task index, degradation index, severity index)
 
@@ -300,9 +291,13 @@ def build_cells(config: RobustnessConfig) -> list[Cell]:
     cells = []
     for t, task in enumerate(config.tasks):
         for d, sweep in enumerate(config.degradations):
-            for s, severity in enumerate(sweep.severities):
+            if not sweep.runs_on(task):
+                continue
+            severities: list[Severity] = list(sweep.severities)
+            for s, severity in enumerate(severities):
                 items = tuple(sweep.items_at(severity))
-                cells.append(Cell(task, sweep.name, sweep.parameter, float(severity), items, (t, d, s)))
+                value = severity if isinstance(severity, str) else float(severity)
+                cells.append(Cell(task, sweep.name, sweep.parameter, value, items, (t, d, s)))
     return cells
 
 
@@ -404,7 +399,8 @@ def run_episode(
 
     Metrics: return, success (``is_success`` at the last step), failed (a physical failure ended it), termination
     (``success``, a failure reason, or ``time_limit``), steps, duration_s, heading_rms_deg and speed_error_rms_mps
-    (RMS over the steps of the true errors), max_attitude_deg (max over steps of max(|roll|, |pitch|)),
+    (RMS over the steps of the true errors), heading_mean_abs_deg and speed_error_mean_abs_mps (their mean absolute
+    values, ``fin-env evaluate``'s statistic), max_attitude_deg (max over steps of max(|roll|, |pitch|)),
     final_heading_error_deg (|error| at the end), energy (Σ over cycles and fins of μ_T² + μ_L², the clipped
     commanded memberships) and energy_per_cycle.
     """
@@ -446,6 +442,8 @@ def run_episode(
         "duration_s": float(info["time_s"]),
         "heading_rms_deg": float(np.sqrt(np.mean(np.square(heading)))),
         "speed_error_rms_mps": float(np.sqrt(np.mean(np.square(speed)))),
+        "heading_mean_abs_deg": float(np.mean(np.abs(heading))),
+        "speed_error_mean_abs_mps": float(np.mean(np.abs(speed))),
         "max_attitude_deg": float(np.max(attitude)),
         "final_heading_error_deg": abs(heading[-1]),
         "energy": energy,
@@ -520,7 +518,7 @@ class GridResult:
 
     config: RobustnessConfig
     rows: list[dict[str, Any]]
-    traces: dict[tuple[str, str, float], dict[str, dict[str, np.ndarray]]]  # (task, degradation, severity) → policy
+    traces: dict[tuple[str, str, Severity], dict[str, dict[str, np.ndarray]]]  # (task, degradation, severity) → policy
     wall_time_s: float = 0.0
 
 
@@ -607,7 +605,7 @@ def run_grid(
     rows = sorted((row for r in results for row in r.rows), key=lambda row: row["_order"])
     for row in rows:
         del row["_order"]
-    traces: dict[tuple[str, str, float], dict[str, dict[str, np.ndarray]]] = {}
+    traces: dict[tuple[str, str, Severity], dict[str, dict[str, np.ndarray]]] = {}
     for r in results:  # a cell split into batches: only the batch with the representative episode has traces
         traces.setdefault((r.cell.task, r.cell.degradation, r.cell.severity), {}).update(r.traces)
     return GridResult(config, rows, traces, time.perf_counter() - start)
@@ -673,8 +671,9 @@ def run_robustness(
     ``backend`` and ``address`` are ``run_grid``'s: the files do not depend on them.
 
     Returns:
-        ``rows, cells, policies, tasks, episodes_per_cell, seeds, jobs, backend, wall_time_s`` and the paths
-        ``csv, summary_csv, trajectories_csv, report, config, figures``.
+        ``rows, cells, policies, tasks, episodes_per_cell, seeds, jobs, backend, wall_time_s``, the paths
+        ``csv, summary_csv, trajectories_csv, report, config, figures`` and ``verdicts`` (per policy after the
+        first, ``agents.acceptance.grid_verdict``: cells passed, strictly better, failing cells, pass).
     """
     from agents.robustness_report import write_report
     from fin_env.trajectory import atomic_write_text
@@ -684,6 +683,8 @@ def run_robustness(
     atomic_write_text(out / "episodes.csv", rows_to_csv(grid.rows))
     atomic_write_text(out / "trajectories.csv", traces_to_csv(grid))
     atomic_write_text(out / "config.yaml", yaml.safe_dump(config.model_dump(), sort_keys=False))
+    from agents.acceptance import grid_verdict
+
     written = write_report(grid, out)
     seeds = evaluation_seeds(config)
     return {
@@ -702,4 +703,5 @@ def run_robustness(
         "config": str(out / "config.yaml"),
         "report": str(written["report"]),
         "figures": [str(p) for p in written["figures"]],
+        "verdicts": grid_verdict(written["verdicts"]),
     }

@@ -21,7 +21,7 @@ import numpy as np
 if TYPE_CHECKING:
     from agents.robustness import BootstrapConfig, GridResult
 
-__all__ = ["METRICS", "Metric", "bootstrap_ci", "paired_differences", "summarise", "write_report"]
+__all__ = ["METRICS", "Metric", "bootstrap_ci", "format_severity", "paired_differences", "summarise", "write_report"]
 
 
 @dataclass(frozen=True)
@@ -39,11 +39,22 @@ METRICS = (
     Metric("return", "return", "", ".1f"),
     Metric("heading_rms_deg", "heading RMS", "deg", ".2f"),
     Metric("speed_error_rms_mps", "speed error RMS", "m/s", ".4f"),
+    Metric("heading_mean_abs_deg", "mean abs heading error", "deg", ".2f"),
+    Metric("speed_error_mean_abs_mps", "mean abs speed error", "m/s", ".4f"),
     Metric("max_attitude_deg", "max attitude", "deg", ".2f"),
     Metric("energy_per_cycle", "energy per cycle", "", ".3f"),
     Metric("duration_s", "episode length", "s", ".1f"),
 )
-PAIRED_METRICS = ("heading_rms_deg", "speed_error_rms_mps")
+PAIRED_METRICS = (
+    "heading_rms_deg",
+    "speed_error_rms_mps",
+    "heading_mean_abs_deg",
+    "speed_error_mean_abs_mps",
+    "max_attitude_deg",
+    "energy_per_cycle",
+    "success",
+)
+PAIRED_TABLE = tuple(m for m in METRICS if m.column in PAIRED_METRICS[:4])  # the report's paired-difference columns
 PLOT_METRICS = ("heading_rms_deg", "speed_error_rms_mps", "success", "return")
 
 
@@ -80,13 +91,26 @@ def bootstrap_ci(values: Sequence[float] | np.ndarray, config: BootstrapConfig) 
     return mean, low, high
 
 
-def _cell_key(row: dict[str, Any]) -> tuple[str, str, str, float]:
-    return row["policy"], row["task"], row["degradation"], float(row["severity"])
+def format_severity(severity: float | str) -> str:
+    """A severity as the report prints it (``0.4``, ``left``)."""
+    return severity if isinstance(severity, str) else f"{severity:g}"
 
 
-def _groups(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, str, float], list[dict[str, Any]]]:
+def _severity(value: Any) -> float | str:
+    """A row's severity as a key: a number as float (a CSV's text too), a fin name as it is."""
+    try:
+        return float(value)
+    except ValueError:
+        return str(value)
+
+
+def _cell_key(row: dict[str, Any]) -> tuple[str, str, str, float | str]:
+    return row["policy"], row["task"], row["degradation"], _severity(row["severity"])
+
+
+def _groups(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, str, float | str], list[dict[str, Any]]]:
     """Rows grouped by policy × task × degradation × severity, in first-seen (config) order."""
-    groups: dict[tuple[str, str, str, float], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, str, str, float | str], list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault(_cell_key(row), []).append(row)
     return groups
@@ -127,7 +151,9 @@ def paired_differences(rows: Sequence[dict[str, Any]], reference: str, config: B
             continue
         ref = {r["seed"]: r for r in groups.get((reference, task, degradation, severity), [])}
         if sorted(ref) != sorted(r["seed"] for r in group):
-            raise ValueError(f"{task} {degradation} {severity:g}: {policy} and {reference} ran different seeds")
+            raise ValueError(
+                f"{task} {degradation} {format_severity(severity)}: {policy} and {reference} ran different seeds"
+            )
         row: dict[str, Any] = {"policy": policy, "task": task, "degradation": degradation, "severity": severity}
         for column in PAIRED_METRICS:
             diff = [r[column] - ref[r["seed"]][column] for r in group]
@@ -152,7 +178,11 @@ def _slug(task: str) -> str:
 
 
 def _markdown(
-    grid: GridResult, summary: list[dict[str, Any]], paired: list[dict[str, Any]], figures: list[Path]
+    grid: GridResult,
+    summary: list[dict[str, Any]],
+    paired: list[dict[str, Any]],
+    figures: list[Path],
+    cell_verdicts: list[dict[str, Any]],
 ) -> str:
     from agents.robustness import build_cells, evaluation_seeds
 
@@ -184,8 +214,9 @@ def _markdown(
     ]
     for sweep in config.degradations:
         item = ", ".join(f"{k}: {v}" for k, v in sweep.item.items())
-        severities = ", ".join(f"{s:g}" for s in sweep.severities)
-        lines.append(f"| `{sweep.name}` | {item} | `{sweep.parameter}` | {severities} | {sweep.description} |")
+        severities = ", ".join(format_severity(s) for s in sweep.severities)
+        tasks = "" if sweep.tasks is None else f" (on {', '.join(_slug(t) for t in sweep.tasks)})"
+        lines.append(f"| `{sweep.name}` | {item} | `{sweep.parameter}` | {severities} | {sweep.description}{tasks} |")
     lines += ["", f"## Summary: mean [{level} CI]", ""]
     for task in config.tasks:
         lines += [f"### {task}", ""]
@@ -197,7 +228,7 @@ def _markdown(
         ]
         lines += ["| " + " | ".join([*header, "failures"]) + " |", "|" + "---|" * (len(header) + 1)]
         for row in (r for r in summary if r["task"] == task):
-            cells = [f"`{row['policy']}`", row["degradation"], f"{row['severity']:g}"]
+            cells = [f"`{row['policy']}`", row["degradation"], format_severity(row["severity"])]
             cells += [_ci(row, m.column, m.fmt) for m in METRICS]
             cells.append(f"{row['failures']}/{row['episodes']}")
             lines.append("| " + " | ".join(cells) + " |")
@@ -215,17 +246,21 @@ def _markdown(
             lines += [
                 f"### {task}",
                 "",
-                "| policy | degradation | severity | Δ heading RMS (deg) | Δ speed error RMS (m/s) |",
-                "|---|---|---|---|---|",
+                "| policy | degradation | severity | "
+                + " | ".join(f"Δ {m.label} ({m.unit})" for m in PAIRED_TABLE)
+                + " |",
+                "|---|---|---|" + "---|" * len(PAIRED_TABLE),
             ]
             for row in (r for r in paired if r["task"] == task):
-                cells = [f"`{row['policy']}`", row["degradation"], f"{row['severity']:g}"]
-                for column, fmt in zip(PAIRED_METRICS, (".2f", ".4f"), strict=True):
+                cells = [f"`{row['policy']}`", row["degradation"], format_severity(row["severity"])]
+                for column, fmt in ((m.column, m.fmt) for m in PAIRED_TABLE):
                     low, high = row[f"{column}_ci_low"], row[f"{column}_ci_high"]
                     text = f"{row[column]:+{fmt}} [{low:+{fmt}}, {high:+{fmt}}]"
                     cells.append(f"**{text}**" if low > 0 or high < 0 else text)
                 lines.append("| " + " | ".join(cells) + " |")
             lines.append("")
+    if cell_verdicts:
+        lines += _verdict_markdown(grid, cell_verdicts)
     lines += ["## Figures", ""]
     for figure in figures:
         lines += [f"![{figure.stem}]({figure.name})", ""]
@@ -238,6 +273,7 @@ def _markdown(
         f"- `trajectories.csv`: the representative episode (seed {seeds[config.representative_episode]}) of every "
         "policy in every cell, one row per step.",
         "- `config.yaml`: the grid that ran.",
+        *(["- `verdicts.csv`: every cell's non-inferiority verdict, criterion by criterion."] if cell_verdicts else []),
         "",
     ]
     return "\n".join(lines)
@@ -247,8 +283,8 @@ def _markdown(
 # plots
 
 
-def _lookup(summary: list[dict[str, Any]]) -> dict[tuple[str, str, str, float], dict[str, Any]]:
-    return {(r["policy"], r["task"], r["degradation"], float(r["severity"])): r for r in summary}
+def _lookup(summary: list[dict[str, Any]]) -> dict[tuple[str, str, str, float | str], dict[str, Any]]:
+    return {_cell_key(r): r for r in summary}
 
 
 def plot_severity(grid: GridResult, summary: list[dict[str, Any]], sweep_index: int, path: Path) -> Path:
@@ -259,12 +295,11 @@ def plot_severity(grid: GridResult, summary: list[dict[str, Any]], sweep_index: 
     sweep = config.degradations[sweep_index]
     table = _lookup(summary)
     metrics = [m for m in METRICS if m.column in PLOT_METRICS]
-    fig, axes = plt.subplots(
-        len(config.tasks), len(metrics), figsize=(3.6 * len(metrics), 3.0 * len(config.tasks)), squeeze=False
-    )
+    tasks = [t for t in config.tasks if sweep.runs_on(t)]
+    fig, axes = plt.subplots(len(tasks), len(metrics), figsize=(3.6 * len(metrics), 3.0 * len(tasks)), squeeze=False)
     x = np.asarray(sweep.severities, dtype=float)
     span = float(np.ptp(x)) or 1.0
-    for t, task in enumerate(config.tasks):
+    for t, task in enumerate(tasks):
         for j, metric in enumerate(metrics):
             ax = axes[t, j]
             for p, policy in enumerate(config.policies):
@@ -288,16 +323,22 @@ def plot_severity(grid: GridResult, summary: list[dict[str, Any]], sweep_index: 
     return save_figure(fig, path)
 
 
-def _trajectory_cases(grid: GridResult) -> list[tuple[str, float, str]]:
-    """(degradation, severity, title) columns: nominal, the first sweep's worst, every other sweep's worst."""
-    sweeps = grid.config.degradations
+def _trajectory_cases(grid: GridResult, task: str) -> list[tuple[str, float | str, str]]:
+    """(degradation, severity, title) columns of a task.
+
+    Nominal (the task's first sweep's first severity), the first sweep's worst, every other sweep's worst.
+    """
+    sweeps = [s for s in grid.config.degradations if s.runs_on(task)]
     first = sweeps[0]
-    cases = [(first.name, first.severities[0], f"{first.name} {first.parameter}={first.severities[0]:g}")]
+
+    def case(sweep: Any, severity: float | str) -> tuple[str, float | str, str]:
+        return sweep.name, severity, f"{sweep.name} {sweep.parameter}={format_severity(severity)}"
+
+    cases = [case(first, first.severities[0])]
     for sweep in sweeps:
         if sweep is first and len(sweep.severities) < 2:
             continue
-        worst = sweep.severities[-1]
-        cases.append((sweep.name, worst, f"{sweep.name} {sweep.parameter}={worst:g}"))
+        cases.append(case(sweep, sweep.severities[-1]))
     return cases
 
 
@@ -306,10 +347,10 @@ def plot_trajectories(grid: GridResult, task: str, path: Path) -> Path:
     from agents.robustness import evaluation_seeds
     from fin_env.rendering import plt, save_figure
 
-    cases = _trajectory_cases(grid)
+    cases = _trajectory_cases(grid, task)
     fig, axes = plt.subplots(2, len(cases), figsize=(3.4 * len(cases), 6.4), squeeze=False)
     for c, (degradation, severity, title) in enumerate(cases):
-        traces = grid.traces.get((task, degradation, float(severity)), {})
+        traces = grid.traces.get((task, degradation, severity), {})
         top, bottom = axes[0, c], axes[1, c]
         for p, policy in enumerate(grid.config.policies):
             ch = traces.get(policy)
@@ -345,29 +386,98 @@ def _summary_csv(summary: list[dict[str, Any]]) -> str:
     return rows_to_csv(summary, columns)
 
 
+def verdicts(grid: GridResult, summary: list[dict[str, Any]], paired: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``agents.acceptance.cell_verdicts`` of every other policy against the first, on this grid's cells."""
+    from agents.acceptance import cell_verdicts, is_weak_fin_cell
+    from agents.robustness import _task_fin_names, build_cells
+
+    fins = {task: _task_fin_names(task) for task in grid.config.tasks}
+    weak = {
+        (cell.task, cell.degradation, cell.severity)
+        for cell in build_cells(grid.config)
+        if is_weak_fin_cell(cell.items, fins[cell.task])
+    }
+    return cell_verdicts(summary, paired, grid.config.policies[0], weak)
+
+
+def _verdict_markdown(grid: GridResult, rows: list[dict[str, Any]]) -> list[str]:
+    from agents.acceptance import grid_verdict
+
+    reference = grid.config.policies[0]
+    lines = [
+        f"## Against `{reference}`: non-inferiority in every cell",
+        "",
+        "Per cell (see `agents.acceptance`): heading and speed, RMS and mean absolute, non-inferior (the paired "
+        "difference's upper CI end ≤ +5 % of the reference's mean); success ≥ the reference's − 0.05; max attitude ≤ "
+        "max(1.2 × the reference's, 1.5°); energy per cycle ≤ 1.25 × the reference's; strictly better (some heading or "
+        "speed interval below 0) required where a fin is at efficiency ≤ 0.5, and in at least half of the cells.",
+        "",
+        "| policy | cells passed | strictly better (needed) | grid passes | failing cells |",
+        "|---|---|---|---|---|",
+    ]
+    for policy, v in grid_verdict(rows).items():
+        failing = "; ".join(v["failing"][:12]) + (" …" if len(v["failing"]) > 12 else "")
+        lines.append(
+            f"| `{policy}` | {v['cells_passed']}/{v['cells']} | {v['strictly_better']} ({v['strictly_better_needed']}) "
+            f"| {'yes' if v['passed'] else 'no'} | {failing or '—'} |"
+        )
+    return [*lines, ""]
+
+
+VERDICT_COLUMNS = (
+    "policy",
+    "task",
+    "degradation",
+    "severity",
+    "passed",
+    "tracking_non_inferior",
+    "strictly_better",
+    "weak_fin",
+    *(f"{c}_{k}" for c in PAIRED_METRICS[:4] for k in ("diff_ci_high", "limit")),
+    "success",
+    "success_limit",
+    "success_ok",
+    "max_attitude_deg",
+    "max_attitude_limit",
+    "attitude_ok",
+    "energy_per_cycle",
+    "energy_limit",
+    "energy_ok",
+)
+
+
 def write_report(grid: GridResult, out: Path) -> dict[str, Any]:
     """Write ``summary.csv``, the PNG plots and ``report.md`` into ``out`` (each atomically).
 
+    With two or more policies also ``verdicts.csv``: every other policy's non-inferiority verdict against the first,
+    per cell (``agents.acceptance``).
+
     Returns:
-        ``{"summary_csv": Path, "report": Path, "figures": [Path, ...], "summary": rows, "paired": rows}``.
+        ``{"summary_csv": Path, "report": Path, "figures": [Path, ...], "summary": rows, "paired": rows,
+        "verdicts": rows}``.
     """
+    from agents.robustness import rows_to_csv
     from fin_env.trajectory import atomic_write_text
 
     config = grid.config
     summary = summarise(grid.rows, config.bootstrap)
     paired = paired_differences(grid.rows, config.policies[0], config.bootstrap) if len(config.policies) > 1 else []
+    cell_verdicts = verdicts(grid, summary, paired) if paired else []
+    if cell_verdicts:
+        atomic_write_text(out / "verdicts.csv", rows_to_csv(cell_verdicts, VERDICT_COLUMNS))
     figures = []
     for i, sweep in enumerate(config.degradations):
-        if len(sweep.severities) >= 2:
+        if len(sweep.severities) >= 2 and sweep.numeric:
             figures.append(plot_severity(grid, summary, i, out / f"severity_{sweep.name}.png"))
     for task in config.tasks:
         figures.append(plot_trajectories(grid, task, out / f"trajectories_{_slug(task)}.png"))
     atomic_write_text(out / "summary.csv", _summary_csv(summary))
-    atomic_write_text(out / "report.md", _markdown(grid, summary, paired, figures))
+    atomic_write_text(out / "report.md", _markdown(grid, summary, paired, figures, cell_verdicts))
     return {
         "summary_csv": out / "summary.csv",
         "report": out / "report.md",
         "figures": figures,
         "summary": summary,
         "paired": paired,
+        "verdicts": cell_verdicts,
     }

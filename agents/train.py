@@ -2,9 +2,9 @@
 
 ``logs/<algo>/<env>_<n>/`` holds ``<env>.zip`` (final model), ``best_model.zip`` with its own
 ``best_model_vecnormalize.pkl`` and ``evaluations.npz`` (EvalCallback), ``checkpoints/`` (CheckpointCallback, with
-the VecNormalize statistics), ``vecnormalize.pkl``, ``config.yml`` (the hyperparameters used) and ``args.yml``;
-TensorBoard runs go under ``-tb DIR``. ``--resume`` continues the newest run of that algorithm and environment from
-its last checkpoint.
+the VecNormalize statistics), ``vecnormalize.pkl``, ``config.yml`` (the hyperparameters used), ``args.yml`` and,
+once it finished, ``result.yml`` (steps, wall time); TensorBoard runs go under ``-tb DIR``. ``--resume`` continues
+the newest run of that algorithm and environment from its last checkpoint.
 """
 
 from __future__ import annotations
@@ -40,6 +40,13 @@ class Hyperparams(StrictModel):
     env_kwargs: dict[str, Any] = Field(default_factory=dict, description="gym.make kwargs (e.g. degradation).")
     env_wrapper: str | dict[str, dict[str, Any]] | None = Field(
         default=None, description="One wrapper as a dotted class path, or {dotted path: kwargs} (rl-zoo3 form)."
+    )
+    vec_env_wrapper: str | dict[str, dict[str, Any]] | None = Field(
+        default=None,
+        description="One SB3 VecEnvWrapper (dotted path or {path: kwargs}), inside VecNormalize (rl-zoo3 form).",
+    )
+    callback: str | dict[str, dict[str, Any]] | list[str | dict[str, dict[str, Any]]] | None = Field(
+        default=None, description="SB3 callbacks by dotted path, or {dotted path: kwargs} (rl-zoo3 form)."
     )
     algo_kwargs: dict[str, Any] = Field(default_factory=dict, description="Everything else, passed to the algorithm.")
 
@@ -93,14 +100,15 @@ def load_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None
     if not isinstance(entry, dict):
         raise ConfigError(f"{path}: the entry for {env_id!r} must be a mapping")
     known = {k: v for k, v in entry.items() if k in _ZOO_ONLY}
-    unsupported = sorted({"vec_env_wrapper", "callback", "frame_stack"} & set(known))
+    unsupported = sorted({"frame_stack"} & set(known))
     if unsupported:
         raise ConfigError(f"{path}: {env_id}: {unsupported} are not supported by fin-env train (use rl_zoo3.train)")
     known.pop("monitor_kwargs", None)
-    if isinstance(known.get("env_wrapper"), list):
-        if len(known["env_wrapper"]) != 1:
-            raise ConfigError(f"{path}: {env_id}: env_wrapper: fin-env train takes one wrapper")
-        known["env_wrapper"] = known["env_wrapper"][0]
+    for key in ("env_wrapper", "vec_env_wrapper"):
+        if isinstance(known.get(key), list):
+            if len(known[key]) != 1:
+                raise ConfigError(f"{path}: {env_id}: {key}: fin-env train takes one wrapper")
+            known[key] = known[key][0]
     known["algo_kwargs"] = {k: v for k, v in entry.items() if k not in _ZOO_ONLY}
     try:
         params = Hyperparams.model_validate(known)
@@ -154,7 +162,7 @@ def resolve_schedules(algo_kwargs: dict[str, Any], where: str = "algo_kwargs") -
 
 
 def resolve_wrapper(spec: str | dict[str, dict[str, Any]] | None) -> tuple[Any, dict[str, Any]]:
-    """(wrapper class, kwargs) of an ``env_wrapper`` entry, imported by dotted path (never evaluated)."""
+    """(wrapper class, kwargs) of an ``env_wrapper`` or ``vec_env_wrapper`` entry, imported by dotted path."""
     import importlib
 
     if spec is None:
@@ -164,7 +172,7 @@ def resolve_wrapper(spec: str | dict[str, dict[str, Any]] | None) -> tuple[Any, 
     try:
         return getattr(importlib.import_module(module_name), attr), dict(kwargs or {})
     except (ImportError, AttributeError, ValueError):
-        raise ConfigError(f"env_wrapper {dotted!r}: no such class") from None
+        raise ConfigError(f"{dotted!r}: no such class (a dotted path to a wrapper or callback class)") from None
 
 
 def _next_run_dir(root: Path, env_id: str) -> Path:
@@ -212,8 +220,23 @@ def _training_env(
 ) -> Any:
     """A VecEnv of the run: the native vector env (``VecMonitor``) or a ``DummyVecEnv`` (``Monitor`` per env).
 
-    ``run_dir`` None: no monitor file (the evaluation env). ``n_envs`` overrides the config's.
+    ``run_dir`` None: no monitor file (the evaluation env). ``n_envs`` overrides the config's. The config's
+    ``vec_env_wrapper`` wraps either (VecNormalize goes outside it).
     """
+    venv = _monitored_env(env_id, params, seed, run_dir, vec_env, vec_kwargs, n_envs)
+    wrapper, kwargs = resolve_wrapper(params.vec_env_wrapper)
+    return venv if wrapper is None else wrapper(venv, **kwargs)
+
+
+def _monitored_env(
+    env_id: str,
+    params: Hyperparams,
+    seed: int,
+    run_dir: Path | None,
+    vec_env: str,
+    vec_kwargs: dict[str, Any],
+    n_envs: int | None,
+) -> Any:
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecMonitor
@@ -235,6 +258,30 @@ def _training_env(
         return VecMonitor(native, filename=str(run_dir / "monitor" / "monitor.csv"), info_keywords=("is_success",))
     monitor_dir = None if run_dir is None else str(run_dir / "monitor")
     return make_vec_env(env_id, n_envs=n_envs or params.n_envs, seed=seed, monitor_dir=monitor_dir, **vec_kwargs)
+
+
+def _configured_callbacks(spec: Any) -> list[Any]:
+    """The config's ``callback`` entries (one, or a list; each a dotted path or {path: kwargs}), instantiated."""
+    specs = [] if spec is None else spec if isinstance(spec, list) else [spec]
+    out = []
+    for entry in specs:
+        cls, kwargs = resolve_wrapper(entry)
+        try:
+            out.append(cls(**kwargs))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"callback {entry!r}: {exc}") from None
+    return out
+
+
+def _residual_meta(env_id: str, params: Hyperparams) -> dict[str, Any] | None:
+    """``residual.yml`` of a run that learns a residual on the controller (either residual wrapper), else None."""
+    from agents.residual import ResidualActionWrapper, ResidualVecEnv
+
+    for spec in (params.env_wrapper, params.vec_env_wrapper):
+        wrapper, kwargs = resolve_wrapper(spec)
+        if wrapper is not None and issubclass(wrapper, (ResidualActionWrapper, ResidualVecEnv)):
+            return {"env": env_id, "scale": float(kwargs.get("scale", 0.3))}
+    return None
 
 
 class TrainResult(StrictModel):
@@ -284,6 +331,7 @@ def train(
     if not 0 <= seed < TRAIN_SEED_LIMIT:
         raise ConfigError(f"--seed {seed}: training seeds must lie in [0, {TRAIN_SEED_LIMIT}) (evaluation uses above)")
     params = load_hyperparams(algo, env_id, conf_file)
+    configured = _configured_callbacks(params.callback)  # a bad callback fails before any file is written
     total = int(n_timesteps if n_timesteps is not None else params.n_timesteps)
     root = Path(log_folder) / algo
     run_dir, checkpoint = None, None
@@ -308,8 +356,9 @@ def train(
     }
     env = _training_env(env_id, params, seed, run_dir, vec_env, vec_kwargs)
     eval_env = _training_env(env_id, params, seed + TRAIN_SEED_LIMIT // 2, None, vec_env, vec_kwargs, n_envs=1)
-    if wrapper is not None and wrapper.__name__ == "ResidualActionWrapper":
-        (run_dir / "residual.yml").write_text(yaml.safe_dump({"env": env_id, **wrapper_kwargs}))
+    residual = _residual_meta(env_id, params)
+    if residual is not None:
+        (run_dir / "residual.yml").write_text(yaml.safe_dump(residual))
     norm_kwargs = params.normalize if isinstance(params.normalize, dict) else {}
     if params.normalize:
         if checkpoint is not None:
@@ -334,7 +383,8 @@ def train(
             **resolve_schedules(params.algo_kwargs),
         )
     per_env = max(1, params.n_envs)
-    callbacks = [
+    callbacks = [*configured]
+    callbacks += [
         RewardTermsCallback(),
         CheckpointCallback(
             save_freq=max(1, save_freq // per_env),
@@ -368,10 +418,12 @@ def train(
         env.save(str(run_dir / "vecnormalize.pkl"))
     env.close()
     eval_env.close()
-    return TrainResult(
+    result = TrainResult(
         run_dir=str(run_dir),
         model_path=str(model_path),
         timesteps=int(model.num_timesteps),
         wall_time_s=wall,
         resumed_from=str(checkpoint) if checkpoint else None,
     )
+    (run_dir / "result.yml").write_text(yaml.safe_dump(result.model_dump(), sort_keys=True))  # the run finished
+    return result

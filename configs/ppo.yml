@@ -1,62 +1,79 @@
 # PPO hyperparameters in rl-zoo3 format, keyed by env ID (read by `fin-env train` with yaml.safe_load and validated;
 # also usable as `python -m rl_zoo3.train --algo ppo --env ID --gym-packages fin_env --conf-file configs/ppo.yml`).
-# Training randomises actuator degradation so the policy meets weak fins; evaluation (fin-env robustness) uses seeds
-# disjoint from the training seeds (< 1 000 000).
+#
+# The recipe (README "Training and the bundled policies"): every bundled policy is a residual on the paper's
+# membership controller (agents.residual.ResidualVecEnv: the policy's action moves each command by at most `scale`;
+# the training-only `penalty` prices the residual itself, so it stays at zero, the controller, wherever a correction
+# does not pay). The critic is fitted before the actor moves (agents.callbacks.CriticWarmup). Episodes meet every
+# degradation kind of fin_env.degradation, each item independently with its probability (about a third of the
+# episodes are nominal). Training seeds are < 1 000 000; evaluation (fin-env robustness) uses seeds from 10 000 000.
+
+faults: &faults                    # the training distribution of degradations, shared by every task
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.35}
+  - {kind: dead_fin, fin: random, probability: 0.02}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.02}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.02}
+  - {kind: actuator_delay, cycles: 1, probability: 0.12}
+  - {kind: actuator_delay, cycles: 2, probability: 0.04}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.08}
+  - {kind: drag_scale, scale: {uniform: [0.8, 2.0]}, probability: 0.1}
+  - {kind: mass_error, mass_scale: {uniform: [0.9, 1.1]}, buoyancy_offset_n: {uniform: [-0.1, 0.1]}, probability: 0.08}
+  - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
+  - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.1}
+
 default: &default
-  n_envs: 4
-  n_timesteps: !!float 3e5
+  n_envs: 16
+  n_timesteps: !!float 2e6
   policy: 'MlpPolicy'
   normalize: true
-  n_steps: 512
-  batch_size: 256
-  n_epochs: 10
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 5
   gamma: 0.98
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
-  clip_range: 0.2
+  learning_rate: lin_1e-4
+  clip_range: 0.1
   ent_coef: 0.0
   policy_kwargs:
-    net_arch: [64, 64]
-    log_std_init: -1.0
+    net_arch: [128, 128]
+    log_std_init: -2.5             # exploration of about ±0.08 × scale around the controller's command
+  vec_env_wrapper:
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.5}
+  callback:
+    - agents.callbacks.CriticWarmup: {rollouts: 15}
+  env_kwargs:
+    degradation: *faults
 
 FinUUV-Straight-v0:                # the bundled ppo-straight: `fin-env train --algo ppo --env FinUUV-Straight-v0`
   <<: *default
-  n_envs: 8
-  n_timesteps: !!float 1e6
-  n_steps: 256
-  batch_size: 512
-  learning_rate: lin_3e-4          # linear decay to 0: without it the policy degraded after ~1 M steps
-  policy_kwargs:
-    net_arch: [128, 128]
-    log_std_init: -1.0
   env_kwargs:
-    # action_rate penalises the change of the action between cycles: without it PPO's heading chattered ±3-6 deg
-    # around the command (nominal heading RMS 1.8 deg against the controller's 1.4)
-    reward_weights: {heading: 1.0, speed: 1.0, attitude: 0.5, effort: 0.05, action_rate: 0.5}
-    degradation:
-      - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.5}
+    reward_weights: {heading: 1.0, speed: 1.0, attitude: 1.0, effort: 0.05, action_rate: 0.5}
+    degradation: *faults
 
-FinUUV-Turn-v0:                    # the bundled ppo-turn: `fin-env train --algo ppo --env FinUUV-Turn-v0`
+FinUUV-Turn-v0:                    # the bundled ppo-turn
   <<: *default
-  n_envs: 8
-  n_timesteps: !!float 1e6
-  n_steps: 256
-  batch_size: 512
-  learning_rate: lin_3e-4
-  policy_kwargs:
-    net_arch: [128, 128]
-    log_std_init: -1.0
+  env_kwargs:
+    reward_weights: {attitude: 1.0, action_rate: 0.5}
+    degradation: *faults
+
+FinUUV-Climb-v0:                   # the bundled ppo-climb
+  <<: *default
   env_kwargs:
     reward_weights: {action_rate: 0.5}
-    degradation:
-      - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.8}
+    degradation: *faults
 
-FinUUV-Climb-v0:
+FinUUV-Hover-v0:                   # the bundled ppo-hover (no native vector env: SB3's DummyVecEnv)
   <<: *default
+  n_envs: 8
+  n_steps: 512
+  env_kwargs:
+    reward_weights: {action_rate: 0.5}
+    degradation: *faults
 
-FinUUV-Hover-v0:
+FinUUV-Waypoint-v0:                # the bundled ppo-waypoint (DummyVecEnv)
   <<: *default
-
-FinUUV-Waypoint-v0:
-  <<: *default
-  n_timesteps: !!float 1e6
+  n_envs: 8
+  n_steps: 512
+  env_kwargs:
+    reward_weights: {action_rate: 0.5}
+    degradation: *faults

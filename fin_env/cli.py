@@ -330,6 +330,26 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reference_table(args: argparse.Namespace) -> int:
+    """Train (or reuse) every task × training seed with the shipped recipe; table with 95 % CIs and learning curves."""
+    from agents.reference_table import run_reference_table
+
+    result = run_reference_table(
+        args.algo,
+        args.env or list(ENV_IDS),
+        seeds=args.seeds,
+        n_timesteps=args.n_timesteps,
+        log_folder=args.log_folder,
+        out=args.out,
+        episodes=args.episodes,
+        conf_file=args.conf_file,
+        progress=args.progress,
+        eval_freq=args.eval_freq,
+    )
+    _emit(args, result, f"{args.algo} reference table: {result['table']}")
+    return 0
+
+
 def cmd_robustness(args: argparse.Namespace) -> int:
     """Policies against degradations × severities × tasks, seeded episodes per cell: CSV, report with CIs, plots."""
     from agents.robustness import load_robustness_config, run_robustness
@@ -393,6 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluate": (cmd_evaluate, "evaluate a policy (membership, random, a trained model) on an environment"),
         "train": (cmd_train, "train PPO or SAC (rl-zoo3 flags, configs/<algo>.yml, logs/<algo>/<env>_<n>/)"),
         "robustness": (cmd_robustness, "benchmark policies over degradations × severities × tasks (CSV, report)"),
+        "reference-table": (cmd_reference_table, "the training recipe over 3 seeds per task: table with CIs, curves"),
         "tune": (cmd_tune, "hyperparameter search for PPO (Optuna or Ray Tune); writes a train -conf YAML"),
         "demo": (cmd_demo, "the main job: the paper table, then controller vs bundled PPO over fin thrust loss"),
         "ekf": (cmd_ekf, "INS run: attitude EKF vs gyro integration (Fig. 5) and dead reckoning"),
@@ -482,6 +503,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend", default="local", choices=["local", "ray"], help="local processes or Ray tasks (fin-env[ray])"
     )
     p.add_argument("--address", default=None, help="Ray cluster to join (auto, HOST:6379, ray://HOST:10001)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p = parsers["reference-table"]
+    p.add_argument("--algo", default="ppo", choices=["ppo", "sac"], help="RL algorithm (default ppo)")
+    p.add_argument("--env", action="append", help=f"environment ID, repeatable (default: all of {list(ENV_IDS)})")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
+    p.add_argument("-n", "--n-timesteps", type=int, default=None, help="override the config's n_timesteps")
+    p.add_argument("-f", "--log-folder", default="logs", help="training runs (reused when finished; default logs)")
+    p.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default configs/<algo>.yml)")
+    p.add_argument("--episodes", type=int, default=20, help="nominal evaluation episodes per model (default 20)")
+    p.add_argument("--out", default="docs/reference", metavar="DIR", help="output folder (default docs/reference)")
+    p.add_argument("-P", "--progress", action="store_true", help="show SB3's progress bar while training")
+    p.add_argument("--eval-freq", type=int, default=10_000, help="learning-curve points every N steps (10 000)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["tune"]
     p.add_argument("--algo", default="ppo", choices=["ppo"], help="RL algorithm (the search space is PPO's)")

@@ -53,3 +53,47 @@ def test_residual_policy_with_zero_model_acts_like_the_controller() -> None:
     a, _ = policy.predict(obs[None], episode_start=np.array([True]))
     b, _ = controller.predict(obs[None], episode_start=np.array([True]))
     assert np.array_equal(a, b)
+
+
+def test_residual_vec_env_with_zero_residual_flies_the_controller_on_the_native_env() -> None:
+    from agents.residual import ResidualVecEnv
+    from fin_env.envs.sb3 import make_sb3_vec_env
+
+    n = 3
+    venv = ResidualVecEnv(make_sb3_vec_env("FinUUV-Turn-v0", n, seed=11), scale=0.4)
+    singles = [gym.make("FinUUV-Turn-v0") for _ in range(n)]
+    controller = MembershipController(singles[0].unwrapped.vehicle)
+    obs = venv.reset()
+    single_obs = np.stack([env.reset(seed=11 + i)[0] for i, env in enumerate(singles)])
+    np.testing.assert_array_equal(obs, single_obs)
+    start = np.ones(n, dtype=bool)
+    for _ in range(60):  # Turn episodes end on success: the autoreset restarts the controller's integrators
+        actions, _ = controller.predict(single_obs, episode_start=start)
+        obs, rewards, dones, infos = venv.step(np.zeros((n, 6), dtype=np.float32))
+        for i, env in enumerate(singles):
+            o, r, terminated, truncated, _ = env.step(actions[i])
+            assert rewards[i] == np.float32(r)
+            if terminated or truncated:
+                assert dones[i]
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], o)
+                o, _ = env.reset()
+            single_obs[i] = o
+        np.testing.assert_allclose(obs, single_obs, rtol=0, atol=1e-5)
+        start = dones.copy()
+
+
+def test_residual_vec_env_penalises_the_residual_it_applies() -> None:
+    from agents.residual import ResidualVecEnv
+    from fin_env.envs.sb3 import make_sb3_vec_env
+
+    plain = ResidualVecEnv(make_sb3_vec_env("FinUUV-Straight-v0", 2, seed=3), scale=0.3)
+    priced = ResidualVecEnv(make_sb3_vec_env("FinUUV-Straight-v0", 2, seed=3), scale=0.3, penalty=2.0)
+    plain.reset(), priced.reset()
+    residual = np.array([[0.5, -0.5, 0.0, 1.0, 0.0, 0.0], [0.0] * 6], dtype=np.float32)
+    _, r_plain, _, _ = plain.step(residual)
+    _, r_priced, _, infos = priced.step(residual)
+    cost = 2.0 * np.mean(residual**2, axis=1)
+    np.testing.assert_allclose(r_plain - r_priced, cost, rtol=1e-6)
+    assert infos[0]["reward_residual"] == pytest.approx(-cost[0]) and infos[1]["reward_residual"] == 0.0
+    with pytest.raises(ValueError, match="penalty"):
+        ResidualVecEnv(make_sb3_vec_env("FinUUV-Straight-v0", 1), penalty=-1.0)

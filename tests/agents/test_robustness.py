@@ -17,6 +17,7 @@ from agents.robustness import (
     CSV_COLUMNS,
     DEFAULT_CONFIG,
     TRAINING_SEED_LIMIT,
+    BootstrapConfig,
     RobustnessConfig,
     _Actor,
     build_cells,
@@ -133,7 +134,7 @@ def test_common_random_numbers_and_disjoint_seeds(small_run: tuple[Path, Path, d
 
 
 def test_evaluation_seeds_are_disjoint_from_training_seeds() -> None:
-    cfg = RobustnessConfig()
+    cfg = load_robustness_config(None)
     seeds = evaluation_seeds(cfg)
     assert seeds == list(range(10_000_000, 10_000_020))
     assert min(seeds) >= TRAINING_SEED_LIMIT
@@ -146,19 +147,71 @@ def test_evaluation_seeds_are_disjoint_from_training_seeds() -> None:
     assert TRAIN_SEED_LIMIT <= TRAINING_SEED_LIMIT
 
 
-def test_shipped_config_matches_the_defaults_and_the_issue_grid() -> None:
-    shipped = load_robustness_config(DEFAULT_CONFIG)
-    assert shipped == RobustnessConfig()
-    assert shipped.episodes >= 20 and {STRAIGHT, "FinUUV-Turn-v0"} <= set(shipped.tasks)
-    sweeps = {s.name: s for s in shipped.degradations}
-    assert sweeps["left_fin_efficiency"].severities == [1.0, 0.8, 0.6, 0.4, 0.2]
-    kinds = {s.item["kind"]: s for s in shipped.degradations}
-    assert {"fin_efficiency", "stuck_fin", "drag_scale", "water_current"} <= set(kinds)
-    assert kinds["drag_scale"].severities == [1.85]
-    assert kinds["water_current"].severities == [0.05] and kinds["water_current"].item["direction_deg"] == 90.0
+def test_shipped_grid_covers_every_task_and_every_degradation_kind() -> None:
+    from typing import get_args
+
+    from fin_env import ENV_IDS
+    from fin_env.degradation import DegradationItem
+
+    shipped = load_robustness_config(None)
+    assert shipped == load_robustness_config(DEFAULT_CONFIG)
+    assert shipped.episodes >= 20 and set(shipped.tasks) == set(ENV_IDS)
+    assert shipped.policies[:2] == ["membership", "ppo-{task}"]
+    every_kind = {item.model_fields["kind"].default for item in get_args(get_args(DegradationItem)[0])}
+    assert len(every_kind) == 9
     cells = build_cells(shipped)
-    assert len(cells) == 2 * (5 + 1 + 1 + 1)
+    for task in shipped.tasks:
+        here = [c for c in cells if c.task == task]
+        nominal = here[0]
+        assert nominal.parameter == "efficiency" and nominal.severity == 1.0, task
+        per_kind: dict[str, int] = {}
+        for cell in here[1:]:
+            per_kind[cell.items[0]["kind"]] = per_kind.get(cell.items[0]["kind"], 0) + 1
+        # two or more severities besides nominal of every kind; a dead fin only where the vehicle has four fins
+        expected = every_kind if task == "FinUUV-Hover-v0" else every_kind - {"dead_fin"}
+        assert set(per_kind) == expected, task
+        assert min(per_kind.values()) >= 2, (task, per_kind)
     assert cells[0].items == ({"kind": "fin_efficiency", "fin": "left", "efficiency": 1.0},)
+
+
+def test_sweeps_limited_to_tasks_and_named_severities(tmp_path: Path) -> None:
+    grid = {
+        "policies": ["membership"],
+        "tasks": [STRAIGHT, "FinUUV-Hover-v0"],
+        "episodes": 1,
+        "degradations": [
+            {
+                "name": "a",
+                "item": {"kind": "drag_scale"},
+                "parameter": "scale",
+                "severities": [1.0],
+                "tasks": [STRAIGHT],
+            },
+            {
+                "name": "dead",
+                "item": {"kind": "dead_fin"},
+                "parameter": "fin",
+                "severities": ["front_left", "rear_right"],
+                "tasks": ["FinUUV-Hover-v0"],
+            },
+        ],
+    }
+    cells = build_cells(RobustnessConfig.model_validate(grid))
+    assert [(c.task, c.severity) for c in cells] == [
+        (STRAIGHT, 1.0),
+        ("FinUUV-Hover-v0", "front_left"),
+        ("FinUUV-Hover-v0", "rear_right"),
+    ]
+    bad = {**grid, "degradations": [{**grid["degradations"][1], "tasks": None}]}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    with pytest.raises(ConfigError, match=r"dead\), fin = front_left on FinUUV-Straight-v0: .*unknown fin"):
+        load_robustness_config(path)
+    with pytest.raises(ValueError, match=r"names are only allowed for parameter .fin."):
+        RobustnessConfig.model_validate({**grid, "degradations": [{**grid["degradations"][0], "severities": ["x"]}]})
+    missing = {**grid, "degradations": grid["degradations"][:1]}
+    with pytest.raises(ValueError, match="every task needs at least one sweep"):
+        RobustnessConfig.model_validate(missing)
 
 
 def test_same_seeds_give_byte_identical_csv_and_jobs_2_matches_jobs_1(
@@ -202,7 +255,7 @@ def test_membership_heading_rms_grows_as_left_fin_efficiency_drops() -> None:
 
 
 def test_bootstrap_interval_brackets_the_mean_and_is_degenerate_for_constant_data() -> None:
-    cfg = RobustnessConfig().bootstrap
+    cfg = BootstrapConfig()
     mean, low, high = bootstrap_ci(np.random.default_rng(1).normal(5.0, 1.0, 40), cfg)
     assert low < mean < high and 4.3 < low and high < 5.9
     assert bootstrap_ci([1.0, 1.0, 1.0], cfg) == (1.0, 1.0, 1.0)

@@ -141,9 +141,12 @@ def test_resume_without_a_run_is_one_error(tmp_path: Path, capsys: pytest.Captur
 
 def test_hyperparams_are_validated_and_never_evaluated(tmp_path: Path) -> None:
     params = load_hyperparams("ppo", "FinUUV-Straight-v0")
-    assert params.n_envs == 8 and params.normalize is True and params.algo_kwargs["gamma"] == 0.98
+    assert params.n_envs == 16 and params.normalize is True and params.algo_kwargs["gamma"] == 0.98
     assert params.env_kwargs["reward_weights"]["action_rate"] == 0.5 and params.policy_kwargs["net_arch"] == [128, 128]
-    assert load_hyperparams("ppo", "FinUUV-Climb-v0").n_envs == 4  # the default entry
+    assert params.vec_env_wrapper == {"agents.residual.ResidualVecEnv": {"scale": 0.3, "penalty": 0.5}}
+    kinds = {item["kind"] for item in params.env_kwargs["degradation"]}
+    assert len(kinds) == 9  # every degradation kind of fin_env.degradation
+    assert load_hyperparams("ppo", "FinUUV-Hover-v0").n_envs == 8  # no native vector env: fewer envs
     assert _parse_dict_call("dict(net_arch=dict(pi=[64], vf=[32]), log_std_init=-1)") == {
         "net_arch": {"pi": [64], "vf": [32]},
         "log_std_init": -1,
@@ -206,3 +209,72 @@ def test_rl_zoo_trains_with_our_config(tmp_path: Path) -> None:
     ]
     subprocess.run(argv, check=True, capture_output=True, cwd=tmp_path, timeout=600)
     assert (tmp_path / "ppo" / "FinUUV-Straight-v0_1" / "FinUUV-Straight-v0.zip").is_file()
+
+
+def test_critic_warmup_holds_the_actor_still_then_lets_it_learn() -> None:
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.callbacks import CriticWarmup
+    from fin_env.envs.sb3 import make_sb3_vec_env
+
+    def snapshot(model: PPO) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        policy = model.policy
+        actor = [p.detach().clone() for p in (*policy.action_net.parameters(), policy.log_std)]
+        actor += [p.detach().clone() for p in policy.mlp_extractor.policy_net.parameters()]
+        critic = [
+            p.detach().clone() for p in (*policy.value_net.parameters(), *policy.mlp_extractor.value_net.parameters())
+        ]
+        return actor, critic
+
+    def changed(before: list[torch.Tensor], after: list[torch.Tensor]) -> bool:
+        return any(not torch.equal(a, b) for a, b in zip(before, after))
+
+    model = PPO("MlpPolicy", make_sb3_vec_env("FinUUV-Straight-v0", 2, seed=0), n_steps=32, batch_size=32, seed=0)
+    actor0, critic0 = snapshot(model)
+    model.learn(128, callback=CriticWarmup(rollouts=2))  # two updates with the actor frozen
+    actor1, critic1 = snapshot(model)
+    assert not changed(actor0, actor1) and changed(critic0, critic1)
+    model.learn(128, callback=CriticWarmup(rollouts=2), reset_num_timesteps=False)  # a resumed run: warm-up is over
+    actor2, _ = snapshot(model)
+    assert changed(actor1, actor2)
+    with pytest.raises(ValueError, match="rollouts"):
+        CriticWarmup(rollouts=-1)
+
+
+def test_residual_recipe_trains_on_the_native_env_and_deploys_as_a_residual_policy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from agents.residual import ResidualPolicy
+
+    conf = tmp_path / "ppo.yml"
+    conf.write_text(
+        yaml.safe_dump(
+            {
+                "FinUUV-Turn-v0": {
+                    "n_envs": 2,
+                    "n_timesteps": 256,
+                    "normalize": True,
+                    "n_steps": 64,
+                    "batch_size": 64,
+                    "vec_env_wrapper": [{"agents.residual.ResidualVecEnv": {"scale": 0.25, "penalty": 0.1}}],
+                    "callback": [{"agents.callbacks.CriticWarmup": {"rollouts": 1}}],
+                    "env_kwargs": {"degradation": [{"kind": "actuator_delay", "cycles": 1, "probability": 0.5}]},
+                }
+            }
+        )
+    )
+    argv = ["train", "--algo", "ppo", "--env", "FinUUV-Turn-v0", "-conf", str(conf), "-f", str(tmp_path / "logs")]
+    assert main([*argv, "--eval-freq", "128", "--save-freq", "128", "--json"]) == 0
+    run = Path(json.loads(capsys.readouterr().out)["run_dir"])
+    assert yaml.safe_load((run / "residual.yml").read_text()) == {"env": "FinUUV-Turn-v0", "scale": 0.25}
+    assert yaml.safe_load((run / "result.yml").read_text())["timesteps"] >= 256
+    policy = load_trained_policy(str(run / "FinUUV-Turn-v0.zip"))
+    assert isinstance(policy, ResidualPolicy) and policy.scale == 0.25 and policy.model.vec_normalize is not None
+    assert (
+        main(["evaluate", "--policy", str(run / "FinUUV-Turn-v0.zip"), "--env", "FinUUV-Turn-v0", "--episodes", "1"])
+        == 0
+    )
+    conf.write_text("FinUUV-Turn-v0:\n  n_timesteps: 100\n  callback: agents.callbacks.NoSuchCallback\n")
+    assert main(argv) == 2
+    assert "NoSuchCallback': no such class" in capsys.readouterr().err

@@ -1,0 +1,177 @@
+"""The reference table of the shipped training recipe: every task and algorithm over several training seeds.
+
+Like rl-zoo3's benchmark page, written by a command (``fin-env reference-table``), never by hand. For each env ID
+and training seed the run of ``fin-env train --algo ALGO --env ID --seed S`` is reused when a finished one with the
+same seed and budget is already under ``logs/<algo>/`` (so an interrupted table resumes), else trained. Each final
+model then flies the same seeded nominal evaluation episodes (seeds from 10 000 000, never a training seed), and
+the table gives, per task and algorithm, steps, wall time, final return, success and the mean absolute heading and
+speed errors, as mean and 95 % Student-t interval over the training seeds, with learning curves (the runs'
+``evaluations.npz``: mean and 95 % band over the seeds) as PNG.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from fin_env.config import ConfigError
+
+__all__ = ["EVAL_SEED", "find_run", "run_reference_table", "t_interval"]
+
+EVAL_SEED = 10_000_000  # the robustness grid's first evaluation seed
+COLUMNS = (
+    ("timesteps", "steps", ".0f"),
+    ("wall_time_s", "wall time (s)", ".0f"),
+    ("mean_reward", "return", ".2f"),
+    ("success_rate", "success", ".2f"),
+    ("mean_heading_error_deg", "mean abs heading error (deg)", ".3f"),
+    ("mean_speed_error_mps", "mean abs speed error (m/s)", ".4f"),
+)
+
+
+def t_interval(values: Sequence[float] | np.ndarray, confidence: float = 0.95) -> tuple[float, float, float]:
+    """(mean, low, high): the Student-t interval of the mean; one value gives (x, nan, nan)."""
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    mean = float(x.mean())
+    if x.size < 2:
+        return mean, math.nan, math.nan
+    half = float(stats.t.ppf(0.5 + confidence / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    return mean, mean - half, mean + half
+
+
+def find_run(log_folder: Path, algo: str, env_id: str, seed: int, timesteps: int) -> Path | None:
+    """The newest finished run of ``algo`` on ``env_id`` with this seed and budget (its ``result.yml`` written)."""
+    root = Path(log_folder) / algo
+    runs = []
+    for path in root.glob(f"{env_id}_*"):
+        match = re.fullmatch(rf"{re.escape(env_id)}_(\d+)", path.name)
+        if match is None or not (path / "result.yml").is_file() or not (path / "args.yml").is_file():
+            continue
+        args = yaml.safe_load((path / "args.yml").read_text()) or {}
+        if args.get("seed") == seed and args.get("n_timesteps") == timesteps:
+            runs.append((int(match.group(1)), path))
+    return max(runs)[1] if runs else None
+
+
+def _learning_curve(run: Path) -> tuple[np.ndarray, np.ndarray]:
+    data = np.load(run / "evaluations.npz")
+    return np.asarray(data["timesteps"], dtype=float), np.asarray(data["results"], dtype=float).mean(axis=1)
+
+
+def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], algo: str, path: Path) -> Path:
+    from fin_env.rendering import plt, save_figure
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.0 * len(curves), 3.2), squeeze=False)
+    for ax, (env_id, runs) in zip(axes[0], curves.items(), strict=True):
+        n = min(len(t) for t, _ in runs)
+        steps = runs[0][0][:n]
+        values = np.stack([r[:n] for _, r in runs])
+        mean = values.mean(axis=0)
+        ax.plot(steps, mean, color="C0", label=f"mean of {len(runs)} seeds")
+        if len(runs) > 1:
+            bands = [t_interval(values[:, i]) for i in range(n)]
+            ax.fill_between(
+                steps, [b[1] for b in bands], [b[2] for b in bands], color="C0", alpha=0.25, label="95 % CI"
+            )
+        ax.set_title(env_id, fontsize=10)
+        ax.set_xlabel("timesteps")
+        ax.set_ylabel("evaluation return")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{algo.upper()} learning curves (EvalCallback, deterministic policy)")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def run_reference_table(
+    algo: str,
+    env_ids: Sequence[str],
+    seeds: Sequence[int] = (0, 1, 2),
+    n_timesteps: int | None = None,
+    log_folder: str | Path = "logs",
+    out: str | Path = "docs/reference",
+    episodes: int = 20,
+    conf_file: str | Path | None = None,
+    progress: bool = False,
+    eval_freq: int = 10_000,
+) -> dict[str, Any]:
+    """Train (or reuse) every env × seed, evaluate the final models, write the table, JSON and learning curves.
+
+    Returns:
+        ``{"algo", "seeds", "episodes", "rows": [per env: env, runs and for each column its mean, ci_low, ci_high],
+        "table", "json", "figure"}``.
+    """
+    from agents.evaluation import evaluate
+    from agents.train import load_hyperparams, train
+    from fin_env.trajectory import atomic_write_text
+
+    if not env_ids or not seeds:
+        raise ConfigError("reference-table: give at least one --env and one --seeds value")
+    if episodes < 1:
+        raise ConfigError(f"--episodes {episodes}: must be ≥ 1")
+    out = Path(out)
+    rows: list[dict[str, Any]] = []
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for env_id in env_ids:
+        budget = int(n_timesteps if n_timesteps is not None else load_hyperparams(algo, env_id, conf_file).n_timesteps)
+        per_seed, curves[env_id] = [], []
+        for seed in seeds:
+            run = find_run(Path(log_folder), algo, env_id, seed, budget)
+            if run is None:
+                result = train(
+                    algo,
+                    env_id,
+                    budget,
+                    seed=seed,
+                    log_folder=log_folder,
+                    conf_file=conf_file,
+                    progress=progress,
+                    eval_freq=eval_freq,
+                )
+                run = Path(result.run_dir)
+            trained = yaml.safe_load((run / "result.yml").read_text())
+            metrics = evaluate(str(run / f"{env_id}.zip"), env_id, episodes=episodes, seed=EVAL_SEED)
+            per_seed.append({"timesteps": trained["timesteps"], "wall_time_s": trained["wall_time_s"], **metrics})
+            curves[env_id].append(_learning_curve(run))
+        row: dict[str, Any] = {"env": env_id, "runs": len(per_seed)}
+        for key, _, _ in COLUMNS:
+            row[key], row[f"{key}_ci_low"], row[f"{key}_ci_high"] = t_interval([s[key] for s in per_seed])
+        rows.append(row)
+    out.mkdir(parents=True, exist_ok=True)
+    figure = _plot(curves, algo, out / f"learning_curves_{algo}.png")
+    table = out / f"reference_{algo}.md"
+    atomic_write_text(table, _markdown(algo, rows, seeds, episodes, figure))
+    summary = {"algo": algo, "seeds": list(seeds), "episodes": episodes, "rows": rows}
+    atomic_write_text(out / f"reference_{algo}.json", json.dumps(summary, indent=2) + "\n")
+    return {**summary, "table": str(table), "json": str(out / f"reference_{algo}.json"), "figure": str(figure)}
+
+
+def _markdown(algo: str, rows: list[dict[str, Any]], seeds: Sequence[int], episodes: int, figure: Path) -> str:
+    def cell(row: dict[str, Any], key: str, fmt: str) -> str:
+        mean, low, high = row[key], row[f"{key}_ci_low"], row[f"{key}_ci_high"]
+        return f"{mean:{fmt}}" if math.isnan(low) else f"{mean:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
+
+    lines = [
+        f"# {algo.upper()} reference table",
+        "",
+        f"Written by `fin-env reference-table --algo {algo}`: `fin-env train --algo {algo} --env ID --seed S` for "
+        f"seeds {', '.join(map(str, seeds))} with the shipped config, each final model evaluated on {episodes} "
+        f"nominal episodes (seeds {EVAL_SEED}…{EVAL_SEED + episodes - 1}, deterministic). Mean [95 % Student-t "
+        "interval over the training seeds]; wall time on the machine that ran the command.",
+        "",
+        "| env | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |",
+        "|---|---|" + "---|" * len(COLUMNS),
+    ]
+    for row in rows:
+        lines.append(f"| `{row['env']}` | {row['runs']} | " + " | ".join(cell(row, k, f) for k, _, f in COLUMNS) + " |")
+    lines += ["", f"![learning curves]({figure.name})", ""]
+    return "\n".join(lines)
