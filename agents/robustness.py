@@ -251,7 +251,7 @@ def load_robustness_config(path: str | Path | None = None, **overrides: Any) -> 
     Args:
         path: a YAML file; ``None`` reads the shipped ``configs/robustness.yaml``.
         **overrides: top-level fields replacing the file's (``episodes=3``, ``policies=[...]``); ``None`` values are
-            ignored.
+            ignored. ``tasks=[...]`` (a subset of the grid's) keeps the sweeps that run on them.
 
     Raises:
         ConfigError: naming the file, the field, the value and the allowed range.
@@ -267,7 +267,21 @@ def load_robustness_config(path: str | Path | None = None, **overrides: Any) -> 
     data = {} if data is None else data
     if isinstance(data, dict):
         data = {**data, **{k: v for k, v in overrides.items() if v is not None}}
+        if overrides.get("tasks") is not None and isinstance(data.get("degradations"), list):
+            data["degradations"] = _sweeps_on(data["degradations"], list(data["tasks"]))
     return _validate(data, source)
+
+
+def _sweeps_on(sweeps: list[Any], tasks: list[str]) -> list[Any]:
+    """The sweeps (raw mappings) that run on any of ``tasks``, their ``tasks`` lists cut to those."""
+    kept = []
+    for sweep in sweeps:
+        limited = sweep.get("tasks") if isinstance(sweep, dict) else None
+        if limited is None:
+            kept.append(sweep)
+        elif here := [t for t in limited if t in tasks]:
+            kept.append({**sweep, "tasks": here})
+    return kept
 
 
 # --------------------------------------------------------------------------------------------------------------------

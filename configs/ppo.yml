@@ -8,7 +8,19 @@
 # degradation kind of fin_env.degradation, each item independently with its probability (about a third of the
 # episodes are nominal). Training seeds are < 1 000 000; evaluation (fin-env robustness) uses seeds from 10 000 000.
 
-faults: &faults                    # the training distribution of degradations, shared by every task
+faults: &faults                    # the training distribution of degradations (two-fin tasks: no dead fin, which a
+                                   # two-fin vehicle cannot survive; a fin stuck at zero thrust comes closest)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.35}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.02}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.02}
+  - {kind: actuator_delay, cycles: 1, probability: 0.08}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.08}
+  - {kind: drag_scale, scale: {uniform: [0.8, 2.0]}, probability: 0.1}
+  - {kind: mass_error, mass_scale: {uniform: [0.9, 1.1]}, buoyancy_offset_n: {uniform: [-0.1, 0.1]}, probability: 0.08}
+  - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
+  - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.1}
+
+faults_wide: &faults_wide          # the same with longer delays and a dead fin (Turn, Climb, Hover)
   - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.35}
   - {kind: dead_fin, fin: random, probability: 0.02}
   - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.02}
@@ -23,7 +35,7 @@ faults: &faults                    # the training distribution of degradations, 
 
 default: &default
   n_envs: 16
-  n_timesteps: !!float 2e6
+  n_timesteps: !!float 8e5         # more steps drifted away from the controller on Straight (2 M: 15 of 19 cells)
   policy: 'MlpPolicy'
   normalize: true
   n_steps: 256
@@ -52,15 +64,17 @@ FinUUV-Straight-v0:                # the bundled ppo-straight: `fin-env train --
 
 FinUUV-Turn-v0:                    # the bundled ppo-turn
   <<: *default
+  n_timesteps: !!float 2e6
   env_kwargs:
     reward_weights: {attitude: 1.0, action_rate: 0.5}
-    degradation: *faults
+    degradation: *faults_wide
 
 FinUUV-Climb-v0:                   # the bundled ppo-climb
   <<: *default
+  n_timesteps: !!float 2e6
   env_kwargs:
     reward_weights: {action_rate: 0.5}
-    degradation: *faults
+    degradation: *faults_wide
 
 FinUUV-Hover-v0:                   # the bundled ppo-hover (no native vector env: SB3's DummyVecEnv)
   <<: *default
@@ -68,7 +82,7 @@ FinUUV-Hover-v0:                   # the bundled ppo-hover (no native vector env
   n_steps: 512
   env_kwargs:
     reward_weights: {action_rate: 0.5}
-    degradation: *faults
+    degradation: *faults_wide
 
 FinUUV-Waypoint-v0:                # the bundled ppo-waypoint (DummyVecEnv)
   <<: *default

@@ -355,7 +355,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     from agents.robustness import load_robustness_config, run_robustness
 
     policies = [p.strip() for p in args.policies.split(",") if p.strip()] if args.policies else None
-    config = load_robustness_config(args.config, policies=policies, episodes=args.episodes)
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
+    config = load_robustness_config(args.config, policies=policies, episodes=args.episodes, tasks=tasks)
     result = run_robustness(
         config, Path(args.out), jobs=args.jobs, progress=not args.json, backend=args.backend, address=args.address
     )
@@ -496,6 +497,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = parsers["robustness"]
     p.add_argument("--config", default=None, help="grid YAML (default: the shipped configs/robustness.yaml)")
     p.add_argument("--policies", default=None, help="comma-separated: membership,random,ppo-straight,PATH.zip")
+    p.add_argument("--tasks", default=None, help="comma-separated env IDs: run the grid on these only")
     p.add_argument("--out", default="fin-env-robustness", metavar="DIR", help="output folder (fin-env-robustness)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes over cells; 1 runs in-process (default 1)")
     p.add_argument("--episodes", type=int, default=None, help="episodes per cell and policy (default: the config's)")

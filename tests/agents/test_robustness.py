@@ -172,6 +172,12 @@ def test_shipped_grid_covers_every_task_and_every_degradation_kind() -> None:
         assert set(per_kind) == expected, task
         assert min(per_kind.values()) >= 2, (task, per_kind)
     assert cells[0].items == ({"kind": "fin_efficiency", "fin": "left", "efficiency": 1.0},)
+    # `--tasks` runs the grid on a subset: the sweeps of those tasks only
+    hover = build_cells(load_robustness_config(None, tasks=["FinUUV-Hover-v0"]))
+    in_full = [(c.degradation, c.severity, c.items) for c in cells if c.task == "FinUUV-Hover-v0"]
+    assert {c.task for c in hover} == {"FinUUV-Hover-v0"} and [
+        (c.degradation, c.severity, c.items) for c in hover
+    ] == in_full
 
 
 def test_sweeps_limited_to_tasks_and_named_severities(tmp_path: Path) -> None:

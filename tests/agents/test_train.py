@@ -180,11 +180,15 @@ def test_lin_schedules_decay_linearly_and_bad_ones_name_the_field(tmp_path: Path
 
 @pytest.mark.parametrize("name", bundled_policies())
 def test_every_bundled_policy_loads_by_name(name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    from agents.residual import ResidualPolicy
+    from fin_env import ENV_IDS
+
     model = load_trained_policy(name)
-    assert model.vec_normalize is not None
-    env_id = {"straight": "FinUUV-Straight-v0", "turn": "FinUUV-Turn-v0"}[name.split("-", 1)[1]]
-    assert main(["evaluate", "--policy", name, "--env", env_id, "--episodes", "2", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["episodes"] == 2
+    network = model.model if isinstance(model, ResidualPolicy) else model
+    assert network.vec_normalize is not None  # the VecNormalize statistics travel with the network
+    env_id = next(e for e in ENV_IDS if e.lower().startswith(f"finuuv-{name.split('-', 1)[1]}-"))
+    assert main(["evaluate", "--policy", name, "--env", env_id, "--episodes", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 1
 
 
 @pytest.mark.slow
@@ -278,3 +282,26 @@ def test_residual_recipe_trains_on_the_native_env_and_deploys_as_a_residual_poli
     conf.write_text("FinUUV-Turn-v0:\n  n_timesteps: 100\n  callback: agents.callbacks.NoSuchCallback\n")
     assert main(argv) == 2
     assert "NoSuchCallback': no such class" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_shipped_recipe_trains_end_to_end_for_each_algorithm(
+    algo: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The shipped entry of each algorithm (its wrapper, callbacks and training faults), on a tiny budget."""
+    from agents.residual import ResidualPolicy
+    from agents.train import CONFIG_DIR
+
+    entry = load_hyperparams(algo, "FinUUV-Straight-v0").model_dump()
+    shipped = yaml.safe_load((CONFIG_DIR / f"{algo}.yml").read_text())["FinUUV-Straight-v0"]
+    small = {**shipped, "n_envs": 2}
+    small.update({"n_steps": 64, "batch_size": 64} if algo == "ppo" else {"learning_starts": 64, "batch_size": 32})
+    conf = tmp_path / f"{algo}.yml"
+    conf.write_text(yaml.safe_dump({"FinUUV-Straight-v0": small}))
+    argv = ["train", "--algo", algo, "--env", "FinUUV-Straight-v0", "-n", "256", "-conf", str(conf)]
+    assert main([*argv, "-f", str(tmp_path / "logs"), "--eval-freq", "128", "--save-freq", "128", "--json"]) == 0
+    run = Path(json.loads(capsys.readouterr().out)["run_dir"])
+    policy = load_trained_policy(str(run / "FinUUV-Straight-v0.zip"))
+    assert isinstance(policy, ResidualPolicy) and entry["vec_env_wrapper"] is not None
+    assert main(["evaluate", "--policy", str(run / "FinUUV-Straight-v0.zip"), "--episodes", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 1

@@ -1,0 +1,2 @@
+env: FinUUV-Straight-v0
+scale: 0.3

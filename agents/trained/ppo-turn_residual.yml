@@ -1,0 +1,2 @@
+env: FinUUV-Turn-v0
+scale: 0.3
