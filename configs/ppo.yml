@@ -73,7 +73,8 @@ FinUUV-Climb-v0:                   # the bundled ppo-climb
   <<: *default
   n_timesteps: !!float 2e6
   env_kwargs:
-    reward_weights: {action_rate: 0.5}
+    # heading at the default 0.5 let the residual trade heading for speed: 2.5 deg worse than the controller's 0.04
+    reward_weights: {heading: 5.0, action_rate: 0.5}
     degradation: *faults_wide
 
 FinUUV-Hover-v0:                   # the bundled ppo-hover (no native vector env: SB3's DummyVecEnv)
