@@ -122,6 +122,28 @@ class Plant:
         )
         self.time_s += self.cycle_s
 
+    def get_state(self) -> dict[str, np.ndarray | float]:
+        """What the next ``step_cycle`` depends on, as copies: state, time, last record and packed parameters."""
+        return {
+            "state": self.state.copy(),
+            "time_s": float(self.time_s),
+            "record_x": self.record_x.copy(),
+            "record_xdot": self.record_xdot.copy(),
+            "params": self._params.copy(),
+        }
+
+    def set_state(self, state: dict[str, np.ndarray | float]) -> None:
+        """Restore ``get_state``'s dict (call ``set_modifiers`` first: parameters equal to its packing are kept)."""
+        self.state[:] = state["state"]
+        self.time_s = float(state["time_s"])
+        self.record_x[:] = state["record_x"]
+        self.record_xdot[:] = state["record_xdot"]
+        params = np.asarray(state["params"], dtype=np.float64)
+        if params.shape != self._params.shape:
+            raise ValueError(f"plant params: shape {params.shape}, this vehicle packs {self._params.shape}")
+        if not np.array_equal(params, self._params):
+            self.params = params
+
     @property
     def position_ned_m(self) -> np.ndarray:
         """NED position of the CG (m)."""

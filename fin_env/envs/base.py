@@ -176,6 +176,8 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._steps = 0
         self._history: dict[str, list[Any]] = {}
         self._renderer: Any = None
+        self._episode_started = False
+        self._vehicle_digest: str | None = None  # sha256 of the vehicle, for snapshot headers (computed once)
 
     # ---------------------------------------------------------------------------------------------------------------
     # task hooks
@@ -288,7 +290,60 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._steps = 0
         self._history = {k: [] for k in ("t", "position", "euler", "euler_est", "action")}
         self._record_history()
+        self._episode_started = True
         return self._observation(), self._info({}, False)
+
+    # ---------------------------------------------------------------------------------------------------------------
+    # snapshots (``fin_env.envs.episode_state``)
+
+    # the attributes in which a task keeps its progress through an episode (saved and restored by ``get_state``)
+    progress_fields: ClassVar[tuple[str, ...]] = ()
+
+    def get_state(self) -> dict[str, Any]:
+        """The episode as a plain, versioned snapshot: NumPy arrays and plain Python values, no pickled code.
+
+        It holds the plant, sensors, attitude EKF, dead reckoning, random streams, commands and task progress;
+        ``set_state`` continues from it bit for bit, in this env or another of the same task, vehicle and
+        observation mode. The ``TimeLimit`` wrapper's step count is the wrapper's, not part of it.
+
+        Raises:
+            SnapshotError: before the first ``reset``.
+        """
+        from fin_env.envs.episode_state import episode_state
+
+        return episode_state(self)
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue the episode of ``state`` (from ``get_state``) from where it was taken.
+
+        Raises:
+            SnapshotError: (a ``ValueError``) naming what differs when the snapshot is of another format version,
+                task, vehicle or observation mode.
+        """
+        from fin_env.envs.episode_state import restore_episode_state
+
+        restore_episode_state(self, state)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle and ``copy.deepcopy`` state: the constructor's arguments and, mid-episode, ``get_state()``."""
+        from fin_env.envs.episode_state import degradation_spec_state
+
+        return {
+            "_ezpickle_args": self._ezpickle_args,
+            "_ezpickle_kwargs": self._ezpickle_kwargs,
+            "spec": self.spec,
+            "degradation_spec": degradation_spec_state(self),
+            "episode": self.get_state() if self._episode_started else None,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Rebuild from the constructor's arguments, then continue the saved episode (if there was one)."""
+        fresh = type(self)(*state["_ezpickle_args"], **state["_ezpickle_kwargs"])
+        self.__dict__.update(fresh.__dict__)
+        self.spec = state["spec"]
+        self.set_degradation(state["degradation_spec"])
+        if state["episode"] is not None:
+            self.set_state(state["episode"])
 
     def _to_continuous(self, action: np.ndarray) -> np.ndarray:
         if self.action_mode == "continuous":

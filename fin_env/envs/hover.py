@@ -23,6 +23,8 @@ class HoverEnv(FinUUVEnv):
     drift_limit_m: ClassVar[float] = 0.1
     settle_s: ClassVar[float] = 2.0
 
+    progress_fields: ClassVar[tuple[str, ...]] = ("home", "max_drift_m", "max_attitude_after_settle")
+
     @classmethod
     def default_reward_weights(cls) -> dict[str, float]:
         """Position, attitude, heading, effort."""

@@ -21,6 +21,8 @@ class WaypointEnv(FinUUVEnv):
     reach_radius_m: ClassVar[float] = 0.4
     cruise_speed_mps: ClassVar[float] = 0.25
 
+    progress_fields: ClassVar[tuple[str, ...]] = ("waypoints", "index", "_distance", "_reached_now")
+
     @classmethod
     def default_reward_weights(cls) -> dict[str, float]:
         """Progress towards the waypoint, reaching it, attitude, effort."""

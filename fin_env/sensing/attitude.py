@@ -31,6 +31,7 @@ extrapolates the output. ``attitude_batch.attitude_cycles_batch`` is the same cy
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -56,6 +57,7 @@ from fin_env.sensing.attitude_batch import (
 from fin_env.sensing.ekf import AttitudeEKF, GyroIntegrator, attitude_from_accel, process_jacobian, process_model
 from fin_env.sensing.sensors import DEG, STANDARD_GRAVITY
 from fin_env.sensing.suite import CycleSamples
+from fin_env.snapshot import plain
 
 __all__ = ["AttitudeEstimator", "NoisePolicy"]
 
@@ -178,6 +180,30 @@ class AttitudeEstimator:
         self._r = work[W_R : W_R + 9].reshape(3, 3)
         self._gyro_next = work[W_GYRO : W_GYRO + 2]
         self.reset()
+
+    # what carries the estimator's state from cycle to cycle (``get_state``): its own attributes, the filter's
+    snapshot_fields = ("cycles", "estimate", "covariance", "gyro_estimate", "posterior", "posterior_cov", "_prev_half")
+    filter_fields = ("x", "P", "F", "Q", "R", "y", "K", "S", "SI", "x_prior", "P_prior", "x_post", "P_post", "dt_s")
+
+    def get_state(self) -> dict[str, Any]:
+        """The estimator, the filter and the gyro integrator as copies (plain values and arrays)."""
+        return {
+            **{name: plain(getattr(self, name)) for name in self.snapshot_fields},
+            "filter": {name: plain(getattr(self.filter, name)) for name in self.filter_fields},
+            "gyro": self.gyro.x.copy(),
+            "noise_params": self._params.copy(),
+            "work": self._work.copy(),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue from ``get_state``'s dict (arrays copied; the staging buffers written in place)."""
+        for name in self.snapshot_fields:
+            setattr(self, name, plain(state[name]))
+        for name in self.filter_fields:
+            setattr(self.filter, name, plain(state["filter"][name]))
+        self.gyro.x = np.array(state["gyro"], dtype=float)
+        self._params[:] = state["noise_params"]
+        self._work[:] = state["work"]
 
     def reset(self) -> None:
         """Forget everything; the next cycle initialises from the accelerometer (and the noise policy is repacked)."""

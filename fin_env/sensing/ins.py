@@ -107,13 +107,7 @@ class InertialNavigation:
         configuration and the noise scale are the same (the same state either way; a rebuild repacks both).
         """
         if self.suite is None or self.attitude is None or (self.config, noise_scale) != self._built_for:
-            config = scale_sensor_noise(self.config, noise_scale)
-            self.suite = SensorSuite(config.sensors, self.vehicle, sensor_rng)
-            g = self.vehicle.water.gravity_m_s2
-            self.attitude = AttitudeEstimator(
-                config.ekf, config.sensors, g, plant.cycle_s, self.suite.sample_dt_s, self.suite.compass.update_dt_s
-            )
-            self._built_for = (self.config, noise_scale)
+            self.suite, self.attitude = self._build(noise_scale, sensor_rng)
         else:
             self.suite.restart(sensor_rng)
             self.attitude.reset()
@@ -124,6 +118,47 @@ class InertialNavigation:
         samples = self.suite.measure_cycle(held, np.zeros_like(held), -plant.cycle_s)
         self.attitude.step_cycle(samples)
         return self._navigation_row(samples, float(plant.state[I_NU]), plant, True, out)
+
+    def get_state(self) -> dict[str, Any] | None:
+        """The INS mid-episode as plain data (``None`` before the first ``reset_row``)."""
+        if self.suite is None or self.attitude is None or self.navigation is None or self._built_for is None:
+            return None
+        return {
+            "noise_scale": float(self._built_for[1]),
+            "sensor_rows": self.suite.get_rows(),
+            "attitude": self.attitude.get_state(),
+            "navigation": self.navigation.get_state(),
+            "speed_mps": float(self.speed_model.speed_mps),
+            "depth_prev": self._depth_prev.copy(),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue from ``get_state``'s dict: the suite and estimator for its noise scale, then every row.
+
+        The suite is built with a throwaway generator when this INS has none for that noise scale yet: its stream
+        keys are overwritten by the snapshot's before anything is drawn.
+        """
+        scale = float(state["noise_scale"])
+        if self.suite is None or self.attitude is None or (self.config, scale) != self._built_for:
+            self.suite, self.attitude = self._build(scale, np.random.Generator(np.random.PCG64(0)))
+        self.suite.set_rows(state["sensor_rows"])
+        self.attitude.set_state(state["attitude"])
+        self.navigation = DeadReckoning(self.config.dead_reckoning, np.random.Generator(np.random.PCG64(0)))
+        self.navigation.set_state(state["navigation"])
+        self.speed_model.speed_mps = float(state["speed_mps"])
+        self._depth_prev[:] = state["depth_prev"]
+        self.last_samples = self.suite.samples
+
+    def _build(self, noise_scale: float, sensor_rng: np.random.Generator) -> tuple[SensorSuite, AttitudeEstimator]:
+        """A new sensor suite (keys from ``sensor_rng``) and attitude estimator for ``noise_scale``."""
+        config = scale_sensor_noise(self.config, noise_scale)
+        suite = SensorSuite(config.sensors, self.vehicle, sensor_rng)
+        g = self.vehicle.water.gravity_m_s2
+        cycle_s = self.vehicle.fin_model.cycle_s
+        dt_s = (suite.sample_dt_s, suite.compass.update_dt_s)
+        attitude = AttitudeEstimator(config.ekf, config.sensors, g, cycle_s, *dt_s)
+        self._built_for = (self.config, noise_scale)
+        return suite, attitude
 
     def update_row(
         self, plant: Plant, thrust: np.ndarray, lift: np.ndarray, bias_rad: np.ndarray, out: np.ndarray

@@ -20,6 +20,7 @@ injected generator) is fused with the scalar Kalman gain K = P/(P + σ_fix²).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +50,7 @@ from fin_env.sensing.layout import (
     A_YAW_RATE_CYCLE,
 )
 from fin_env.sensing.sensors import DEG
+from fin_env.snapshot import capture, generator_from_state, generator_state, restore
 
 __all__ = [
     "DeadReckoning",
@@ -442,6 +444,17 @@ class DeadReckoning:
     def fixes(self) -> int:
         """Position fixes fused since ``reset``."""
         return int(self.fix_count[0])
+
+    snapshot_fields = ("position", "variance", "next_fix_s", "fix_count", "fix_noise")
+
+    def get_state(self) -> dict[str, Any]:
+        """The estimate, the fix schedule and drawn fix noise, and the fix generator, as plain copies."""
+        return {**capture(self, self.snapshot_fields), "rng": generator_state(self.rng)}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue from ``get_state``'s dict (the fix generator is rebuilt from its saved state)."""
+        restore(self, state, self.snapshot_fields)
+        self.rng = generator_from_state(state["rng"])
 
     def reset(self, position_ned_m: np.ndarray) -> None:
         """Start from a known position (m)."""

@@ -255,7 +255,7 @@ class Gyro(_FilteredSensor):
         self.n_max = float(math.floor(math.sqrt(config.range_dps / config.square_law_constant_dps)))
         self.rate_bias_rad_s = np.asarray(config.rate_bias_dps, dtype=float) * DEG
         self.zero_count_error = np.zeros(2)
-        self._count_noise = np.zeros((0, 2))
+        self._count_noise: np.ndarray = np.zeros((0, 2))
         self.reset()
 
     def reset(self) -> None:

@@ -1016,6 +1016,24 @@ class SensorSuite:
         restart_sensor_row(rng, self.params, self.state, self.keys)
         self.compass = self._reference_compass()
 
+    def get_rows(self) -> dict[str, np.ndarray]:
+        """Copies of the flat rows (``params``, ``state``, ``keys``) and of the last cycle's sample buffer."""
+        rows = {"params": self.params, "state": self.state, "keys": self.keys, "buf": self._buf}
+        return {name: row.copy() for name, row in rows.items()}
+
+    def set_rows(self, rows: dict[str, np.ndarray]) -> None:
+        """Continue from ``get_rows``'s copies (written in place; the compass reference follows the keys).
+
+        Raises:
+            ValueError: if a row's shape differs from this suite's (another sensor configuration).
+        """
+        for name, target in (("params", self.params), ("state", self.state), ("keys", self.keys), ("buf", self._buf)):
+            value = np.asarray(rows[name])
+            if value.shape != target.shape:
+                raise ValueError(f"sensor rows: {name} has shape {value.shape}, this suite's has {target.shape}")
+            target[...] = value
+        self.compass = self._reference_compass()
+
     def measure_cycle(self, record_x: np.ndarray, record_xdot: np.ndarray, cycle_start_s: float) -> CycleSamples:
         """Sample one fin cycle from the plant's substep record (``Plant.record_x``, ``Plant.record_xdot``).
 
