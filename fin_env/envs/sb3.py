@@ -4,8 +4,9 @@
 ``FinUUVVectorEnv`` in SB3's conventions: ``reset()`` returns observations only (seeds and options set beforehand
 with ``seed()`` / ``set_options()`` as for every SB3 ``VecEnv``), a finished sub-env is reset in the same step with
 its last observation in ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` set when the
-time limit (not a failure or success) ended it, and ``infos`` is a list of per-env dicts carrying the env's scalar
-info keys (``reward_<term>``, ``is_success``, ``attitude_error_deg``, ...). Wrap it in ``VecMonitor`` for episode
+time limit (not a failure or success) ended it, and ``infos`` is a list of per-env dicts, each the single env's
+step info (``reward_<term>``, ``is_success``, ``attitude_error_deg``, ..., ``position_ned_m``, ``degradation``, and
+``termination_reason`` on a failure or success ending). Wrap it in ``VecMonitor`` for episode
 statistics. ``make_sb3_vec_env(ID, n_envs, seed)`` builds it the way ``make_vec_env`` builds a ``DummyVecEnv``.
 """
 
@@ -19,8 +20,8 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from fin_env._compile import threads_for
-from fin_env.envs.rows import FAILURES
 from fin_env.envs.vector import INFO_COLUMNS, FinUUVVectorEnv
+from fin_env.envs.vector_info import NAV_INFO_COLUMNS, nav_info_columns, position_columns, termination_reasons
 
 __all__ = ["FinUUVSB3VecEnv", "make_sb3_vec_env"]
 
@@ -41,13 +42,14 @@ class FinUUVSB3VecEnv(VecEnv):
         super().__init__(n_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._info_keys = None if info_keys is None else frozenset(info_keys)
         wanted = [k for k in self.venv.dense_info_keys if self._info_keys is None or k in self._info_keys]
-        # the float keys come from one (N, terms + INFO_COLUMNS) table of the step, is_success from its own array
-        table_keys = [*self.venv.dense_info_keys[: len(self.venv._term_names)], *INFO_COLUMNS]
-        self._float_keys = tuple(k for k in wanted if k != "is_success")
+        # the float keys come from one (N, terms + INFO_COLUMNS + NAV_INFO_COLUMNS) table of the step; is_success,
+        # position_ned_m and degradation from per-env lists
+        table_keys = [*self.venv.dense_info_keys[: len(self.venv._term_names)], *INFO_COLUMNS, *NAV_INFO_COLUMNS]
+        self._float_keys = tuple(k for k in wanted if k in table_keys)
         index = [table_keys.index(k) for k in self._float_keys]
         self._float_index = None if index == list(range(len(table_keys))) else np.array(index, dtype=np.intp)
-        self._with_success = "is_success" in wanted
-        self._build_infos = _infos_builder(self._float_keys, self._with_success)
+        self._list_keys = tuple(k for k in ("is_success", "position_ned_m", "degradation") if k in wanted)
+        self._build_infos = _infos_builder(self._float_keys, self._list_keys)
         self._with_reason = self._info_keys is None or "termination_reason" in self._info_keys
         self._actions: np.ndarray | None = None
 
@@ -70,7 +72,7 @@ class FinUUVSB3VecEnv(VecEnv):
         with threads_for(self.num_envs):  # the vector env's step, its infos built here directly from its arrays
             (rewards, terminated, truncated, success, columns), n_failed, n_done = venv._advance(self._actions)
             dones = terminated | truncated
-            infos = self._infos(success, columns, n_failed)
+            infos = self._infos(success, columns, terminated)
             if n_done:
                 rows, final_obs = venv._reset_done(dones)  # the infos are the ending step's (reset comes after)
                 for i, last in zip(rows.tolist(), final_obs, strict=True):
@@ -78,19 +80,26 @@ class FinUUVSB3VecEnv(VecEnv):
                     infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return venv._obs.copy(), rewards.astype(np.float32), dones, infos
 
-    def _infos(self, success: np.ndarray, columns: np.ndarray, n_failed: int) -> list[dict[str, Any]]:
-        """Per-env dicts of the step's selected info keys (``info_keys``).
+    def _infos(self, success: np.ndarray, columns: np.ndarray, terminated: np.ndarray) -> list[dict[str, Any]]:
+        """Per-env dicts of the step's selected info keys (``info_keys``): a single env's step info each.
 
-        The reward terms, ``is_success``, the ``INFO_COLUMNS`` and, for a failed vehicle, ``termination_reason``.
+        The reward terms, ``is_success``, the ``INFO_COLUMNS`` and ``NAV_INFO_COLUMNS``, ``position_ned_m``,
+        ``degradation`` and, for a vehicle that failed or succeeded, ``termination_reason``.
         """
-        table = np.concatenate((self.venv._terms, columns), axis=1)
+        venv = self.venv
+        table = np.concatenate((venv._terms, columns, nav_info_columns(venv._truth, venv._est)), axis=1)
         if self._float_index is not None:
             table = table[:, self._float_index]
-        infos = self._build_infos(table.tolist(), success.tolist())
-        if n_failed and self._with_reason:
-            failure = self.venv._failure
-            for i in np.flatnonzero(failure).tolist():
-                infos[i]["termination_reason"] = FAILURES[int(failure[i])]
+        lists = {
+            "is_success": success.tolist,
+            "position_ned_m": lambda: position_columns(venv._truth).tolist(),
+            "degradation": lambda: [venv.degradation(i) for i in range(self.num_envs)],
+        }
+        infos = self._build_infos(table.tolist(), *(lists[k]() for k in self._list_keys))
+        reasons = termination_reasons(venv._failure, terminated) if self._with_reason else None
+        if reasons is not None:
+            for i in np.flatnonzero(reasons[1]).tolist():
+                infos[i]["termination_reason"] = reasons[0][i]
         return infos
 
     def close(self) -> None:
@@ -127,20 +136,21 @@ class FinUUVSB3VecEnv(VecEnv):
         return [None for _ in range(self.num_envs)]
 
 
-def _infos_builder(float_keys: Sequence[str], with_success: bool) -> Callable[[list[Any], list[Any]], list[Any]]:
-    """A function (table rows, success flags) → per-env info dicts with these keys, as one dict display.
+def _infos_builder(float_keys: Sequence[str], list_keys: Sequence[str]) -> Callable[..., list[Any]]:
+    """A function (table rows, one per-env list per ``list_keys``) → per-env info dicts, as one dict display.
 
     Generated once per adapter, as ``collections.namedtuple`` and ``dataclasses`` generate their methods: a dict
     display with constant keys builds each dict at its final size in one step, 0.65× the time of ``dict(zip(...))``
     (8 envs, 12 keys). The keys are the vector env's own info names (``repr`` quotes them).
     """
     entries = [f"{key!r}: row[{i}]" for i, key in enumerate(float_keys)]
-    if with_success:
-        entries.append("'is_success': ok")
-    source = f"def build(table, success):\n    return [{{{', '.join(entries)}}} for row, ok in zip(table, success)]\n"
+    entries += [f"{key!r}: v{j}" for j, key in enumerate(list_keys)]
+    names = "".join(f", v{j}" for j in range(len(list_keys)))
+    lists = "".join(f", l{j}" for j in range(len(list_keys)))
+    source = f"def build(table{lists}):\n    return [{{{', '.join(entries)}}} for row{names} in zip(table{lists})]\n"
     namespace: dict[str, Any] = {}
     exec(source, namespace)  # noqa: S102  (the source above, built from the env's key names only)
-    return cast(Callable[[list[Any], list[Any]], list[Any]], namespace["build"])
+    return cast(Callable[..., list[Any]], namespace["build"])
 
 
 def make_sb3_vec_env(

@@ -14,7 +14,8 @@ Semantics follow Gymnasium's ``SyncVectorEnv`` over ``gym.make`` envs: ``max_epi
 returns its first observation with reward 0), or ``SAME_STEP`` (the reset happens in the ending step; the final
 observation and info are in ``info["final_obs"]`` / ``info["final_info"]``), and ``reset(options={"reset_mask":
 mask})`` for a partial reset. Step infos are dicts of arrays with ``_key`` masks (the reward terms, ``is_success``,
-``INFO_COLUMNS``, ``termination_reason`` where a vehicle failed); ``reset`` returns an empty info, and
+``INFO_COLUMNS`` and the single env's other step keys, ``fin_env.envs.vector_info``; ``termination_reason`` where
+a vehicle failed or succeeded); ``reset`` returns an empty info, and
 ``degradation(i)`` gives sub-env i's degradation of the episode as a single env's ``info["degradation"]``.
 """
 
@@ -40,7 +41,6 @@ from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
     CMD_HEADING,
     CMD_SPEED,
-    FAILURES,
     N_CMD,
     N_NAV,
     NAV_HEADING,
@@ -58,6 +58,13 @@ from fin_env.envs.rows import (
 )
 from fin_env.envs.spaces import Obs, check_action_finite, clip_action
 from fin_env.envs.task_kernels import task_step_batch, task_step_row
+from fin_env.envs.vector_info import (
+    NAV_INFO_COLUMNS,
+    DegradationInfo,
+    nav_info_columns,
+    position_columns,
+    termination_reasons,
+)
 from fin_env.seeding import ChildGenerators
 from fin_env.sensing.attitude_batch import attitude_row
 from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, BatchInertialNavigation, navigation_row, supports
@@ -503,7 +510,6 @@ def _lane_scratch(n_sub: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 _CHUNK = 16  # vehicles per parallel task (one scratch allocation each)
-_FAILURE_NAMES = np.array(FAILURES, dtype=object)  # failure code → termination_reason (None for 0)
 
 INFO_COLUMNS = (
     "time_s",
@@ -738,6 +744,7 @@ class FinUUVVectorEnv(VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._needs_reset = np.zeros(n, dtype=np.bool_)
         self._degradations: list[ActiveDegradation] = [ActiveDegradation.nominal(t.fin_names)] * n
+        self._degradation_info = DegradationInfo(self._degradations)  # the batched info["degradation"]
         self._children: list[ChildGenerators | None] = [None] * n  # each sub-env's episode generators
         self._obs = np.zeros((n, len(Obs) + 3 * nf), dtype=np.float32)
         self._all = np.ones(n, dtype=np.bool_)
@@ -762,11 +769,13 @@ class FinUUVVectorEnv(VectorEnv):
             self.plant.time_s,
             float(self.cycle_s),
         )
+        self._table_info_keys = (*(f"reward_{name}" for name in self._term_names), "is_success", *INFO_COLUMNS)
         self.dense_info_keys: tuple[str, ...] = (
-            *(f"reward_{name}" for name in self._term_names),
-            "is_success",
-            *INFO_COLUMNS,
-        )  # the step info keys present for every sub-env (all-True masks), as arrays over sub-envs
+            *self._table_info_keys,
+            *NAV_INFO_COLUMNS,
+            "position_ned_m",
+            "degradation",
+        )  # the step info keys present for every sub-env (all-True masks): the single env's step keys, batched
         self._dense_masks = {f"_{key}": self._all for key in self.dense_info_keys}
         # the step info keys present for some sub-envs only (with their ``_key`` masks), besides the final ones
         self.sparse_info_keys: tuple[str, ...] = ("termination_reason",)
@@ -833,6 +842,7 @@ class FinUUVVectorEnv(VectorEnv):
             episode_rngs.append(episode_rng)
         if rows.size == 0:
             return
+        self._degradation_info.update(rows.tolist(), degradations)
         nominal = nominal_degradation(t.fin_names)
         if all(d is nominal for d in degradations):  # no degradation spec (the usual case): whole-row fills
             self._efficiency[rows], self._stuck[rows], self._stuck_action[rows], self._bias_offset[rows] = 1, 0, 0, 0
@@ -867,8 +877,8 @@ class FinUUVVectorEnv(VectorEnv):
         next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
         outcomes, n_failed, n_done = self._advance(actions)
         rewards, terminated, truncated, success, columns = outcomes
-        info = self._step_info(success, columns, n_failed)
         skip = self._skip
+        info = self._step_info(success, columns, terminated & ~skip)
         if next_step and skip.any():
             rows = np.flatnonzero(skip)
             self._reset_rows(rows, [None] * self.num_envs, {})
@@ -1103,21 +1113,25 @@ class FinUUVVectorEnv(VectorEnv):
             )
         return command
 
-    def _step_info(self, success: np.ndarray, columns: np.ndarray, n_failed: int) -> dict[str, Any]:
-        """The step's info: arrays over sub-envs with all-True ``_key`` masks (``termination_reason`` where one).
+    def _step_info(self, success: np.ndarray, columns: np.ndarray, terminated: np.ndarray) -> dict[str, Any]:
+        """The step's info: the single env's step keys as arrays over sub-envs, with ``_key`` masks.
 
-        The keys with all-True masks are ``dense_info_keys``, in that order.
+        The keys with all-True masks are ``dense_info_keys``, in that order; ``termination_reason`` (a failure's
+        name or ``"success"``) is there for the sub-envs that ``terminated`` (``vector_info``).
         """
-        info = dict(zip(self.dense_info_keys, (*self._terms.copy().T, success, *columns.T), strict=True))
+        info = dict(zip(self._table_info_keys, (*self._terms.copy().T, success, *columns.T), strict=True))
+        info.update(zip(NAV_INFO_COLUMNS, nav_info_columns(self._truth, self._est).T, strict=True))
+        info["position_ned_m"] = position_columns(self._truth)
+        info["degradation"] = self._degradation_info.batched()
         info.update(self._dense_masks)
-        if n_failed:
-            failed = self._failure > 0
-            info["termination_reason"], info["_termination_reason"] = _FAILURE_NAMES[self._failure], failed
+        reasons = termination_reasons(self._failure, terminated)
+        if reasons is not None:
+            info["termination_reason"], info["_termination_reason"] = reasons
         return info
 
     def degradation(self, index: int) -> dict[str, Any]:
         """Sub-env ``index``'s degradation this episode, as a single env's ``info["degradation"]`` reports it."""
-        return self._degradations[index].as_dict()
+        return self._degradation_info.row(index)
 
     def set_degradation(self, degradation: Any) -> None:
         """Replace the degradation spec of every sub-env for all following episodes."""

@@ -219,6 +219,15 @@ def test_sb3_adapter_trains_ppo_and_follows_sb3_conventions():
     np.testing.assert_array_equal(first, make_sb3_vec_env("FinUUV-Straight-v0", n_envs=2, seed=5).reset())
 
 
+def _sub_env_info(info: dict, i: int) -> dict:
+    """Sub-env i's entries of a batched info (the keys its ``_key`` masks mark; nested dicts likewise)."""
+    return {
+        k: _sub_env_info(v, i) if isinstance(v, dict) else v[i]
+        for k, v in info.items()
+        if not k.startswith(("_", "final")) and info[f"_{k}"][i]
+    }
+
+
 def test_sb3_adapter_infos_carry_every_info_key_of_the_vector_env_per_sub_env():
     from fin_env.envs.sb3 import FinUUVSB3VecEnv
 
@@ -239,9 +248,11 @@ def test_sb3_adapter_infos_carry_every_info_key_of_the_vector_env_per_sub_env():
         _, _, terminated, truncated, info = venv.step(actions)
         np.testing.assert_array_equal(dones, terminated | truncated)
         for i in range(6):
-            expected = {k: info[k][i] for k in info if not k.startswith(("_", "final")) and info[f"_{k}"][i]}
+            expected = _sub_env_info(info, i)
             got = {k: v for k, v in infos[i].items() if k not in ("terminal_observation", "TimeLimit.truncated")}
-            assert got == expected
+            assert got.keys() == expected.keys()
+            assert all(np.array_equal(got[k], expected[k]) for k in got if k != "degradation")
+            assert got["degradation"] == expected["degradation"]
             assert picked_infos[i].keys() - {"terminal_observation", "TimeLimit.truncated"} == {
                 k for k in ("is_success", "termination_reason") if k in expected
             }
