@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from fin_env.config import ConfigError, load_vehicle
+from fin_env.config import ConfigError, load_vehicle, read_yaml, require_mapping
 
 __all__ = ["bundled_policies", "checkpoint_vecnormalize_path", "load_trained_policy"]
 
@@ -47,13 +47,17 @@ def load_trained_policy(name: str) -> Any:
     if not residual.is_file():
         residual = path.with_name("residual.yml")
     if residual.is_file():
-        import yaml
-
         from agents.residual import ResidualPolicy
         from fin_env.envs import default_vehicle
 
-        meta = yaml.safe_load(residual.read_text())
-        return ResidualPolicy(model, load_vehicle(default_vehicle(meta["env"])), float(meta["scale"]))
+        meta = require_mapping(read_yaml(residual), residual, "a residual-policy file")
+        try:
+            env_id, scale = str(meta["env"]), float(meta["scale"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"{residual}: needs 'env' (an ID) and 'scale' (a number); {type(exc).__name__}: {exc}"
+            ) from None
+        return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), scale)
     return model
 
 
@@ -76,8 +80,23 @@ def _attach_normalizer(model: Any, path: Path) -> Any:
     if stats.is_file():
         import pickle
 
-        with stats.open("rb") as handle:
-            normalizer = pickle.load(handle)
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        try:
+            with stats.open("rb") as handle:
+                normalizer = pickle.load(handle)
+        except (
+            pickle.UnpicklingError,
+            EOFError,
+            AttributeError,
+            ImportError,
+            IndexError,
+            TypeError,
+            ValueError,
+        ) as exc:
+            raise ConfigError(f"{stats}: not a VecNormalize pickle ({type(exc).__name__}: {exc})") from None
+        if not isinstance(normalizer, VecNormalize):
+            raise ConfigError(f"{stats}: not a VecNormalize pickle (it holds a {type(normalizer).__name__})")
         normalizer.training = False
         normalizer.norm_reward = False
         model.vec_normalize = normalizer

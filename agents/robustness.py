@@ -36,7 +36,7 @@ import numpy as np
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from fin_env.config import ConfigError, StrictModel, format_validation_error
+from fin_env.config import ConfigError, StrictModel, format_validation_error, read_yaml
 
 __all__ = [
     "BACKENDS",
@@ -269,10 +269,7 @@ def load_robustness_config(path: str | Path | None = None, **overrides: Any) -> 
         source = str(file)
         if not file.is_file():
             raise ConfigError(f"--config {file}: no such file")
-        try:
-            data = yaml.safe_load(file.read_text())
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{source}: not valid YAML ({exc})") from None
+        data = read_yaml(file)
         data = {} if data is None else data
     if isinstance(data, dict):
         data = {**data, **{k: v for k, v in overrides.items() if v is not None}}

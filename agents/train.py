@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 from pydantic import Field, ValidationError
 
-from fin_env.config import ConfigError, StrictModel, format_validation_error
+from fin_env.config import ConfigError, StrictModel, format_validation_error, read_yaml, require_mapping
 
 __all__ = ["Hyperparams", "LinearSchedule", "TrainResult", "load_hyperparams", "resolve_schedules", "train"]
 
@@ -83,7 +83,7 @@ def load_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None
     path = Path(conf_file) if conf_file else CONFIG_DIR / f"{algo}.yml"
     if not path.is_file():
         raise ConfigError(f"hyperparameter file {str(path)!r} does not exist")
-    data = yaml.safe_load(path.read_text()) or {}
+    data = require_mapping(read_yaml(path) or {}, path, "a hyperparameter file (env ID → entry)")
     if env_id in data:
         entry = data[env_id]
     elif "default" in data:

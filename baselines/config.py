@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
 from pydantic import Field, ValidationError, model_validator
 
-from fin_env.config import ConfigError, StrictModel, format_validation_error
+from fin_env.config import ConfigError, StrictModel, format_validation_error, read_yaml
 
 __all__ = ["CruiseGains", "HoverGains", "LoopGains", "MembershipGains", "load_gains"]
 
@@ -76,10 +75,9 @@ class MembershipGains(StrictModel):
 def load_gains(path: str | Path | None = None) -> MembershipGains:
     """Load and validate the gains (default: the shipped ``membership_gains.yaml``)."""
     source = Path(path) if path is not None else GAINS_FILE
+    if not source.is_file():
+        raise ConfigError(f"gains file {str(source)!r} does not exist")
     try:
-        data = yaml.safe_load(source.read_text())
-        return MembershipGains.model_validate(data)
-    except FileNotFoundError:
-        raise ConfigError(f"gains file {str(source)!r} does not exist") from None
+        return MembershipGains.model_validate(read_yaml(source))
     except ValidationError as exc:
         raise ConfigError(format_validation_error(str(source), exc)) from None

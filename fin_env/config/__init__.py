@@ -4,7 +4,7 @@
 models. Code below this package receives typed, frozen objects and never re-checks them.
 """
 
-from fin_env.config.base import ConfigError, StrictModel, format_validation_error
+from fin_env.config.base import ConfigError, StrictModel, format_validation_error, read_yaml, require_mapping
 from fin_env.config.sensing import (
     AccelerometerConfig,
     CompassConfig,
@@ -36,6 +36,8 @@ from fin_env.config.vehicle import (
 )
 
 __all__ = [
+    "read_yaml",
+    "require_mapping",
     "KINEMATICS_SET_NAMES",
     "AddedMass",
     "AnalyticKinematicsSet",

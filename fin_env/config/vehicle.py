@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import (
     Discriminator,
     Field,
@@ -26,7 +25,7 @@ from pydantic import (
     model_validator,
 )
 
-from fin_env.config.base import ConfigError, StrictModel, format_validation_error
+from fin_env.config.base import ConfigError, StrictModel, format_validation_error, read_yaml, require_mapping
 
 __all__ = [
     "AddedMass",
@@ -395,12 +394,7 @@ def _resolve_source(vehicle: str | Path) -> Path:
 
 def _read_yaml_mapping(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     """Read a vehicle YAML, resolving ``base:`` (another vehicle it extends) by deep merge."""
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: a vehicle file must be a mapping of fields, got {type(data).__name__}")
+    data = require_mapping(read_yaml(path), path, "a vehicle file")
     base = data.pop("base", None)
     if base is None:
         return data
