@@ -36,6 +36,7 @@ import numpy as np
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
+from agents.shipped import CONFIG_DIR
 from fin_env.config import ConfigError, StrictModel, format_validation_error, read_yaml
 
 __all__ = [
@@ -63,7 +64,7 @@ __all__ = [
 
 TRAINING_SEED_LIMIT = 1_000_000  # training seeds are < this (agents.train.TRAIN_SEED_LIMIT); evaluation seeds ≥ it
 DEFAULT_SEED_BASE = 10_000_000
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "robustness.yaml"
+DEFAULT_CONFIG = CONFIG_DIR / "robustness.yaml"
 BUILTIN_POLICIES = ("membership", "random")
 BACKENDS = ("local", "ray")  # how cells are run: worker processes on this machine, or Ray tasks
 FAILURE_REASONS = ("numerical", "attitude", "surfaced", "too_deep")

@@ -18,11 +18,11 @@ from typing import Any
 import yaml
 from pydantic import Field, ValidationError
 
+from agents.shipped import CONFIG_DIR
 from fin_env.config import ConfigError, StrictModel, format_validation_error, read_yaml, require_mapping
 
 __all__ = ["Hyperparams", "LinearSchedule", "TrainResult", "load_hyperparams", "resolve_schedules", "train"]
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 ALGOS = ("ppo", "sac")
 TRAIN_SEED_LIMIT = 1_000_000  # training seeds stay below this; evaluation seeds are drawn above it
 
