@@ -6,6 +6,7 @@ tracking metrics from ``info`` (success, heading and speed error, attitude, ener
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -78,12 +79,15 @@ def evaluate(
     degradation: Any = None,
     env_kwargs: dict[str, Any] | None = None,
     deterministic: bool = True,
+    record_dir: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run ``episodes`` seeded episodes (seeds ``seed``, ``seed + 1``, ...) through SB3's ``evaluate_policy``.
 
+    ``record_dir``: save every episode flown there (``fin_env.envs.record.RecordEpisode``; ``fin-env replay``).
+
     Returns:
         ``mean_reward, std_reward, success_rate, mean_heading_error_deg, mean_speed_error_mps,
-        max_attitude_deg, mean_episode_length, episodes`` and the per-episode lists.
+        max_attitude_deg, mean_episode_length, episodes`` and the per-episode lists (and ``recordings``, the files).
     """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.evaluation import evaluate_policy
@@ -93,7 +97,16 @@ def evaluate(
     kwargs = dict(env_kwargs or {})
     if degradation is not None:
         kwargs["degradation"] = degradation
-    vec = make_vec_env(env_id, n_envs=1, seed=seed, env_kwargs=kwargs)
+    recorders: list[Any] = []
+    make: Any = env_id
+    if record_dir is not None:  # the recorder inside SB3's Monitor, so it saves the env's own infos
+        from fin_env.envs.record import RecordEpisode
+
+        def make(**env_kwargs: Any) -> gym.Env[Any, Any]:
+            recorders.append(RecordEpisode(gym.make(env_id, **env_kwargs), record_dir))
+            return recorders[-1]
+
+    vec = make_vec_env(make, n_envs=1, seed=seed, env_kwargs=kwargs)
     model = load_policy(policy, vec.envs[0], seed) if isinstance(policy, str) else policy  # type: ignore[attr-defined]
     stored = getattr(model, "vec_normalize", None)
     if stored is not None:
@@ -131,4 +144,5 @@ def evaluate(
         "episodes": episodes,
         "episode_rewards": rewards_arr.tolist(),
         "episode_success": per_episode["success"],
+        **({"recordings": [str(p) for r in recorders for p in r.paths]} if record_dir is not None else {}),
     }

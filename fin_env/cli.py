@@ -298,13 +298,33 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         ]
     env_kwargs = {"vehicle": args.vehicle} if args.vehicle else {}
     result = evaluate(
-        args.policy, args.env, episodes=args.episodes, seed=args.seed, degradation=degradation, env_kwargs=env_kwargs
+        args.policy,
+        args.env,
+        episodes=args.episodes,
+        seed=args.seed,
+        degradation=degradation,
+        env_kwargs=env_kwargs,
+        record_dir=args.record,
     )
     result.update(policy=args.policy, env=args.env, seed=args.seed)
     if not args.json:
         result = {k: v for k, v in result.items() if not isinstance(v, list)}
     _emit(args, result, f"{args.policy} on {args.env}, {args.episodes} episodes from seed {args.seed}")
     return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Fly a recorded episode again from its seed and actions; confirm it bit for bit or name the first difference."""
+    from fin_env.envs.replay import replay_recording
+
+    result = replay_recording(args.file)
+    if args.json:
+        print(json.dumps(_json_safe(result.as_dict())))
+    elif result.difference is None:
+        print(f"{args.file}: {result.steps} steps replayed bit for bit")
+    else:
+        print(f"{args.file}: differs at {result.difference}")
+    return 0 if result.match else 1
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -391,6 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
         "maneuver": (cmd_maneuver, "a paper maneuver closed loop (straight, yaw, climb, hover)"),
         "paper": (cmd_paper, "the paper's acceptance table (§8), every target with its band"),
         "evaluate": (cmd_evaluate, "evaluate a policy (membership, random, a trained model) on an environment"),
+        "replay": (cmd_replay, "replay a recorded episode (evaluate --record) and check it bit for bit"),
         "train": (cmd_train, "train PPO or SAC (rl-zoo3 flags, configs/<algo>.yml, logs/<algo>/<env>_<n>/)"),
         "robustness": (cmd_robustness, "benchmark policies over degradations × severities × tasks (CSV, report)"),
         "tune": (cmd_tune, "hyperparameter search for PPO (Optuna or Ray Tune); writes a train -conf YAML"),
@@ -451,7 +472,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
     p.add_argument("--vehicle", default=None, help="override the environment's vehicle")
     p.add_argument("--degrade", action="append", metavar="FIN=EFFICIENCY", help="thrust efficiency of a fin, in [0, 1]")
+    p.add_argument("--record", metavar="DIR", default=None, help="save every episode flown to DIR (fin-env replay)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p = parsers["replay"]
+    p.add_argument("file", metavar="FILE", help="a recorded episode (.npz, from evaluate --record)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a line")
     p = parsers["train"]
     p.add_argument("--algo", required=True, choices=["ppo", "sac"], help="RL algorithm")
     p.add_argument("--env", required=True, help=f"environment ID {list(ENV_IDS)}")

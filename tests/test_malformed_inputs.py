@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -10,10 +11,12 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fin_env.cli import main
 from fin_env.config.vehicle import VEHICLE_DIR
+from fin_env.envs.record import ARRAYS, HEADER_KEYS, RECORDING_FORMAT
 
 TRAINED = Path(__file__).resolve().parent.parent / "agents" / "trained"
 TRAIN = ["train", "--algo", "ppo", "--env", "FinUUV-Straight-v0", "-n", "64", "-conf"]
@@ -67,6 +70,14 @@ def _beside_bundled_model(name: str, data: bytes) -> Callable[[Path], Path]:
     return write
 
 
+def _npz(name: str, **arrays: object) -> Callable[[Path], Path]:
+    def write(folder: Path) -> Path:
+        np.savez(folder / name, **arrays)  # type: ignore[arg-type]
+        return folder / name
+
+    return write
+
+
 # (command before the file, the file, what the message must say besides the file's path)
 CASES = {
     "vehicle-yaml-syntax": (
@@ -111,6 +122,25 @@ CASES = {
         EVALUATE,
         _beside_bundled_model("residual.yml", b"scale: 0.3\n"),
         "residual.yml: needs 'env'",
+    ),
+    "recording-not-npz": (["replay"], _text("e.npz", "not an episode"), "not a fin-env episode recording"),
+    "recording-missing-arrays": (["replay"], _npz("e.npz", header=np.array("{}")), "missing .*'actions'"),
+    "recording-header-json": (
+        ["replay"],
+        _npz("e.npz", header=np.array("{"), infos=np.array("[]"), **dict.fromkeys(ARRAYS, np.zeros(1))),
+        "header or infos are not valid JSON",
+    ),
+    "recording-version": (
+        ["replay"],
+        _npz(
+            "e.npz",
+            header=np.array(
+                json.dumps({**dict.fromkeys(HEADER_KEYS), "format": RECORDING_FORMAT, "format_version": 99})
+            ),
+            infos=np.array("[]"),
+            **dict.fromkeys(ARRAYS, np.zeros(1)),
+        ),
+        "format_version = 99; this fin-env reads 1",
     ),
     "model-vecnormalize": (
         EVALUATE,
