@@ -175,7 +175,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     say = print if not args.quiet else (lambda *a, **k: None)
-    say("fin-env demo 1/2: the paper's acceptance table (paper-model §8), sensors and EKF in the loop", file=sys.stderr)
+    say("fin-env demo 1/3: the paper's acceptance table (paper-model §8), sensors and EKF in the loop", file=sys.stderr)
     rows, runs = paper_table(seed=0, progress=lambda key: say(f"  running {key} ...", file=sys.stderr))
     report = write_report(rows, runs, out)
     plot_thrust_drag(thrust_drag_curve(load_vehicle("two_fin")), out / "thrust_drag.png")
@@ -190,7 +190,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if not tasks:
         print("no bundled PPO policy installed: skipping the controller-vs-RL sweep", file=sys.stderr)
         return 0
-    say("fin-env demo 2/2: membership controller vs bundled PPO, left-fin thrust 1.0 → 0.2", file=sys.stderr)
+    if "ppo-straight" in bundled_policies() and not args.no_video:
+        say("fin-env demo 2/3: a video of the controller and the bundled PPO, left fin at 0.3 thrust", file=sys.stderr)
+        _demo_video(out, report, progress=not args.quiet)
+    say("fin-env demo 3/3: membership controller vs bundled PPO, left-fin thrust 1.0 → 0.2", file=sys.stderr)
     config = load_robustness_config(
         None,
         policies=["membership", "ppo-{task}"],
@@ -204,6 +207,27 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"{Path(result['report']).resolve()}"
     )
     return 0
+
+
+def _demo_video(out: Path, report: Path, progress: bool) -> None:
+    """The demo's side-by-side video (membership | ppo-straight, left fin at η = 0.3), linked from ``report``."""
+    from agents.side_by_side import link_video, side_by_side_video
+
+    weak = {"degradation": [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.3}]}
+    policies = ["membership", "ppo-straight"]
+    try:
+        video = side_by_side_video(
+            out / "controller_vs_ppo.mp4", "FinUUV-Straight-v0", policies, weak, seed=0, progress=progress
+        )
+    except ConfigError as exc:  # imageio / imageio-ffmpeg not installed: the rest of the demo still runs
+        print(f"  skipping the video: {exc}", file=sys.stderr)
+        return
+    caption = (
+        "FinUUV-Straight-v0, seed 0, the left fin at 0.3 of its thrust: the membership controller (left) and the "
+        "bundled PPO (right) fly the same episode; one frame per fin cycle, in simulated time."
+    )
+    link_video(report, video, "Video: controller vs bundled PPO with a weak left fin", caption)
+    print(f"video: {video.resolve()}")
 
 
 def cmd_ekf(args: argparse.Namespace) -> int:
@@ -317,9 +341,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """Fly a recorded episode again from its seed and actions; confirm it bit for bit or name the first difference."""
     from fin_env.envs.replay import replay_recording
 
-    result = replay_recording(args.file)
+    result = replay_recording(args.file, video=args.video, progress=args.video is not None and not args.json)
     if args.json:
-        print(json.dumps(_json_safe(result.as_dict())))
+        print(json.dumps(_json_safe({**result.as_dict(), **({"video": args.video} if args.video else {})})))
     elif result.difference is None:
         print(f"{args.file}: {result.steps} steps replayed bit for bit")
     else:
@@ -411,7 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
         "maneuver": (cmd_maneuver, "a paper maneuver closed loop (straight, yaw, climb, hover)"),
         "paper": (cmd_paper, "the paper's acceptance table (§8), every target with its band"),
         "evaluate": (cmd_evaluate, "evaluate a policy (membership, random, a trained model) on an environment"),
-        "replay": (cmd_replay, "replay a recorded episode (evaluate --record) and check it bit for bit"),
+        "replay": (cmd_replay, "replay a recorded episode (evaluate --record), check it bit for bit; --video"),
         "train": (cmd_train, "train PPO or SAC (rl-zoo3 flags, configs/<algo>.yml, logs/<algo>/<env>_<n>/)"),
         "robustness": (cmd_robustness, "benchmark policies over degradations × severities × tasks (CSV, report)"),
         "tune": (cmd_tune, "hyperparameter search for PPO (Optuna or Ray Tune); writes a train -conf YAML"),
@@ -476,6 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["replay"]
     p.add_argument("file", metavar="FILE", help="a recorded episode (.npz, from evaluate --record)")
+    p.add_argument("--video", metavar="OUT", default=None, help="also write the replay as OUT.mp4 or OUT.gif")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a line")
     p = parsers["train"]
     p.add_argument("--algo", required=True, choices=["ppo", "sac"], help="RL algorithm")
@@ -527,6 +552,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=20, help="episodes per cell of the controller-vs-RL sweep (20)")
     p.add_argument("--jobs", type=int, default=2, help="processes for the sweep (default 2)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--no-video", action="store_true", help="skip the controller-vs-PPO video")
     p = parsers["ekf"]
     _add_common(p)
     p.add_argument("--duration", type=_positive_float, default=30.0, help="simulated seconds (default 30)")

@@ -39,16 +39,19 @@ class SnapshotError(ConfigError):
     """A snapshot that does not fit the object it is restored into (another vehicle, task or format version)."""
 
 
-def plain(value: Any) -> Any:
-    """A copy of ``value`` made of NumPy arrays and plain Python values only (tuples become lists)."""
+def plain(value: Any, arrays_as_lists: bool = False) -> Any:
+    """A copy of ``value`` made of NumPy arrays and plain Python values only (tuples become lists).
+
+    ``arrays_as_lists``: arrays become (nested) lists too, so the copy is JSON-ready.
+    """
     if isinstance(value, np.ndarray):
-        return value.copy()
+        return value.tolist() if arrays_as_lists else value.copy()
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, Mapping):
-        return {str(k): plain(v) for k, v in value.items()}
+        return {str(k): plain(v, arrays_as_lists) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [plain(v) for v in value]
+        return [plain(v, arrays_as_lists) for v in value]
     if value is None or isinstance(value, bool | int | float | str):
         return value
     raise TypeError(f"snapshot: {type(value).__name__} is not a plain value")

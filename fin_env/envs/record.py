@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, SupportsFloat
 
@@ -24,7 +23,7 @@ import numpy as np
 import fin_env
 from fin_env.config import ConfigError
 from fin_env.envs.base import FinUUVEnv
-from fin_env.snapshot import generator_state
+from fin_env.snapshot import generator_state, plain
 
 __all__ = ["RECORDING_FORMAT", "RECORDING_VERSION", "Recording", "RecordEpisode", "read_recording", "to_json"]
 
@@ -36,15 +35,7 @@ HEADER_KEYS = ("format", "format_version", "fin_env_version", "env_id", "max_epi
 
 def to_json(value: Any) -> Any:
     """``value`` (an info dict, options, …) as JSON-ready Python values: arrays become lists, NumPy scalars Python's."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Mapping):
-        return {str(k): to_json(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [to_json(v) for v in value]
-    return value
+    return plain(value, arrays_as_lists=True)
 
 
 def env_arguments(env: FinUUVEnv) -> dict[str, Any]:

@@ -81,8 +81,10 @@ class ReplayResult:
         return {"file": str(self.path), "steps": self.steps, "match": self.match, "first_difference": first}
 
 
-def make_recorded_env(recording: Recording, source: str | Path = "recording") -> gym.Env[Any, Any]:
-    """The environment a recording was flown in, built from its header (no rendering)."""
+def make_recorded_env(
+    recording: Recording, source: str | Path = "recording", render_mode: str | None = None
+) -> gym.Env[Any, Any]:
+    """The environment a recording was flown in, built from its header (``render_mode`` changes no number)."""
     header = recording.header
     kwargs = dict(header["env_kwargs"])
     try:
@@ -92,7 +94,7 @@ def make_recorded_env(recording: Recording, source: str | Path = "recording") ->
     env_id = header["env_id"]
     if env_id not in gym.registry:
         raise ConfigError(f"{source}: env_id {env_id!r} is not registered (import the package that defines it)")
-    return gym.make(env_id, max_episode_steps=header["max_episode_steps"], **kwargs)
+    return gym.make(env_id, max_episode_steps=header["max_episode_steps"], render_mode=render_mode, **kwargs)
 
 
 def _bits(value: Any) -> np.ndarray:
@@ -123,15 +125,27 @@ def _first_info_difference(step: int, recorded: dict[str, Any], replayed: dict[s
     return None
 
 
-def replay_recording(path: str | Path) -> ReplayResult:
+def replay_recording(path: str | Path, video: str | Path | None = None, progress: bool = False) -> ReplayResult:
     """Re-simulate the recording at ``path`` from its seed and actions and compare it bit for bit.
 
+    Args:
+        path: the recording.
+        video: also write the replay as a video (``.mp4`` or ``.gif``, ``fin_env.video``): one ``rgb_array``
+            frame per fin cycle, played in simulated time; it ends where a difference is found.
+        progress: a progress bar for the video on stderr.
+
     Raises:
-        ConfigError: for a file that is not a readable recording (``read_recording``).
+        ConfigError: for a file that is not a readable recording (``read_recording``), or a bad video path.
     """
     path = Path(path)
     rec = read_recording(path)
-    env = make_recorded_env(rec, path)
+    env = make_recorded_env(rec, path, render_mode=None if video is None else "rgb_array")
+    writer = None
+    if video is not None:
+        from fin_env.video import VideoWriter
+
+        cycle_s = float(env.unwrapped.plant.cycle_s)  # type: ignore[attr-defined]
+        writer = VideoWriter(video, fps=1.0 / cycle_s, total=rec.steps + 1, progress=progress)
     header, arrays = rec.header, rec.arrays
     n_fins = int(env.unwrapped.n_fins)  # type: ignore[attr-defined]
     obs_labels = (*OBSERVATION_NAMES, *(f"previous_action_{i}" for i in range(3 * n_fins)))
@@ -156,6 +170,10 @@ def replay_recording(path: str | Path) -> ReplayResult:
             )
             if found is not None:
                 return ReplayResult(path, step, found)
+            if writer is not None:
+                writer.add(env.render())  # type: ignore[arg-type]
     finally:
+        if writer is not None:
+            writer.close()
         env.close()
     return ReplayResult(path, rec.steps, None)
