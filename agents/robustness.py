@@ -36,7 +36,8 @@ import numpy as np
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from fin_env.config import ConfigError, StrictModel, format_validation_error
+from agents.shipped import CONFIG_DIR
+from fin_env.config import ConfigError, StrictModel, format_validation_error, read_yaml
 
 __all__ = [
     "BACKENDS",
@@ -63,7 +64,7 @@ __all__ = [
 
 TRAINING_SEED_LIMIT = 1_000_000  # training seeds are < this (agents.train.TRAIN_SEED_LIMIT); evaluation seeds ≥ it
 DEFAULT_SEED_BASE = 10_000_000
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "robustness.yaml"
+DEFAULT_CONFIG = CONFIG_DIR / "robustness.yaml"
 BUILTIN_POLICIES = ("membership", "random")
 BACKENDS = ("local", "ray")  # how cells are run: worker processes on this machine, or Ray tasks
 FAILURE_REASONS = ("numerical", "attitude", "surfaced", "too_deep")
@@ -260,10 +261,7 @@ def load_robustness_config(path: str | Path | None = None, **overrides: Any) -> 
     source = str(file)
     if not file.is_file():
         raise ConfigError(f"--config {file}: no such file")
-    try:
-        data: Any = yaml.safe_load(file.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML ({exc})") from None
+    data: Any = read_yaml(file)
     data = {} if data is None else data
     if isinstance(data, dict):
         data = {**data, **{k: v for k, v in overrides.items() if v is not None}}
