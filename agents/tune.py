@@ -237,16 +237,19 @@ def run_trial(setup: TrialSetup, values: dict[str, Any]) -> Generator[Evaluation
     """
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
 
     import fin_env  # noqa: F401  (registers the IDs in a fresh worker)
-    from agents.train import TRAIN_SEED_LIMIT, resolve_schedules, resolve_wrapper
+    from agents.train import TRAIN_SEED_LIMIT, _configured_callbacks, resolve_schedules, resolve_wrapper
 
     params = setup.hyperparams(values)
     wrapper, wrapper_kwargs = resolve_wrapper(params["env_wrapper"])
+    vec_wrapper, vec_wrapper_kwargs = resolve_wrapper(params.get("vec_env_wrapper"))
+    callbacks = _configured_callbacks(params.get("callback"))
     vec_kwargs: dict[str, Any] = {
         "env_kwargs": params["env_kwargs"],
         "wrapper_class": wrapper,
@@ -257,6 +260,8 @@ def run_trial(setup: TrialSetup, values: dict[str, Any]) -> Generator[Evaluation
     torch.set_num_threads(1)
     env: Any = make_vec_env(setup.env_id, n_envs=params["n_envs"], seed=setup.seed, **vec_kwargs)
     eval_env: Any = make_vec_env(setup.env_id, n_envs=1, seed=eval_seed, **vec_kwargs)
+    if vec_wrapper is not None:  # inside VecNormalize, as in fin-env train
+        env, eval_env = vec_wrapper(env, **vec_wrapper_kwargs), vec_wrapper(eval_env, **vec_wrapper_kwargs)
     try:
         normalize = params["normalize"]
         if normalize:
@@ -276,7 +281,11 @@ def run_trial(setup: TrialSetup, values: dict[str, Any]) -> Generator[Evaluation
         for step in range(1, setup.evaluations + 1):
             target = step * setup.steps_per_trial // setup.evaluations
             if target > model.num_timesteps:
-                model.learn(total_timesteps=target - model.num_timesteps, reset_num_timesteps=False)
+                model.learn(
+                    total_timesteps=target - model.num_timesteps,
+                    reset_num_timesteps=False,
+                    callback=CallbackList(callbacks) if callbacks else None,
+                )
             if normalize:
                 sync_envs_normalization(env, eval_env)
             eval_env.seed(eval_seed)  # the same episodes at every evaluation and in every trial
@@ -428,7 +437,8 @@ def _builtin(value: Any) -> Any:
 
 def zoo_entry(params: dict[str, Any]) -> dict[str, Any]:
     """A ``Hyperparams.model_dump()``-shaped mapping as an rl-zoo3 entry (algorithm kwargs at the top level)."""
-    entry = {k: v for k, v in params.items() if k != "algo_kwargs" and not (k == "env_wrapper" and v is None)}
+    optional = ("env_wrapper", "vec_env_wrapper", "callback")
+    entry = {k: v for k, v in params.items() if k != "algo_kwargs" and not (k in optional and v is None)}
     entry.update(params["algo_kwargs"])
     return _builtin(entry)
 

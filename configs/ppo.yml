@@ -71,7 +71,6 @@ FinUUV-Turn-v0:                    # the bundled ppo-turn
 
 FinUUV-Climb-v0:                   # the bundled ppo-climb
   <<: *default
-  n_timesteps: !!float 2e6
   env_kwargs:
     # heading at the default 0.5 let the residual trade heading for speed: 2.5 deg worse than the controller's 0.04
     reward_weights: {heading: 5.0, action_rate: 0.5}
@@ -81,8 +80,11 @@ FinUUV-Hover-v0:                   # the bundled ppo-hover (no native vector env
   <<: *default
   n_envs: 8
   n_steps: 512
+  vec_env_wrapper:
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 1.0}
   env_kwargs:
-    reward_weights: {action_rate: 0.5}
+    # heading at the default 0.5 and a residual penalty of 0.5: heading 0.03-0.8 deg worse than the controller's
+    reward_weights: {heading: 3.0, action_rate: 0.5}
     degradation: *faults_wide
 
 FinUUV-Waypoint-v0:                # the bundled ppo-waypoint (DummyVecEnv)

@@ -167,14 +167,21 @@ def test_bad_backend_settings_name_the_field_value_and_range(
             load_tune_settings(env_id=STRAIGHT, **change)
 
 
-def test_search_space_starts_from_the_zoo_entry_and_fits_the_budget() -> None:
+def test_search_space_starts_from_the_zoo_entry_and_fits_the_budget(tmp_path: Path) -> None:
     from agents.train import load_hyperparams
     from agents.tune import SEARCH_SPACE, SearchSpace, TrialSetup, zoo_entry
 
     names = [p.name for p in SEARCH_SPACE]
     for name in ("learning_rate", "n_steps", "batch_size", "gamma", "gae_lambda", "ent_coef", "net_width"):
         assert name in names
-    base = load_hyperparams("ppo", "FinUUV-Climb-v0").model_dump()  # the shipped default entry
+    conf = tmp_path / "ppo.yml"
+    conf.write_text(
+        "FinUUV-Climb-v0:\n  n_envs: 4\n  n_timesteps: 3.0e+5\n  normalize: true\n  n_steps: 512\n  batch_size: 256\n"
+        "  n_epochs: 10\n  gamma: 0.98\n  gae_lambda: 0.95\n  learning_rate: 3.0e-4\n  clip_range: 0.2\n"
+        "  ent_coef: 0.0\n  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}\n"
+        "FinUUV-Straight-v0:\n  n_timesteps: 1.0e+6\n  learning_rate: lin_3e-4\n"
+    )
+    base = load_hyperparams("ppo", "FinUUV-Climb-v0", conf).model_dump()
     full = SearchSpace.for_budget(4, 10_000)
     assert full.start_point(base) == {
         "learning_rate": 3e-4,
@@ -186,7 +193,7 @@ def test_search_space_starts_from_the_zoo_entry_and_fits_the_budget() -> None:
         "clip_range": 0.2,
         "net_width": 64,
     }
-    scheduled = load_hyperparams("ppo", STRAIGHT).model_dump()  # learning_rate: lin_3e-4, a schedule, not a point
+    scheduled = load_hyperparams("ppo", STRAIGHT, conf).model_dump()  # lin_3e-4: a schedule, not a point
     assert scheduled["algo_kwargs"]["learning_rate"] == "lin_3e-4"
     assert "learning_rate" not in full.start_point(scheduled)
     tiny = SearchSpace.for_budget(4, 1024)  # rollouts of 4 envs must fit 1024 steps between evaluations
@@ -198,7 +205,7 @@ def test_search_space_starts_from_the_zoo_entry_and_fits_the_budget() -> None:
     assert params["policy_kwargs"] == {"net_arch": [32, 32], "log_std_init": -1.0}
     entry = zoo_entry(params)
     assert entry["learning_rate"] == 1e-4 and entry["n_epochs"] == 10 and "algo_kwargs" not in entry
-    assert entry["env_kwargs"] == base["env_kwargs"] and "env_wrapper" not in entry
+    assert entry["env_kwargs"] == base["env_kwargs"] and "env_wrapper" not in entry and "callback" not in entry
 
 
 # --------------------------------------------------------------------------------------------------------------------
