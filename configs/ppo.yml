@@ -91,6 +91,8 @@ FinUUV-Waypoint-v0:                # the bundled ppo-waypoint (DummyVecEnv)
   <<: *default
   n_envs: 8
   n_steps: 512
+  vec_env_wrapper:                 # penalty 0.5: speed error 0.002-0.013 m/s worse than the controller's in most cells
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 1.0}
   env_kwargs:
     reward_weights: {action_rate: 0.5}
     degradation: *faults

@@ -178,6 +178,13 @@ def test_lin_schedules_decay_linearly_and_bad_ones_name_the_field(tmp_path: Path
             load_hyperparams("ppo", "FinUUV-Straight-v0", conf)
 
 
+def test_a_bundled_ppo_policy_for_every_task() -> None:
+    from fin_env import ENV_IDS
+
+    tasks = [env_id.removeprefix("FinUUV-").rsplit("-v", 1)[0].lower() for env_id in ENV_IDS]
+    assert {f"ppo-{task}" for task in tasks} <= set(bundled_policies())
+
+
 @pytest.mark.parametrize("name", bundled_policies())
 def test_every_bundled_policy_loads_by_name(name: str, capsys: pytest.CaptureFixture[str]) -> None:
     from agents.residual import ResidualPolicy

@@ -1,0 +1,2 @@
+env: FinUUV-Climb-v0
+scale: 0.3

@@ -1,0 +1,2 @@
+env: FinUUV-Hover-v0
+scale: 0.3

@@ -1,0 +1,2 @@
+env: FinUUV-Waypoint-v0
+scale: 0.3
