@@ -56,10 +56,13 @@ def test_train_2048_steps_writes_the_zoo_layout(
         assert (run / name).is_file(), name
     with (run / "best_model_vecnormalize.pkl").open("rb") as handle:
         best_stats = pickle.load(handle)
+    from agents.residual import ResidualPolicy
+
     best = load_trained_policy(str(run / "best_model.zip"))  # evaluated on the statistics it was saved with
-    np.testing.assert_array_equal(best.vec_normalize.obs_rms.mean, best_stats.obs_rms.mean)
+    assert isinstance(best, ResidualPolicy)  # the shipped recipe learns a residual on the controller
+    np.testing.assert_array_equal(best.model.vec_normalize.obs_rms.mean, best_stats.obs_rms.mean)
     evaluations = np.load(run / "evaluations.npz")
-    assert list(evaluations["timesteps"]) == [1024, 2048]
+    assert list(evaluations["timesteps"]) == list(range(1024, result["timesteps"] + 1, 1024))
     config = yaml.safe_load((run / "config.yml").read_text())
     assert config["FinUUV-Straight-v0"]["env_kwargs"]["degradation"][0]["fin"] == "random"
     assert list((tmp_path / "tb").glob("FinUUV-Straight-v0_ppo_*"))
@@ -67,7 +70,7 @@ def test_train_2048_steps_writes_the_zoo_layout(
     assert main(["evaluate", "--policy", str(run / "FinUUV-Straight-v0.zip"), "--episodes", "2", "--json"]) == 0
     assert "mean_reward" in json.loads(capsys.readouterr().out)
     model = load_trained_policy(str(run / "FinUUV-Straight-v0.zip"))
-    assert model.vec_normalize is not None  # the VecNormalize statistics travel with the model
+    assert model.model.vec_normalize is not None  # the VecNormalize statistics travel with the model
 
 
 def test_resume_after_a_killed_run(tmp_path: Path) -> None:
@@ -145,7 +148,9 @@ def test_hyperparams_are_validated_and_never_evaluated(tmp_path: Path) -> None:
     assert params.env_kwargs["reward_weights"]["action_rate"] == 0.5 and params.policy_kwargs["net_arch"] == [128, 128]
     assert params.vec_env_wrapper == {"agents.residual.ResidualVecEnv": {"scale": 0.3, "penalty": 0.5}}
     kinds = {item["kind"] for item in params.env_kwargs["degradation"]}
-    assert len(kinds) == 9  # every degradation kind of fin_env.degradation
+    assert len(kinds) == 8 and "dead_fin" not in kinds  # every kind a two-fin vehicle can survive
+    hover = {item["kind"] for item in load_hyperparams("ppo", "FinUUV-Hover-v0").env_kwargs["degradation"]}
+    assert len(hover) == 9  # every degradation kind of fin_env.degradation
     assert load_hyperparams("ppo", "FinUUV-Hover-v0").n_envs == 8  # no native vector env: fewer envs
     assert _parse_dict_call("dict(net_arch=dict(pi=[64], vf=[32]), log_std_init=-1)") == {
         "net_arch": {"pi": [64], "vf": [32]},
