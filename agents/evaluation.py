@@ -38,7 +38,7 @@ class RandomPolicy:
 
 
 def load_policy(name: str, env: gym.Env[Any, Any], seed: int = 0) -> Any:
-    """A policy by name: ``membership``, ``random``, a bundled trained policy (``ppo-straight``) or a model .zip."""
+    """A policy by name: ``membership``, ``random``, ``mpc``/``mpc-oracle`` (planning on ``env``), a trained one."""
     from fin_env.envs.base import FinUUVEnv
 
     base: FinUUVEnv = env.unwrapped  # type: ignore[assignment]
@@ -48,6 +48,10 @@ def load_policy(name: str, env: gym.Env[Any, Any], seed: int = 0) -> Any:
         return MembershipController(base.vehicle)
     if name == "random":
         return RandomPolicy(base.action_space, seed)
+    if name in ("mpc", "mpc-oracle"):
+        from baselines.mpc import make_mpc_policy
+
+        return make_mpc_policy(name, env, seed)
     from agents.policies import load_trained_policy
 
     return load_trained_policy(name)

@@ -65,7 +65,7 @@ __all__ = [
 TRAINING_SEED_LIMIT = 1_000_000  # training seeds are < this (agents.train.TRAIN_SEED_LIMIT); evaluation seeds ≥ it
 DEFAULT_SEED_BASE = 10_000_000
 DEFAULT_CONFIG = CONFIG_DIR / "robustness.yaml"
-BUILTIN_POLICIES = ("membership", "random")
+BUILTIN_POLICIES = ("membership", "random", "mpc", "mpc-oracle")  # built from the env (the MPCs read its state)
 BACKENDS = ("local", "ray")  # how cells are run: worker processes on this machine, or Ray tasks
 FAILURE_REASONS = ("numerical", "attitude", "surfaced", "too_deep")
 # one row per episode; the order is the file's column order

@@ -71,7 +71,7 @@ from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, BatchInertialNavigatio
 from fin_env.sensing.navigation import fin_model_speed_row
 from fin_env.sensing.suite import N_TRUTH, lane_substep_truth, sense_row, sense_scratch, sense_truth_row
 
-__all__ = ["FinUUVVectorEnv", "make_climb", "make_straight", "make_turn"]
+__all__ = ["FinUUVVectorEnv", "command_row", "make_climb", "make_straight", "make_turn"]
 
 
 @jit
@@ -108,6 +108,9 @@ def _command_row(
         row_view(bias_rad, v),
     )
     return bad
+
+
+command_row = _command_row  # the actuator path of one row, public for planners that model the actuators (baselines)
 
 
 @jit

@@ -1,0 +1,409 @@
+"""Batched rollouts of K fin-action sequences on the package's own plant, scored with the task's own reward.
+
+``RolloutModel`` is what a sampling planner (``baselines.mpc``) asks "what would these K action sequences earn from
+here?". It owns one ``BatchPlant`` of K vehicles and, per call, runs for each of the H cycles of the horizon:
+
+- the env's actuator path on every rollout's action (``vector.command_row``: clip to [−1, 1], stuck fins hold their
+  command, per-fin memberships and bias β = a·β_max + offset; an actuator delay shifts the commands through the
+  env's queue, as ``FinUUVVectorEnv._delayed_commands`` does), for all K·H rows in one compiled call;
+- one ``BatchPlant.step_cycle`` over the K vehicles (the package's plant kernels; no second copy of the physics);
+- the true navigation rows and failure codes (``rows.truth_row``, ``rows.physical_failure``);
+
+then scores every rollout with the task's own reward: the compiled task kernels (``task_kernels.task_step_row``,
+Straight, Turn, Climb) or, for the tasks with Python reward hooks (Hover, Waypoint), those hooks on a scratch copy
+of the env. A rollout ends where the env's episode would: a physical failure (reward −10, then nothing) or a success
+that terminates the task. Where the planner starts (``PlanningStart``) decides the model: ``oracle_start`` is the
+env's true state with its active degradation, ``nominal_start`` the vehicle's own estimate on the nominal vehicle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from fin_env._compile import jit
+from fin_env.degradation import ActiveDegradation
+from fin_env.dynamics.batch import BatchPlant
+from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, STATE_DIM, pack_params
+from fin_env.dynamics.rigid_body import quaternion_from_euler
+from fin_env.envs.base import Commands, FinUUVEnv, split_command
+from fin_env.envs.episode_state import restore_episode_state
+from fin_env.envs.rewards import action_rate
+from fin_env.envs.rows import (
+    N_NAV,
+    NAV_DEPTH_RATE,
+    NAV_HEADING,
+    NAV_P,
+    NAV_PITCH,
+    NAV_POS,
+    NAV_ROLL,
+    NAV_SPEED,
+    physical_failure,
+    truth_row,
+)
+from fin_env.envs.task_kernels import task_step_row
+from fin_env.envs.vector import command_row
+from fin_env.snapshot import plain, restore
+
+__all__ = [
+    "FAILURE_REWARD",
+    "PlanningStart",
+    "RolloutModel",
+    "nominal_start",
+    "oracle_start",
+    "scratch_env",
+    "start_snapshot",
+    "state_from_estimate",
+]
+
+FAILURE_REWARD = -10.0  # the env's reward in the cycle a physical failure ends the episode
+
+
+@dataclass(frozen=True)
+class PlanningStart:
+    """What a plan starts from: the vehicle's state and model, and the episode's task state, at this cycle.
+
+    Attributes:
+        state: (13,) plant state ``[x, y, z, q0..q3, u, v, w, p, q, r]``.
+        params: (P,) packed plant parameters (``packing.pack_params``; the oracle's include the degradation).
+        degradation: the actuator side of the model: efficiency, stuck fins, bias offsets, delay.
+        queue: (delay_cycles, 3·n_fins) commands issued but not acting yet, oldest first.
+        snapshot: the env's ``get_state()`` (commands, task progress, success streak, step count, previous action).
+    """
+
+    state: np.ndarray
+    params: np.ndarray
+    degradation: ActiveDegradation
+    queue: np.ndarray
+    snapshot: dict[str, Any]
+
+    @property
+    def prev_action(self) -> np.ndarray:
+        """The action applied in the last cycle (the action-rate term's reference)."""
+        return np.asarray(self.snapshot["rows"]["_prev_action"], dtype=np.float64)
+
+
+def oracle_start(env: FinUUVEnv) -> PlanningStart:
+    """The true state, the true (degraded) plant and actuators, and the delay queue of ``env``, from its snapshot."""
+    snapshot = env.get_state()
+    return PlanningStart(
+        state=np.array(snapshot["plant"]["state"], dtype=np.float64),
+        params=np.array(snapshot["plant"]["params"], dtype=np.float64),
+        degradation=env.active_degradation,
+        queue=np.array(snapshot["queue"], dtype=np.float64).reshape(-1, 3 * env.n_fins),
+        snapshot=snapshot,
+    )
+
+
+def nominal_start(env: FinUUVEnv) -> PlanningStart:
+    """What an on-board planner knows: its own estimate (``env.estimate``'s row) on the nominal, undegraded vehicle."""
+    snapshot = env.get_state()
+    return PlanningStart(
+        state=state_from_estimate(np.asarray(snapshot["rows"]["_est_row"], dtype=np.float64)),
+        params=pack_params(env.vehicle, None),
+        degradation=ActiveDegradation.nominal(env.fin_names),
+        queue=np.zeros((0, 3 * env.n_fins)),
+        snapshot=snapshot,
+    )
+
+
+def start_snapshot(start: PlanningStart) -> dict[str, Any]:
+    """The env snapshot of ``start`` with the start's plant state, plant model, actuators and delay queue.
+
+    For the oracle this is the env's own snapshot; for the nominal start, a twin env restored from it flies the
+    nominal vehicle from the estimated state (its INS, commands and task progress are the env's).
+    """
+    snap = dict(start.snapshot)
+    snap["plant"] = {**snap["plant"], "state": start.state.copy(), "params": start.params.copy()}
+    snap["degradation"] = plain(dataclasses.asdict(start.degradation))
+    snap["queue"] = start.queue.copy()
+    return snap
+
+
+def scratch_env(env: FinUUVEnv) -> FinUUVEnv:
+    """A fresh env of the same task and settings (constructor arguments), for restoring snapshots into."""
+    args: Any = env._ezpickle_args
+    kwargs: Any = env._ezpickle_kwargs
+    return type(env)(*args, **kwargs)
+
+
+def state_from_estimate(est: np.ndarray) -> np.ndarray:
+    """A plant state from a navigation row: position, attitude, rates and speed; sway 0, heave from the depth rate.
+
+    ż = −u·sin θ + v·cos θ·sin φ + w·cos θ·cos φ, solved for w with v = 0.
+    """
+    state = np.zeros(STATE_DIM)
+    phi, theta, psi = float(est[NAV_ROLL]), float(est[NAV_PITCH]), float(est[NAV_HEADING])
+    position = est[NAV_POS : NAV_POS + 3]
+    state[I_POS : I_POS + 3] = np.where(np.isfinite(position), position, 0.0)
+    state[I_QUAT : I_QUAT + 4] = quaternion_from_euler(phi, theta, psi)
+    u = float(est[NAV_SPEED])
+    w = (float(est[NAV_DEPTH_RATE]) + u * math.sin(theta)) / max(1e-6, math.cos(theta) * math.cos(phi))
+    state[I_NU : I_NU + 6] = (u, 0.0, w, est[NAV_P], est[NAV_P + 1], est[NAV_P + 2])
+    return state
+
+
+@jit
+def _fin_command_rows(
+    actions: np.ndarray,
+    applied: np.ndarray,
+    command: np.ndarray,
+    stuck: np.ndarray,
+    stuck_action: np.ndarray,
+    bias_limit_rad: float,
+    bias_offset_rad: np.ndarray,
+    thrust: np.ndarray,
+    lift: np.ndarray,
+    bias_rad: np.ndarray,
+) -> None:
+    """``vector.command_row`` of every row (clip, stuck fins, split into fin commands); arrays as it takes them."""
+    for v in range(actions.shape[0]):
+        command_row(
+            v, actions, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad, thrust, lift, bias_rad
+        )
+
+
+@jit
+def _split_rows(
+    command: np.ndarray,
+    bias_limit_rad: float,
+    bias_offset_rad: np.ndarray,
+    thrust: np.ndarray,
+    lift: np.ndarray,
+    bias_rad: np.ndarray,
+) -> None:
+    """``base.split_command`` of every row of ``command`` (the delayed commands)."""
+    for v in range(command.shape[0]):
+        split_command(command[v], bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
+
+
+@jit
+def _truth_rows(
+    states: np.ndarray,
+    record_x: np.ndarray,
+    cycle_s: float,
+    max_attitude_rad: float,
+    max_depth_m: float,
+    truth: np.ndarray,
+    failure: np.ndarray,
+) -> None:
+    """Every vehicle's true navigation row and failure code after a cycle."""
+    for v in range(states.shape[0]):
+        truth_row(states[v], record_x[v], cycle_s, truth[v])
+        failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
+
+
+@jit
+def _score_kernel_task(
+    task: int,
+    truth: np.ndarray,
+    failure: np.ndarray,
+    cmd: np.ndarray,
+    applied: np.ndarray,
+    prev_action: np.ndarray,
+    weights: np.ndarray,
+    rate_weight: float,
+    streak0: int,
+    success_window: int,
+    terminate_on_success: bool,
+    rewards: np.ndarray,
+    ended: np.ndarray,
+) -> None:
+    """The env's step rewards of every rollout: truth (H, K, N_NAV), failure (H, K), applied (H, K, A).
+
+    ``rewards`` (K, H) receives each cycle's reward (0 once the episode has ended), ``ended`` (K,) the cycle the
+    episode ended in (H if it did not; negative −(h + 1) when cycle h ended it by a failure).
+    """
+    horizon, n = truth.shape[0], truth.shape[1]
+    terms = np.empty(weights.shape[0])
+    for k in range(n):
+        streak = streak0
+        end = horizon
+        for h in range(horizon):
+            if end != horizon:
+                rewards[k, h] = 0.0
+                continue
+            if failure[h, k] > 0:
+                rewards[k, h] = FAILURE_REWARD
+                end = -(h + 1)
+                continue
+            streak = task_step_row(task, truth[h, k], cmd, applied[h, k], weights, streak, terms)
+            previous = prev_action if h == 0 else applied[h - 1, k]
+            total = -rate_weight * action_rate(applied[h, k], previous)
+            for i in range(weights.shape[0] - 1):
+                total += terms[i]
+            rewards[k, h] = total
+            if terminate_on_success and streak >= success_window:
+                end = h
+        ended[k] = end
+
+
+class _HookScorer:
+    """The rewards of a task with Python hooks (``_reward_terms``, ``_task_status``, ``_update_commands``).
+
+    The hooks run on a scratch env of the same task, restored to the episode's commands and progress for each
+    rollout, with the rollout's true rows in place of the env's, in the order ``FinUUVEnv.step`` calls them.
+    """
+
+    def __init__(self, env: FinUUVEnv) -> None:
+        self.env = scratch_env(env)
+
+    def score(
+        self, start: PlanningStart, truth: np.ndarray, failure: np.ndarray, applied: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        env, snap = self.env, start.snapshot
+        restore_episode_state(env, snap)
+        horizon, n = truth.shape[0], truth.shape[1]
+        rewards, ended = np.zeros((n, horizon)), np.full(n, horizon, dtype=np.int64)
+        rate_weight = env.reward_weights["action_rate"]
+        fields = type(env).progress_fields
+        for k in range(n):
+            env.commands = Commands(**{key: _copy(value) for key, value in snap["commands"].items()})
+            restore(env, snap["progress"], fields)
+            env._streak = int(snap["streak"])
+            env._sync_commands()
+            previous = start.prev_action
+            for h in range(horizon):
+                if failure[h, k] > 0:
+                    rewards[k, h], ended[k] = FAILURE_REWARD, -(h + 1)
+                    break
+                env._truth_row[:] = truth[h, k]
+                env._est_row[:] = truth[h, k]  # the rollout's prediction is what the vehicle would know
+                env._steps = int(snap["steps"]) + h + 1
+                terms = env._reward_terms(applied[h, k])
+                rewards[k, h] = sum(terms.values()) - rate_weight * action_rate(applied[h, k], previous)
+                success, stop = env._task_status()
+                env._update_commands()
+                if env._syncs_commands:
+                    env._sync_commands()
+                previous = applied[h, k]
+                if success and stop:
+                    ended[k] = h
+                    break
+        return rewards, ended
+
+
+def _copy(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    return dict(value) if isinstance(value, dict) else value
+
+
+class RolloutModel:
+    """K rollouts of H fin cycles of one FinUUV task, stepped together (see the module docstring).
+
+    Args:
+        env: the task (the unwrapped ``FinUUVEnv``); its vehicle, reward weights and task hooks are used.
+        n_rollouts: K, the action sequences evaluated per call.
+        horizon: H, fin cycles per rollout.
+    """
+
+    def __init__(self, env: FinUUVEnv, n_rollouts: int, horizon: int) -> None:
+        self.env = env
+        self.n_rollouts, self.horizon = n_rollouts, horizon
+        self.n_fins = env.n_fins
+        self.action_dim = 3 * env.n_fins
+        self.plant = BatchPlant(env.vehicle, n_rollouts)
+        self.cycle_s = self.plant.cycle_s
+        cls = type(env)
+        self._kernel_task = env._scores_in_kernel
+        self._hooks = None if self._kernel_task else _HookScorer(env)
+        self._task_code = -1 if cls.task_code is None else int(cls.task_code)
+        self._params_key: bytes | None = None
+        rows, nf = horizon * n_rollouts, self.n_fins
+        self._applied = np.zeros((rows, self.action_dim))
+        self._command = np.zeros((rows, self.action_dim))
+        self._thrust, self._lift, self._bias = np.zeros((rows, nf)), np.zeros((rows, nf)), np.zeros((rows, nf))
+        self.rollouts = 0  # vehicle rollouts run so far (the bench's rollouts per second)
+
+    def _set_plant(self, start: PlanningStart) -> None:
+        key = start.params.tobytes()
+        if key != self._params_key:  # repacking K rows costs K checks of the mass matrices: only on a change
+            self.plant.params = np.tile(start.params, (self.n_rollouts, 1))
+            self._params_key = key
+        self.plant.states[:] = start.state
+
+    def _fin_commands(self, start: PlanningStart, actions: np.ndarray) -> None:
+        """Every rollout's fin commands of every cycle, rows in (h, k) order."""
+        deg, rows, nf = start.degradation, self.horizon * self.n_rollouts, self.n_fins
+        stuck = np.ascontiguousarray(np.broadcast_to(deg.stuck, (rows, nf)))
+        stuck_action = np.ascontiguousarray(np.broadcast_to(deg.stuck_action, (rows, nf, 3)))
+        offset = np.ascontiguousarray(np.broadcast_to(deg.bias_offset_rad, (rows, nf)))
+        flat = np.ascontiguousarray(actions.transpose(1, 0, 2).reshape(rows, self.action_dim), dtype=np.float64)
+        limit = float(self.env.bias_limit_rad)
+        _fin_command_rows(
+            flat, self._applied, self._command, stuck, stuck_action, limit, offset, self._thrust, self._lift, self._bias
+        )
+        if deg.delay_cycles:  # the command of cycle h acts in cycle h + d; the queue's commands act first
+            d, k = deg.delay_cycles, self.n_rollouts
+            issued = np.concatenate(
+                (np.repeat(start.queue[:, None, :], k, axis=1), self._command.reshape(self.horizon, k, -1)), axis=0
+            )[: self.horizon]
+            _split_rows(
+                np.ascontiguousarray(issued.reshape(rows, -1)), limit, offset, self._thrust, self._lift, self._bias
+            )
+            assert d == start.queue.shape[0], "the delay queue must hold delay_cycles commands"
+
+    def simulate(self, start: PlanningStart, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Roll the K action sequences (K, H, 3·n_fins) out from ``start``.
+
+        Returns:
+            truth (H, K, N_NAV) true navigation rows, failure (H, K) codes, applied (H, K, 3·n_fins) clipped actions.
+        """
+        k, horizon, nf = self.n_rollouts, self.horizon, self.n_fins
+        if actions.shape != (k, horizon, self.action_dim):
+            raise ValueError(f"actions: expected shape ({k}, {horizon}, {self.action_dim}), got {actions.shape}")
+        self._set_plant(start)
+        self._fin_commands(start, actions)
+        thrust = self._thrust.reshape(horizon, k, nf)
+        lift = self._lift.reshape(horizon, k, nf)
+        bias = self._bias.reshape(horizon, k, nf)
+        efficiency = np.ascontiguousarray(np.broadcast_to(start.degradation.efficiency, (k, nf)), dtype=np.float64)
+        truth, failure = np.zeros((horizon, k, N_NAV)), np.zeros((horizon, k), dtype=np.int64)
+        env = self.env
+        for h in range(horizon):
+            self.plant.step_cycle(thrust[h], lift[h], bias[h], efficiency)
+            _truth_rows(
+                self.plant.states,
+                self.plant.record_x,
+                self.cycle_s,
+                env.max_attitude_rad,
+                env.max_depth_m,
+                truth[h],
+                failure[h],
+            )
+        self.rollouts += k
+        return truth, failure, self._applied.reshape(horizon, k, self.action_dim).copy()
+
+    def rewards(self, start: PlanningStart, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The env's reward of every cycle of every rollout, (K, H), and the cycle each ended in, (K,).
+
+        ``ended[k]`` is H for a rollout whose episode goes on, h for one that succeeded (and the task ends on
+        success) in cycle h, and −(h + 1) for one that failed in cycle h.
+        """
+        truth, failure, applied = self.simulate(start, actions)
+        if self._hooks is not None:
+            return self._hooks.score(start, truth, failure, applied)
+        env, snap = self.env, start.snapshot
+        k = self.n_rollouts
+        rewards, ended = np.zeros((k, self.horizon)), np.zeros(k, dtype=np.int64)
+        _score_kernel_task(
+            self._task_code,
+            truth,
+            failure,
+            np.asarray(snap["rows"]["_cmd_row"], dtype=np.float64),
+            applied,
+            start.prev_action,
+            env._weights,
+            float(env.reward_weights["action_rate"]),
+            int(snap["streak"]),
+            int(type(env).success_window),
+            bool(type(env).terminate_on_success),
+            rewards,
+            ended,
+        )
+        return rewards, ended
