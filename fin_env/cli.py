@@ -130,12 +130,22 @@ def cmd_open_loop(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Speed of the envs against Pendulum-v1 and PPO on both; --plant times the plant alone."""
+    """Speed of the envs against Pendulum-v1 and PPO on both; --plant times the plant alone, --mpc the MPC solve."""
     from fin_env.bench import bench_envs, bench_plant
 
-    if args.plant and args.runs > 1:
-        print("error: --runs applies to the env bench, not to --plant (use --repeats)", file=sys.stderr)
+    if (args.plant or args.mpc) and args.runs > 1:
+        print("error: --runs applies to the env bench, not to --plant or --mpc (use --repeats)", file=sys.stderr)
         return 2
+    if args.plant and args.mpc:
+        print("error: --plant and --mpc time different things: pass one", file=sys.stderr)
+        return 2
+    if args.mpc:
+        from baselines.mpc_bench import bench_mpc
+
+        say = None if args.json else (lambda what: print(f"  timing {what} ...", file=sys.stderr, flush=True))
+        timing = bench_mpc(args.env, repeats=args.repeats, progress=say)
+        _emit(args, timing, f"MPC solve time ({timing['variant']}, medians of {args.repeats} runs)")
+        return 0
     if args.plant:
         vehicle = _vehicle(args)
         result: dict[str, Any] = bench_plant(vehicle, cycles=args.cycles, repeats=args.repeats)
@@ -482,6 +492,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = parsers["bench"]
     _add_common(p, out=False)
     p.add_argument("--plant", action="store_true", help="time the plant alone (one fin cycle of RK4 substeps)")
+    p.add_argument(
+        "--mpc", action="store_true", help="time the model-predictive reference's solve on every task (mpc_solve_s)"
+    )
     p.add_argument("--cycles", type=int, default=2000, help="fin cycles per timed run (default 2000)")
     p.add_argument("--repeats", type=int, default=3, help="timed runs; the median is reported (default 3)")
     p.add_argument("--env", default="FinUUV-Straight-v0", help="FinUUV ID to time (default FinUUV-Straight-v0)")
@@ -512,7 +525,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write a Markdown report with every figure here")
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     p = parsers["evaluate"]
-    p.add_argument("--policy", default="membership", help="membership, random, a bundled policy or a model .zip")
+    p.add_argument(
+        "--policy", default="membership", help="membership, random, mpc, mpc-oracle, a bundled policy or a model .zip"
+    )
     p.add_argument("--env", default="FinUUV-Straight-v0", help=f"environment ID {list(ENV_IDS)}")
     p.add_argument("--episodes", type=int, default=20, help="seeded episodes (default 20)")
     p.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
@@ -546,7 +561,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["robustness"]
     p.add_argument("--config", default=None, help="grid YAML (default: the shipped configs/robustness.yaml)")
-    p.add_argument("--policies", default=None, help="comma-separated: membership,random,ppo-straight,PATH.zip")
+    p.add_argument(
+        "--policies", default=None, help="comma-separated: membership,random,mpc,mpc-oracle,ppo-straight,PATH.zip"
+    )
     p.add_argument("--tasks", default=None, help="comma-separated env IDs: run the grid on these only")
     p.add_argument("--out", default="fin-env-robustness", metavar="DIR", help="output folder (fin-env-robustness)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes over cells; 1 runs in-process (default 1)")
