@@ -183,6 +183,7 @@ def _markdown(
     paired: list[dict[str, Any]],
     figures: list[Path],
     cell_verdicts: list[dict[str, Any]],
+    normalised: Sequence[str] = (),
 ) -> str:
     from agents.robustness import build_cells, evaluation_seeds
 
@@ -261,7 +262,7 @@ def _markdown(
             lines.append("")
     if cell_verdicts:
         lines += _verdict_markdown(grid, cell_verdicts)
-    lines += ["## Figures", ""]
+    lines += [*normalised, "## Figures", ""]
     for figure in figures:
         lines += [f"![{figure.stem}]({figure.name})", ""]
     lines += [
@@ -274,6 +275,7 @@ def _markdown(
         "policy in every cell, one row per step.",
         "- `config.yaml`: the grid that ran.",
         *(["- `verdicts.csv`: every cell's non-inferiority verdict, criterion by criterion."] if cell_verdicts else []),
+        *(["- `normalised.csv`: every policy's normalised scores per cell."] if normalised else []),
         "",
     ]
     return "\n".join(lines)
@@ -452,9 +454,12 @@ def write_report(grid: GridResult, out: Path) -> dict[str, Any]:
     With two or more policies also ``verdicts.csv``: every other policy's non-inferiority verdict against the first,
     per cell (``agents.acceptance``).
 
+    With ``random`` and ``mpc-oracle`` among the policies also ``normalised.csv``, ``normalised.png`` and the
+    report's normalised-score section (``agents.normalised``).
+
     Returns:
         ``{"summary_csv": Path, "report": Path, "figures": [Path, ...], "summary": rows, "paired": rows,
-        "verdicts": rows}``.
+        "verdicts": rows, "normalised": rows, "normalised_aggregates": {metric: {policy: IQM, CI, ...}}}``.
     """
     from agents.robustness import rows_to_csv
     from fin_env.trajectory import atomic_write_text
@@ -471,8 +476,9 @@ def write_report(grid: GridResult, out: Path) -> dict[str, Any]:
             figures.append(plot_severity(grid, summary, i, out / f"severity_{sweep.name}.png"))
     for task in config.tasks:
         figures.append(plot_trajectories(grid, task, out / f"trajectories_{_slug(task)}.png"))
+    normalised, scores, aggregates = _normalised(grid, out, figures)
     atomic_write_text(out / "summary.csv", _summary_csv(summary))
-    atomic_write_text(out / "report.md", _markdown(grid, summary, paired, figures, cell_verdicts))
+    atomic_write_text(out / "report.md", _markdown(grid, summary, paired, figures, cell_verdicts, normalised))
     return {
         "summary_csv": out / "summary.csv",
         "report": out / "report.md",
@@ -480,4 +486,33 @@ def write_report(grid: GridResult, out: Path) -> dict[str, Any]:
         "summary": summary,
         "paired": paired,
         "verdicts": cell_verdicts,
+        "normalised": scores,
+        "normalised_aggregates": aggregates,
     }
+
+
+def _normalised(
+    grid: GridResult, out: Path, figures: list[Path]
+) -> tuple[list[str], list[dict[str, Any]], dict[str, Any]]:
+    """With ``random`` and ``mpc-oracle`` in the grid: ``normalised.csv``, the plot, the report's section."""
+    from agents.normalised import (
+        NORMALISED_METRICS,
+        aggregate_scores,
+        can_normalise,
+        normalised_csv,
+        normalised_markdown,
+        normalised_scores,
+        plot_normalised,
+    )
+    from fin_env.trajectory import atomic_write_text
+
+    config = grid.config
+    if not can_normalise(config.policies):
+        return [], [], {}
+    scores = normalised_scores(grid.rows)
+    b = config.bootstrap
+    aggregates = {m: aggregate_scores(scores, m, b.confidence, b.resamples, b.seed) for m in NORMALISED_METRICS}
+    atomic_write_text(out / "normalised.csv", normalised_csv(scores))
+    figures.append(plot_normalised(scores, config.degradations, config.policies, "return", out / "normalised.png"))
+    lines = normalised_markdown(scores, aggregates, config.policies, f"{b.confidence:.0%}")
+    return lines, scores, aggregates
