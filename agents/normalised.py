@@ -193,7 +193,8 @@ def plot_normalised(
 
 
 def _score(value: float) -> str:
-    return "—" if not math.isfinite(value) else f"{value:.0f}"
+    text = "—" if not math.isfinite(value) else f"{value:.0f}"
+    return "0" if text == "-0" else text
 
 
 def normalised_markdown(
