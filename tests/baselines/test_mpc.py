@@ -181,3 +181,17 @@ def test_unknown_variant_and_discrete_env_are_refused() -> None:
         make_mpc_policy("mpc-best", env)
     with pytest.raises(ConfigError, match="continuous"):
         MPCPolicy(gym.make("FinUUV-Straight-v0", action_mode="discrete"), oracle=True)
+
+
+def test_the_robustness_benchmark_flies_both_variants_by_name() -> None:
+    """``fin-env robustness --policies mpc,mpc-oracle``: built from the cell's env, one episode each (Turn, short)."""
+    from agents.robustness import _Actor, check_policies, run_episode
+
+    check_policies(["mpc", "mpc-oracle"], ["FinUUV-Turn-v0", "FinUUV-Hover-v0"])
+    env = gym.make("FinUUV-Turn-v0")
+    for name in ("mpc", "mpc-oracle"):
+        actor = _Actor(name, env)
+        assert isinstance(actor.model, MPCPolicy) and actor.model.oracle == (name == "mpc-oracle")
+        metrics, _ = run_episode(env, actor, 10_000_000, [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.6}])
+        assert metrics["steps"] >= 1 and np.isfinite(metrics["return"])
+        assert actor.model.last[0] is not None  # it planned every step of the episode it flew
