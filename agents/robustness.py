@@ -471,6 +471,7 @@ class _CellJob:
     seeds: tuple[int, ...]  # the seeds of episodes first_episode, first_episode + 1, ...
     representative_episode: int
     first_episode: int = 0  # > 0 when the job is a later batch of the cell's episodes (split_cell_job)
+    record_dir: str | None = None  # save every episode there (fin_env.envs.record.RecordEpisode)
 
 
 def split_cell_job(job: _CellJob, episodes_per_task: int) -> list[_CellJob]:
@@ -484,6 +485,7 @@ def split_cell_job(job: _CellJob, episodes_per_task: int) -> list[_CellJob]:
             job.seeds[i : i + episodes_per_task],
             job.representative_episode,
             job.first_episode + i,
+            job.record_dir,
         )
         for i in range(0, len(job.seeds), episodes_per_task)
     ]
@@ -502,7 +504,8 @@ def _run_cell(job: _CellJob) -> CellResult:
     try:
         for p, (label, actor) in enumerate(actors):
             for k, seed in enumerate(job.seeds, start=job.first_episode):
-                metrics, channels = run_episode(env, actor, seed, cell.items, trace=k == job.representative_episode)
+                flown = env if job.record_dir is None else _recorder(env, job.record_dir, cell, label, seed)
+                metrics, channels = run_episode(flown, actor, seed, cell.items, trace=k == job.representative_episode)
                 row: dict[str, Any] = {
                     "policy": label,
                     "task": cell.task,
@@ -522,6 +525,18 @@ def _run_cell(job: _CellJob) -> CellResult:
         if torch is not None:
             torch.set_num_threads(threads)
     return result
+
+
+def _recorder(env: gym.Env[Any, Any], root: str, cell: Cell, label: str, seed: int) -> gym.Env[Any, Any]:
+    """``env`` recording its next episode to ``root/<task>/<degradation>_<severity>/<policy>_seed<seed>-0000.npz``."""
+    import re
+
+    from agents.robustness_report import format_severity
+    from fin_env.envs.record import RecordEpisode
+
+    folder = Path(root) / _task_short_name(cell.task) / f"{cell.degradation}_{format_severity(cell.severity)}"
+    policy = re.sub(r"[^A-Za-z0-9_.-]+", "_", resolve_policy_name(label, cell.task).removesuffix(".zip"))
+    return RecordEpisode(env, folder, prefix=f"{policy.strip('_.')}_seed{seed}")
 
 
 @dataclass
@@ -577,6 +592,7 @@ def run_grid(
     progress: bool = False,
     backend: str | CellMapper = "local",
     address: str | None = None,
+    record_dir: str | Path | None = None,
 ) -> GridResult:
     """Run every cell of the grid for every policy.
 
@@ -589,6 +605,9 @@ def run_grid(
             a ``CellMapper`` (e.g. a configured ``RayBackend``). The result does not depend on it.
         address: the Ray cluster to join (``ray://host:10001``, ``host:6379``, ``auto``); ``None`` starts a local
             Ray instance. Only with ``backend="ray"``.
+        record_dir: save every episode flown there, one ``.npz`` recording each (``fin-env replay`` checks one),
+            under ``<task>/<degradation>_<severity>/<policy>_seed<seed>-0000.npz``; workers write them, so with Ray
+            it must be storage every node shares.
 
     Raises:
         ConfigError: ``jobs`` < 1, an unknown backend, Ray not installed, or a policy that cannot be loaded (checked
@@ -602,7 +621,14 @@ def run_grid(
     check_policies(config.policies, config.tasks)
     seeds = tuple(evaluation_seeds(config))
     job_list = [
-        _CellJob(cell, tuple(config.policies), seeds, config.representative_episode) for cell in build_cells(config)
+        _CellJob(
+            cell,
+            tuple(config.policies),
+            seeds,
+            config.representative_episode,
+            record_dir=None if record_dir is None else str(record_dir),
+        )
+        for cell in build_cells(config)
     ]
     start = time.perf_counter()
     results: list[CellResult] = []
@@ -677,10 +703,11 @@ def run_robustness(
     progress: bool = False,
     backend: str | CellMapper = "local",
     address: str | None = None,
+    record_dir: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run the grid and write every output into ``out``; returns what was written and a few counts.
 
-    ``backend`` and ``address`` are ``run_grid``'s: the files do not depend on them.
+    ``backend``, ``address`` and ``record_dir`` are ``run_grid``'s: the files in ``out`` do not depend on them.
 
     Returns:
         ``rows, cells, policies, tasks, episodes_per_cell, seeds, jobs, backend, wall_time_s``, the paths
@@ -691,7 +718,7 @@ def run_robustness(
     from fin_env.trajectory import atomic_write_text
 
     out = Path(out)
-    grid = run_grid(config, jobs=jobs, progress=progress, backend=backend, address=address)
+    grid = run_grid(config, jobs=jobs, progress=progress, backend=backend, address=address, record_dir=record_dir)
     atomic_write_text(out / "episodes.csv", rows_to_csv(grid.rows))
     atomic_write_text(out / "trajectories.csv", traces_to_csv(grid))
     atomic_write_text(out / "config.yaml", yaml.safe_dump(config.model_dump(), sort_keys=False))
@@ -716,4 +743,5 @@ def run_robustness(
         "report": str(written["report"]),
         "figures": [str(p) for p in written["figures"]],
         "verdicts": grid_verdict(written["verdicts"]),
+        **({"recordings": str(record_dir)} if record_dir is not None else {}),
     }

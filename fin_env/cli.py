@@ -412,7 +412,13 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     tasks = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
     config = load_robustness_config(args.config, policies=policies, episodes=args.episodes, tasks=tasks)
     result = run_robustness(
-        config, Path(args.out), jobs=args.jobs, progress=not args.json, backend=args.backend, address=args.address
+        config,
+        Path(args.out),
+        jobs=args.jobs,
+        progress=not args.json,
+        backend=args.backend,
+        address=args.address,
+        record_dir=args.record,
     )
     title = f"robustness: {result['rows']} episodes in {result['cells']} cells, {result['wall_time_s']:.1f} s"
     _emit(args, result, title)
@@ -565,6 +571,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--policies", default=None, help="comma-separated: membership,random,mpc,mpc-oracle,ppo-straight,PATH.zip"
     )
     p.add_argument("--tasks", default=None, help="comma-separated env IDs: run the grid on these only")
+    p.add_argument("--record", metavar="DIR", default=None, help="save every episode flown to DIR (fin-env replay)")
     p.add_argument("--out", default="fin-env-robustness", metavar="DIR", help="output folder (fin-env-robustness)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes over cells; 1 runs in-process (default 1)")
     p.add_argument("--episodes", type=int, default=None, help="episodes per cell and policy (default: the config's)")

@@ -382,3 +382,29 @@ def test_a_model_zip_with_vecnormalize_is_evaluated_on_normalised_observations(t
     )
     rows = run_grid(cfg).rows
     assert [r["seed"] for r in rows] == [10_000_000, 10_000_001] and rows[0]["policy"] == str(tmp_path / "tiny.zip")
+
+
+def test_robustness_records_every_episode_and_each_replays(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from fin_env.envs.record import read_recording
+    from fin_env.envs.replay import replay_recording
+
+    grid = {**SMALL, "episodes": 2, "policies": ["membership", "random"]}
+    config = tmp_path / "grid.yaml"
+    config.write_text(yaml.safe_dump(grid))
+    argv = ["robustness", "--config", str(config), "--out", str(tmp_path / "out"), "--record", str(tmp_path / "rec")]
+    assert main([*argv, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["recordings"] == str(tmp_path / "rec")
+    files = sorted(p.relative_to(tmp_path / "rec").as_posix() for p in (tmp_path / "rec").rglob("*.npz"))
+    assert files == [
+        f"straight/left_fin_efficiency_{s}/{p}_seed{seed}-0000.npz"
+        for s in ("0.2", "1")
+        for p in ("membership", "random")
+        for seed in (10_000_000, 10_000_001)
+    ]
+    rows = _read_csv(tmp_path / "out" / "episodes.csv")
+    path = tmp_path / "rec" / "straight" / "left_fin_efficiency_0.2" / "random_seed10000001-0000.npz"
+    recording = read_recording(path)
+    (row,) = [r for r in rows if r["policy"] == "random" and r["severity"] == "0.2" and r["episode"] == "1"]
+    assert recording.header["seed"] == 10_000_001 and recording.steps == int(row["steps"])
+    assert float(np.sum(recording.arrays["rewards"])) == pytest.approx(float(row["return"]), rel=1e-9)
+    assert replay_recording(path).difference is None
