@@ -223,20 +223,6 @@ def _training_env(
     ``run_dir`` None: no monitor file (the evaluation env). ``n_envs`` overrides the config's. The config's
     ``vec_env_wrapper`` wraps either (VecNormalize goes outside it).
     """
-    venv = _monitored_env(env_id, params, seed, run_dir, vec_env, vec_kwargs, n_envs)
-    wrapper, kwargs = resolve_wrapper(params.vec_env_wrapper)
-    return venv if wrapper is None else wrapper(venv, **kwargs)
-
-
-def _monitored_env(
-    env_id: str,
-    params: Hyperparams,
-    seed: int,
-    run_dir: Path | None,
-    vec_env: str,
-    vec_kwargs: dict[str, Any],
-    n_envs: int | None,
-) -> Any:
     import gymnasium as gym
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecMonitor
@@ -248,16 +234,22 @@ def _monitored_env(
         raise ConfigError(f"--vec-env native: {env_id} has no native vector env (Straight, Turn and Climb do)")
     if vec_env == "native" and params.env_wrapper is not None:
         raise ConfigError("--vec-env native: env_wrapper wraps single envs; use --vec-env dummy with it")
+    venv: Any
     if vec_env == "native" or (vec_env == "auto" and has_native and params.env_wrapper is None):
         from fin_env.envs.sb3 import make_sb3_vec_env
 
         native = make_sb3_vec_env(env_id, n_envs or params.n_envs, seed=seed, env_kwargs=params.env_kwargs)
         if run_dir is None:
-            return VecMonitor(native)
-        (run_dir / "monitor").mkdir(parents=True, exist_ok=True)
-        return VecMonitor(native, filename=str(run_dir / "monitor" / "monitor.csv"), info_keywords=("is_success",))
-    monitor_dir = None if run_dir is None else str(run_dir / "monitor")
-    return make_vec_env(env_id, n_envs=n_envs or params.n_envs, seed=seed, monitor_dir=monitor_dir, **vec_kwargs)
+            venv = VecMonitor(native)
+        else:
+            (run_dir / "monitor").mkdir(parents=True, exist_ok=True)
+            monitor = str(run_dir / "monitor" / "monitor.csv")
+            venv = VecMonitor(native, filename=monitor, info_keywords=("is_success",))
+    else:
+        monitor_dir = None if run_dir is None else str(run_dir / "monitor")
+        venv = make_vec_env(env_id, n_envs=n_envs or params.n_envs, seed=seed, monitor_dir=monitor_dir, **vec_kwargs)
+    wrapper, kwargs = resolve_wrapper(params.vec_env_wrapper)
+    return venv if wrapper is None else wrapper(venv, **kwargs)
 
 
 def _configured_callbacks(spec: Any) -> list[Any]:
