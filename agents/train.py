@@ -267,12 +267,15 @@ def _configured_callbacks(spec: Any) -> list[Any]:
 
 def _residual_meta(env_id: str, params: Hyperparams) -> dict[str, Any] | None:
     """``residual.yml`` of a run that learns a residual on the controller (either residual wrapper), else None."""
+    import inspect
+
     from agents.residual import ResidualActionWrapper, ResidualVecEnv
 
     for spec in (params.env_wrapper, params.vec_env_wrapper):
         wrapper, kwargs = resolve_wrapper(spec)
         if wrapper is not None and issubclass(wrapper, (ResidualActionWrapper, ResidualVecEnv)):
-            return {"env": env_id, "scale": float(kwargs.get("scale", 0.3))}
+            default = inspect.signature(wrapper).parameters["scale"].default  # the wrapper's own default
+            return {"env": env_id, "scale": float(kwargs.get("scale", default))}
     return None
 
 

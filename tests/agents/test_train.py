@@ -317,3 +317,16 @@ def test_the_shipped_recipe_trains_end_to_end_for_each_algorithm(
     assert isinstance(policy, ResidualPolicy) and entry["vec_env_wrapper"] is not None
     assert main(["evaluate", "--policy", str(run / "FinUUV-Straight-v0.zip"), "--episodes", "1", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["episodes"] == 1
+
+
+def test_residual_meta_takes_the_wrapper_s_default_scale(tmp_path: Path) -> None:
+    from agents.train import _residual_meta
+
+    conf = tmp_path / "ppo.yml"
+    conf.write_text("FinUUV-Turn-v0:\n  n_timesteps: 100\n  vec_env_wrapper: agents.residual.ResidualVecEnv\n")
+    assert _residual_meta("FinUUV-Turn-v0", load_hyperparams("ppo", "FinUUV-Turn-v0", conf)) == {
+        "env": "FinUUV-Turn-v0",
+        "scale": 0.3,
+    }
+    conf.write_text("FinUUV-Turn-v0:\n  n_timesteps: 100\n")
+    assert _residual_meta("FinUUV-Turn-v0", load_hyperparams("ppo", "FinUUV-Turn-v0", conf)) is None
