@@ -57,7 +57,10 @@ def load_trained_policy(name: str) -> Any:
             raise ConfigError(
                 f"{residual}: needs 'env' (an ID) and 'scale' (a number); {type(exc).__name__}: {exc}"
             ) from None
-        return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), scale)
+        common_mode = meta.get("common_mode", False)
+        if not isinstance(common_mode, bool):
+            raise ConfigError(f"{residual}: common_mode = {common_mode!r} must be true or false")
+        return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), scale, common_mode)
     return model
 
 

@@ -21,7 +21,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 
 from baselines.membership import MembershipController
 
-__all__ = ["ResidualActionWrapper", "ResidualPolicy", "ResidualVecEnv", "check_scale"]
+__all__ = ["ResidualActionWrapper", "ResidualPolicy", "ResidualVecEnv", "check_scale", "residual_space", "spread"]
+
+FIELDS_PER_FIN = 3  # thrust membership, lift membership, bias: the env's action layout, fin by fin
 
 
 def check_scale(scale: float) -> float:
@@ -31,17 +33,44 @@ def check_scale(scale: float) -> float:
     return float(scale)
 
 
+def residual_space(action_space: gym.spaces.Space[Any], common_mode: bool) -> gym.spaces.Box:
+    """The learner's action space: the env's, or with ``common_mode`` one (thrust, lift, bias) triple for all fins."""
+    if not isinstance(action_space, gym.spaces.Box):
+        raise TypeError(f"a residual needs a continuous (Box) action space, got {action_space}")
+    if not common_mode:
+        return action_space
+    return gym.spaces.Box(-1.0, 1.0, shape=(FIELDS_PER_FIN,), dtype=np.float32)
+
+
+def spread(residual: np.ndarray, n_actions: int) -> np.ndarray:
+    """The learner's (batch of) residual actions as fin commands: a common-mode triple is repeated on every fin.
+
+    With ``common_mode`` the correction is the same on every fin, so the controller keeps the fins' differential:
+    heading and roll stay the controller's, and the learner shapes thrust, lift and pitch only.
+    """
+    width = residual.shape[-1]
+    if width == n_actions:
+        return residual
+    if width != FIELDS_PER_FIN or n_actions % FIELDS_PER_FIN:
+        raise ValueError(f"residual of width {width} does not fit an action of {n_actions} values")
+    return np.tile(residual, n_actions // FIELDS_PER_FIN)
+
+
 class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
     """Turn a FinUUV env's action into a residual on the membership controller's action.
 
     Args:
         env: a FinUUV environment (continuous actions).
         scale: the residual's authority; the learner's [-1, 1] action moves each command by at most ``scale``.
+        common_mode: the learner gives one (thrust, lift, bias) correction for every fin (see ``spread``).
     """
 
-    def __init__(self, env: gym.Env[np.ndarray, np.ndarray], scale: float = 0.3) -> None:
+    def __init__(self, env: gym.Env[np.ndarray, np.ndarray], scale: float = 0.3, common_mode: bool = False) -> None:
         super().__init__(env)
         self.scale = check_scale(scale)
+        self.common_mode = bool(common_mode)
+        self.action_space = residual_space(env.action_space, self.common_mode)
+        self._n_actions = int(np.prod(env.action_space.shape or (0,)))
         self.controller = MembershipController(env.unwrapped.vehicle)  # type: ignore[attr-defined]
         self._obs = np.zeros(env.observation_space.shape or (0,), dtype=np.float32)
         self._start = True
@@ -56,7 +85,8 @@ class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.n
         """Apply controller action + scale·action (clipped to the env's range)."""
         base, _ = self.controller.predict(self._obs[None], episode_start=np.array([self._start]))
         self._start = False
-        combined = np.clip(base[0] + self.scale * np.asarray(action, dtype=np.float32), -1.0, 1.0)
+        residual = spread(np.asarray(action, dtype=np.float32), self._n_actions)
+        combined = np.clip(base[0] + self.scale * residual, -1.0, 1.0)
         obs, reward, terminated, truncated, info = self.env.step(combined)
         self._obs = obs
         return obs, float(reward), terminated, truncated, info
@@ -74,10 +104,13 @@ class ResidualVecEnv(VecEnvWrapper):
         scale: the residual's authority (see ``ResidualActionWrapper``).
         penalty: training-only reward term −penalty·mean(a_rl²) on the learner's own action, so that the residual
             stays at zero (the controller) wherever a correction does not pay; reported as ``info["reward_residual"]``.
+        common_mode: the learner gives one (thrust, lift, bias) correction for every fin (see ``spread``).
     """
 
-    def __init__(self, venv: VecEnv, scale: float = 0.3, penalty: float = 0.0) -> None:
-        super().__init__(venv)
+    def __init__(self, venv: VecEnv, scale: float = 0.3, penalty: float = 0.0, common_mode: bool = False) -> None:
+        self.common_mode = bool(common_mode)
+        super().__init__(venv, action_space=residual_space(venv.action_space, self.common_mode))
+        self._n_actions = int(np.prod(venv.action_space.shape or (0,)))
         self.scale = check_scale(scale)
         if not 0.0 <= penalty <= 100.0:
             raise ValueError(f"residual penalty = {penalty!r} must be in [0, 100]")
@@ -98,7 +131,7 @@ class ResidualVecEnv(VecEnvWrapper):
         residual = np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
         base, _ = self.controller.predict(self._obs, episode_start=self._start)
         self._cost = (self.penalty * np.mean(residual**2, axis=1)).astype(np.float32)
-        self.venv.step_async(np.clip(base + self.scale * residual, -1.0, 1.0))
+        self.venv.step_async(np.clip(base + self.scale * spread(residual, self._n_actions), -1.0, 1.0))
 
     def step_wait(self) -> VecEnvStepReturn:
         """The wrapped env's step (less the residual penalty); remembers observations and episode starts."""
@@ -118,11 +151,13 @@ class ResidualPolicy:
         model: the trained SB3 model (its ``vec_normalize`` statistics, if any, normalise its input).
         vehicle: the vehicle the controller flies.
         scale: the residual scale the model was trained with.
+        common_mode: whether the model was trained with one correction for every fin (see ``spread``).
     """
 
-    def __init__(self, model: Any, vehicle: Any, scale: float) -> None:
+    def __init__(self, model: Any, vehicle: Any, scale: float, common_mode: bool = False) -> None:
         self.model = model
         self.scale = scale
+        self.common_mode = bool(common_mode)
         self.controller = MembershipController(vehicle)
         self.vec_normalize = None  # normalisation is applied inside predict
 
@@ -140,5 +175,5 @@ class ResidualPolicy:
         stats = getattr(self.model, "vec_normalize", None)
         model_obs = stats.normalize_obs(batch) if stats is not None else batch
         residual, _ = self.model.predict(model_obs, deterministic=deterministic)
-        action = np.clip(base + self.scale * residual, -1.0, 1.0).astype(np.float32)
+        action = np.clip(base + self.scale * spread(np.asarray(residual), base.shape[-1]), -1.0, 1.0).astype(np.float32)
         return (action[0] if obs.ndim == 1 else action), state

@@ -274,8 +274,11 @@ def _residual_meta(env_id: str, params: Hyperparams) -> dict[str, Any] | None:
     for spec in (params.env_wrapper, params.vec_env_wrapper):
         wrapper, kwargs = resolve_wrapper(spec)
         if wrapper is not None and issubclass(wrapper, (ResidualActionWrapper, ResidualVecEnv)):
-            default = inspect.signature(wrapper).parameters["scale"].default  # the wrapper's own default
-            return {"env": env_id, "scale": float(kwargs.get("scale", default))}
+            defaults = inspect.signature(wrapper).parameters  # the wrapper's own defaults
+            meta = {"env": env_id, "scale": float(kwargs.get("scale", defaults["scale"].default))}
+            if kwargs.get("common_mode", defaults["common_mode"].default):
+                meta["common_mode"] = True
+            return meta
     return None
 
 

@@ -97,3 +97,50 @@ def test_residual_vec_env_penalises_the_residual_it_applies() -> None:
     assert infos[0]["reward_residual"] == pytest.approx(-cost[0]) and infos[1]["reward_residual"] == 0.0
     with pytest.raises(ValueError, match="penalty"):
         ResidualVecEnv(make_sb3_vec_env("FinUUV-Straight-v0", 1), penalty=-1.0)
+
+
+def test_common_mode_residual_moves_every_fin_alike() -> None:
+    """With common_mode the learner's (thrust, lift, bias) triple is added to both fins: the differential is the
+    controller's own."""
+    wrapped = ResidualActionWrapper(gym.make("FinUUV-Straight-v0"), scale=0.2, common_mode=True)
+    assert wrapped.action_space.shape == (3,)
+    shadow = MembershipController(wrapped.unwrapped.vehicle)
+    obs, _ = wrapped.reset(seed=3)
+    triple = np.array([0.5, -1.0, 0.25], dtype=np.float32)
+    for k in range(6):
+        base, _ = shadow.predict(obs[None], episode_start=np.array([k == 0]))
+        obs, *_ = wrapped.step(triple)
+        applied = obs[len(Obs) :]
+        expected = np.clip(base[0] + 0.2 * np.concatenate([triple, triple]), -1, 1)
+        assert np.allclose(applied, expected, atol=1e-6)
+
+
+class _ConstantModel:
+    vec_normalize = None
+
+    def __init__(self, value: np.ndarray) -> None:
+        self.value = value
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return np.tile(self.value, (len(obs), 1)), None
+
+
+def test_common_mode_policy_and_vec_env_agree() -> None:
+    from agents.residual import ResidualVecEnv
+    from fin_env.envs.sb3 import make_sb3_vec_env
+
+    triple = np.array([-0.4, 0.3, 0.8], dtype=np.float32)
+    venv = ResidualVecEnv(make_sb3_vec_env("FinUUV-Straight-v0", 2, seed=5), scale=0.3, common_mode=True)
+    assert venv.action_space.shape == (3,)
+    env = gym.make("FinUUV-Straight-v0")
+    policy = ResidualPolicy(_ConstantModel(triple), env.unwrapped.vehicle, scale=0.3, common_mode=True)
+    obs_v = venv.reset()
+    obs_s, _ = env.reset(seed=5)
+    for k in range(10):
+        action, _ = policy.predict(obs_s[None], episode_start=np.array([k == 0]))
+        obs_s, reward, *_ = env.step(action[0])
+        obs_v, rewards, _, _ = venv.step(np.tile(triple, (2, 1)))
+        np.testing.assert_array_equal(obs_v[0], obs_s)
+        assert rewards[0] == np.float32(reward)
+    with pytest.raises(ValueError, match="width 4"):
+        ResidualPolicy(_ConstantModel(np.zeros(4, np.float32)), env.unwrapped.vehicle, 0.3).predict(obs_s[None])

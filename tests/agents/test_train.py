@@ -330,3 +330,15 @@ def test_residual_meta_takes_the_wrapper_s_default_scale(tmp_path: Path) -> None
     }
     conf.write_text("FinUUV-Turn-v0:\n  n_timesteps: 100\n")
     assert _residual_meta("FinUUV-Turn-v0", load_hyperparams("ppo", "FinUUV-Turn-v0", conf)) is None
+
+
+def test_residual_meta_records_common_mode_and_the_loader_reads_it(tmp_path: Path) -> None:
+    from agents.train import _residual_meta
+
+    conf = tmp_path / "ppo.yml"
+    conf.write_text(
+        "FinUUV-Climb-v0:\n  n_timesteps: 100\n  vec_env_wrapper:\n"
+        "    - agents.residual.ResidualVecEnv: {scale: 0.2, common_mode: true}\n"
+    )
+    meta = _residual_meta("FinUUV-Climb-v0", load_hyperparams("ppo", "FinUUV-Climb-v0", conf))
+    assert meta == {"env": "FinUUV-Climb-v0", "scale": 0.2, "common_mode": True}
