@@ -25,8 +25,8 @@ class WaypointEnv(FinUUVEnv):
 
     @classmethod
     def default_reward_weights(cls) -> dict[str, float]:
-        """Progress towards the waypoint, reaching it, attitude, effort."""
-        return {"progress": 10.0, "reach": 5.0, "attitude": 0.2, "effort": 0.05}
+        """Progress towards the waypoint, reaching it, attitude, effort; speed tracking is off by default (weight 0)."""
+        return {"progress": 10.0, "reach": 5.0, "attitude": 0.2, "effort": 0.05, "speed": 0.0}
 
     def _sample_task(self, rng: np.random.Generator, options: dict[str, Any]) -> dict[str, Any]:
         if "waypoints" in options:
@@ -72,6 +72,7 @@ class WaypointEnv(FinUUVEnv):
             "reach": w["reach"] * float(self._reached_now),
             "attitude": -w["attitude"] * bounded_square(math.hypot(t.roll, t.pitch), math.radians(10.0)),
             "effort": -w["effort"] * effort(action),
+            "speed": -w["speed"] * bounded_square(self.commands.speed - t.speed, 0.05),
         }
 
     def _task_status(self) -> tuple[bool, bool]:
@@ -102,7 +103,8 @@ WaypointEnv.__doc__ = task_docstring(
     ),
     rewards=(
         "`progress` = w·(decrease of the true distance to the waypoint, m), `reach` = w on reaching it (within "
-        "0.4 m), `attitude` = −w·min((φ² + θ²)/(10°)², 4), `effort` = −w·mean(action²)."
+        "0.4 m), `attitude` = −w·min((φ² + θ²)/(10°)², 4), `effort` = −w·mean(action²), `speed` = −w·min((e_u/0.05 m/s)², "
+        "4) on the guidance's speed command (weight 0 by default: v0's reward is progress-driven)."
     ),
     starting_state=(
         "Hover at 2 m depth heading north; three waypoints each 1–2.5 m further north, ±1.5 m east, ±0.5 m in depth. "
