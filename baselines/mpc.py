@@ -53,6 +53,12 @@ class MPCConfig(StrictModel):
     held_fraction: float = Field(
         default=0.5, ge=0.0, le=1.0, description="Share of the samples whose noise is held over the horizon, [0, 1]."
     )
+    success_bonus: float = Field(
+        default=1.0,
+        ge=0.0,
+        le=100.0,
+        description="Planning value per planned cycle that meets the task's success condition, [0, 100].",
+    )
     prior: Literal["membership", "none"] = Field(
         default="membership",
         description="A proposal sampled every iteration: the membership controller flown closed loop (or none).",
@@ -93,11 +99,17 @@ class SamplingPlanner:
         self.worst_cycle_reward = -4.0 * float(np.sum(np.abs(env._weights)))
 
     def values(self, start: PlanningStart, actions: np.ndarray) -> np.ndarray:
-        """The planning value of each sequence (K,): the env's return over the horizon, failures charged extra."""
+        """The planning value of each sequence (K,): the env's return over the horizon plus bonus, less failures.
+
+        A failure is charged extra (see the module docstring); ``success_bonus`` is added for each cycle that meets
+        the task's success condition (the reward prices errors on its own scales; the bonus makes the plan hold the
+        success tolerances the benchmark counts).
+        """
         rewards, ended = self.model.rewards(start, actions)
         failed_in = np.where(ended < 0, -ended - 1, self.model.horizon)
         lost = np.where(ended < 0, self.model.horizon - 1 - failed_in, 0)
-        return rewards.sum(axis=1) + self.worst_cycle_reward * lost
+        bonus = self.config.success_bonus * self.model.met.sum(axis=1)
+        return rewards.sum(axis=1) + self.worst_cycle_reward * lost + bonus
 
     def solve(
         self,

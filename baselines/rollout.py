@@ -212,11 +212,13 @@ def _score_kernel_task(
     terminate_on_success: bool,
     rewards: np.ndarray,
     ended: np.ndarray,
+    met: np.ndarray,
 ) -> None:
     """The env's step rewards of every rollout: truth (H, K, N_NAV), failure (H, K), applied (H, K, A).
 
     ``rewards`` (K, H) receives each cycle's reward (0 once the episode has ended), ``ended`` (K,) the cycle the
-    episode ended in (H if it did not; negative −(h + 1) when cycle h ended it by a failure).
+    episode ended in (H if it did not; negative −(h + 1) when cycle h ended it by a failure), ``met`` (K, H) 1 where
+    the cycle met the task's success condition (its streak grew), else 0.
     """
     horizon, n = truth.shape[0], truth.shape[1]
     terms = np.empty(weights.shape[0])
@@ -224,6 +226,7 @@ def _score_kernel_task(
         streak = streak0
         end = horizon
         for h in range(horizon):
+            met[k, h] = 0.0
             if end != horizon:
                 rewards[k, h] = 0.0
                 continue
@@ -232,6 +235,7 @@ def _score_kernel_task(
                 end = -(h + 1)
                 continue
             streak = task_step_row(task, truth[h, k], cmd, applied[h, k], weights, streak, terms)
+            met[k, h] = 1.0 if streak > 0 else 0.0
             previous = prev_action if h == 0 else applied[h - 1, k]
             total = -rate_weight * action_rate(applied[h, k], previous)
             for i in range(weights.shape[0] - 1):
@@ -253,12 +257,13 @@ class _HookScorer:
         self.env = scratch_env(env)
 
     def score(
-        self, start: PlanningStart, truth: np.ndarray, failure: np.ndarray, applied: np.ndarray
+        self, start: PlanningStart, truth: np.ndarray, failure: np.ndarray, applied: np.ndarray, met: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         env, snap = self.env, start.snapshot
         restore_episode_state(env, snap)
         horizon, n = truth.shape[0], truth.shape[1]
         rewards, ended = np.zeros((n, horizon)), np.full(n, horizon, dtype=np.int64)
+        met[:] = 0.0
         rate_weight = env.reward_weights["action_rate"]
         fields = type(env).progress_fields
         for k in range(n):
@@ -277,6 +282,7 @@ class _HookScorer:
                 terms = env._reward_terms(applied[h, k])
                 rewards[k, h] = sum(terms.values()) - rate_weight * action_rate(applied[h, k], previous)
                 success, stop = env._task_status()
+                met[k, h] = 1.0 if env._streak > 0 or success else 0.0
                 env._update_commands()
                 if env._syncs_commands:
                     env._sync_commands()
@@ -319,6 +325,7 @@ class RolloutModel:
         self._command = np.zeros((rows, self.action_dim))
         self._thrust, self._lift, self._bias = np.zeros((rows, nf)), np.zeros((rows, nf)), np.zeros((rows, nf))
         self.rollouts = 0  # vehicle rollouts run so far (the bench's rollouts per second)
+        self.met = np.zeros((n_rollouts, horizon))  # the last ``rewards`` call's cycles meeting the success condition
 
     def _set_plant(self, start: PlanningStart) -> None:
         key = start.params.tobytes()
@@ -383,11 +390,12 @@ class RolloutModel:
         """The env's reward of every cycle of every rollout, (K, H), and the cycle each ended in, (K,).
 
         ``ended[k]`` is H for a rollout whose episode goes on, h for one that succeeded (and the task ends on
-        success) in cycle h, and −(h + 1) for one that failed in cycle h.
+        success) in cycle h, and −(h + 1) for one that failed in cycle h. ``self.met`` (K, H) then holds 1 for each
+        cycle that met the task's success condition (the env's success streak grew), else 0.
         """
         truth, failure, applied = self.simulate(start, actions)
         if self._hooks is not None:
-            return self._hooks.score(start, truth, failure, applied)
+            return self._hooks.score(start, truth, failure, applied, self.met)
         env, snap = self.env, start.snapshot
         k = self.n_rollouts
         rewards, ended = np.zeros((k, self.horizon)), np.zeros(k, dtype=np.int64)
@@ -405,5 +413,6 @@ class RolloutModel:
             bool(type(env).terminate_on_success),
             rewards,
             ended,
+            self.met,
         )
         return rewards, ended

@@ -103,8 +103,9 @@ WaypointEnv.__doc__ = task_docstring(
     ),
     rewards=(
         "`progress` = w·(decrease of the true distance to the waypoint, m), `reach` = w on reaching it (within "
-        "0.4 m), `attitude` = −w·min((φ² + θ²)/(10°)², 4), `effort` = −w·mean(action²), `speed` = −w·min((e_u/0.05 m/s)², "
-        "4) on the guidance's speed command (weight 0 by default: v0's reward is progress-driven)."
+        "0.4 m), `attitude` = −w·min((φ² + θ²)/(10°)², 4), `effort` = −w·mean(action²), `speed` = "
+        "−w·min((e_u/0.05 m/s)², 4) on the guidance's speed command (weight 0 by default: v0's reward is "
+        "progress-driven)."
     ),
     starting_state=(
         "Hover at 2 m depth heading north; three waypoints each 1–2.5 m further north, ±1.5 m east, ±0.5 m in depth. "

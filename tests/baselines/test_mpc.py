@@ -195,3 +195,31 @@ def test_the_robustness_benchmark_flies_both_variants_by_name() -> None:
         metrics, _ = run_episode(env, actor, 10_000_000, [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.6}])
         assert metrics["steps"] >= 1 and np.isfinite(metrics["return"])
         assert actor.model.last[0] is not None  # it planned every step of the episode it flew
+
+
+@pytest.mark.parametrize("env_id", ["FinUUV-Straight-v0", "FinUUV-Hover-v0"])
+def test_rollouts_flag_the_cycles_that_meet_the_success_condition(env_id: str) -> None:
+    """``met`` is 1 exactly where the env's success streak grows (compiled task) or its status holds (hook task)."""
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=3)
+    controller = MembershipController(env.unwrapped.vehicle)
+    for k in range(40):  # settle under the controller, so that its next cycles meet the condition
+        action, _ = controller.predict(obs[None], episode_start=np.array([k == 0]))
+        obs, *_ = env.step(action[0])
+    base = env.unwrapped
+    twin, flown = copy.deepcopy(base), []
+    twin_controller = copy.deepcopy(controller)
+    twin_obs, expected = obs, []
+    for _ in range(4):
+        action, _ = twin_controller.predict(twin_obs[None], episode_start=np.array([False]))
+        twin_obs, _, _, _, info = twin.step(action[0])
+        flown.append(action[0])
+        expected.append(1.0 if twin._streak > 0 or info["is_success"] else 0.0)
+    actions = np.stack([np.stack(flown), np.full((4, base.action_space.shape[0]), -1.0)])
+    model = RolloutModel(base, n_rollouts=2, horizon=4)
+    model.rewards(oracle_start(base), actions)
+    assert model.met[0].tolist() == expected and sum(expected) > 0
+    planner = SamplingPlanner(model, MPCConfig(samples=2, horizon=4, success_bonus=2.0))
+    plain = SamplingPlanner(model, MPCConfig(samples=2, horizon=4, success_bonus=0.0))
+    gain = planner.values(oracle_start(base), actions) - plain.values(oracle_start(base), actions)
+    assert gain[0] == pytest.approx(2.0 * sum(expected))
