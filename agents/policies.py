@@ -47,7 +47,7 @@ def load_trained_policy(name: str) -> Any:
     if not residual.is_file():
         residual = path.with_name("residual.yml")
     if residual.is_file():
-        from agents.residual import ResidualPolicy
+        from agents.residual import Residual, ResidualPolicy
         from fin_env.envs import default_vehicle
 
         meta = require_mapping(read_yaml(residual), residual, "a residual-policy file")
@@ -57,10 +57,14 @@ def load_trained_policy(name: str) -> Any:
             raise ConfigError(
                 f"{residual}: needs 'env' (an ID) and 'scale' (a number); {type(exc).__name__}: {exc}"
             ) from None
-        common_mode = meta.get("common_mode", False)
-        if not isinstance(common_mode, bool):
-            raise ConfigError(f"{residual}: common_mode = {common_mode!r} must be true or false")
-        return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), scale, common_mode)
+        common_mode, deadzone = meta.get("common_mode", False), meta.get("deadzone", 0.0)
+        try:
+            if not isinstance(common_mode, bool):
+                raise ValueError(f"common_mode = {common_mode!r} must be true or false")
+            shape = Residual(scale, common_mode, float(deadzone))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{residual}: {exc}") from None
+        return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), shape)
     return model
 
 

@@ -12,6 +12,7 @@ what the controller lacks (e.g. compensating a weak fin the vehicle's speed esti
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -21,7 +22,15 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 
 from baselines.membership import MembershipController
 
-__all__ = ["ResidualActionWrapper", "ResidualPolicy", "ResidualVecEnv", "check_scale", "residual_space", "spread"]
+__all__ = [
+    "Residual",
+    "ResidualActionWrapper",
+    "ResidualPolicy",
+    "ResidualVecEnv",
+    "check_scale",
+    "residual_space",
+    "spread",
+]
 
 FIELDS_PER_FIN = 3  # thrust membership, lift membership, bias: the env's action layout, fin by fin
 
@@ -56,6 +65,48 @@ def spread(residual: np.ndarray, n_actions: int) -> np.ndarray:
     return np.tile(residual, n_actions // FIELDS_PER_FIN)
 
 
+@dataclass(frozen=True)
+class Residual:
+    """How the learner's action becomes a fin command on top of the controller's: ``clip(base + scale·r)``.
+
+    ``r`` is the learner's action clipped to [−1, 1], with ``deadzone`` shrunk towards zero (|a| ≤ deadzone gives
+    0; beyond it the correction grows linearly to full authority at |a| = 1), then spread over the fins
+    (``common_mode``: one triple for every fin). With a dead zone the policy *is* the controller wherever the
+    learner's correction is small, so a residual that only needs to act under a fault leaves nominal flight exactly
+    as the controller flies it.
+
+    Attributes:
+        scale: the residual's authority, in (0, 2]: a learner's action moves each command by at most ``scale``.
+        common_mode: one (thrust, lift, bias) correction for every fin (see ``spread``).
+        deadzone: in [0, 1): the learner's actions of at most this magnitude correct nothing.
+    """
+
+    scale: float = 0.3
+    common_mode: bool = False
+    deadzone: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_scale(self.scale)
+        if not 0.0 <= self.deadzone < 1.0:
+            raise ValueError(f"residual deadzone = {self.deadzone!r} must be in [0, 1)")
+
+    def command(self, base: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """The fin commands (float32, like ``base``) for the controller's ``base`` and the learner's ``action``."""
+        r = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+        if self.deadzone > 0.0:
+            r = (np.sign(r) * np.maximum(np.abs(r) - self.deadzone, 0.0) / (1.0 - self.deadzone)).astype(np.float32)
+        return np.clip(base + self.scale * spread(r, base.shape[-1]), -1.0, 1.0).astype(np.float32)
+
+    def meta(self) -> dict[str, Any]:
+        """What ``residual.yml`` records beyond the env: the scale, and the options that differ from the default."""
+        out: dict[str, Any] = {"scale": float(self.scale)}
+        if self.common_mode:
+            out["common_mode"] = True
+        if self.deadzone:
+            out["deadzone"] = float(self.deadzone)
+        return out
+
+
 class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
     """Turn a FinUUV env's action into a residual on the membership controller's action.
 
@@ -63,14 +114,20 @@ class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.n
         env: a FinUUV environment (continuous actions).
         scale: the residual's authority; the learner's [-1, 1] action moves each command by at most ``scale``.
         common_mode: the learner gives one (thrust, lift, bias) correction for every fin (see ``spread``).
+        deadzone: the learner's actions of at most this magnitude correct nothing (see ``Residual``).
     """
 
-    def __init__(self, env: gym.Env[np.ndarray, np.ndarray], scale: float = 0.3, common_mode: bool = False) -> None:
+    def __init__(
+        self,
+        env: gym.Env[np.ndarray, np.ndarray],
+        scale: float = 0.3,
+        common_mode: bool = False,
+        deadzone: float = 0.0,
+    ) -> None:
         super().__init__(env)
-        self.scale = check_scale(scale)
-        self.common_mode = bool(common_mode)
-        self.action_space = residual_space(env.action_space, self.common_mode)
-        self._n_actions = int(np.prod(env.action_space.shape or (0,)))
+        self.residual = Residual(scale, bool(common_mode), float(deadzone))
+        self.scale = self.residual.scale
+        self.action_space = residual_space(env.action_space, self.residual.common_mode)
         self.controller = MembershipController(env.unwrapped.vehicle)  # type: ignore[attr-defined]
         self._obs = np.zeros(env.observation_space.shape or (0,), dtype=np.float32)
         self._start = True
@@ -82,12 +139,10 @@ class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.n
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply controller action + scale·action (clipped to the env's range)."""
+        """Apply the controller's action corrected by the learner's (``Residual.command``)."""
         base, _ = self.controller.predict(self._obs[None], episode_start=np.array([self._start]))
         self._start = False
-        residual = spread(np.asarray(action, dtype=np.float32), self._n_actions)
-        combined = np.clip(base[0] + self.scale * residual, -1.0, 1.0)
-        obs, reward, terminated, truncated, info = self.env.step(combined)
+        obs, reward, terminated, truncated, info = self.env.step(self.residual.command(base[0], action))
         self._obs = obs
         return obs, float(reward), terminated, truncated, info
 
@@ -105,13 +160,20 @@ class ResidualVecEnv(VecEnvWrapper):
         penalty: training-only reward term −penalty·mean(a_rl²) on the learner's own action, so that the residual
             stays at zero (the controller) wherever a correction does not pay; reported as ``info["reward_residual"]``.
         common_mode: the learner gives one (thrust, lift, bias) correction for every fin (see ``spread``).
+        deadzone: the learner's actions of at most this magnitude correct nothing (see ``Residual``).
     """
 
-    def __init__(self, venv: VecEnv, scale: float = 0.3, penalty: float = 0.0, common_mode: bool = False) -> None:
-        self.common_mode = bool(common_mode)
-        super().__init__(venv, action_space=residual_space(venv.action_space, self.common_mode))
-        self._n_actions = int(np.prod(venv.action_space.shape or (0,)))
-        self.scale = check_scale(scale)
+    def __init__(
+        self,
+        venv: VecEnv,
+        scale: float = 0.3,
+        penalty: float = 0.0,
+        common_mode: bool = False,
+        deadzone: float = 0.0,
+    ) -> None:
+        self.residual = Residual(check_scale(scale), bool(common_mode), float(deadzone))
+        super().__init__(venv, action_space=residual_space(venv.action_space, self.residual.common_mode))
+        self.scale = self.residual.scale
         if not 0.0 <= penalty <= 100.0:
             raise ValueError(f"residual penalty = {penalty!r} must be in [0, 100]")
         self.penalty = float(penalty)
@@ -127,11 +189,11 @@ class ResidualVecEnv(VecEnvWrapper):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        """Send controller action + scale·action (clipped to [-1, 1]) to the wrapped env."""
-        residual = np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
+        """Send the controller's actions corrected by the learner's (``Residual.command``) to the wrapped env."""
+        learner = np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
         base, _ = self.controller.predict(self._obs, episode_start=self._start)
-        self._cost = (self.penalty * np.mean(residual**2, axis=1)).astype(np.float32)
-        self.venv.step_async(np.clip(base + self.scale * spread(residual, self._n_actions), -1.0, 1.0))
+        self._cost = (self.penalty * np.mean(learner**2, axis=1)).astype(np.float32)
+        self.venv.step_async(self.residual.command(base, learner))
 
     def step_wait(self) -> VecEnvStepReturn:
         """The wrapped env's step (less the residual penalty); remembers observations and episode starts."""
@@ -150,14 +212,13 @@ class ResidualPolicy:
     Args:
         model: the trained SB3 model (its ``vec_normalize`` statistics, if any, normalise its input).
         vehicle: the vehicle the controller flies.
-        scale: the residual scale the model was trained with.
-        common_mode: whether the model was trained with one correction for every fin (see ``spread``).
+        residual: how the model was trained to correct the controller (a ``Residual``, or its scale alone).
     """
 
-    def __init__(self, model: Any, vehicle: Any, scale: float, common_mode: bool = False) -> None:
+    def __init__(self, model: Any, vehicle: Any, residual: Residual | float) -> None:
         self.model = model
-        self.scale = scale
-        self.common_mode = bool(common_mode)
+        self.residual = residual if isinstance(residual, Residual) else Residual(float(residual))
+        self.scale = self.residual.scale
         self.controller = MembershipController(vehicle)
         self.vec_normalize = None  # normalisation is applied inside predict
 
@@ -168,12 +229,12 @@ class ResidualPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """controller(obs) + scale·model(normalised obs), clipped to [-1, 1]."""
+        """controller(obs) corrected by model(normalised obs) (``Residual.command``)."""
         obs = np.asarray(observation, dtype=np.float32)
         batch = obs[None] if obs.ndim == 1 else obs
         base, _ = self.controller.predict(batch, episode_start=episode_start)
         stats = getattr(self.model, "vec_normalize", None)
         model_obs = stats.normalize_obs(batch) if stats is not None else batch
-        residual, _ = self.model.predict(model_obs, deterministic=deterministic)
-        action = np.clip(base + self.scale * spread(np.asarray(residual), base.shape[-1]), -1.0, 1.0).astype(np.float32)
+        learner, _ = self.model.predict(model_obs, deterministic=deterministic)
+        action = self.residual.command(base, learner)
         return (action[0] if obs.ndim == 1 else action), state

@@ -269,16 +269,16 @@ def _residual_meta(env_id: str, params: Hyperparams) -> dict[str, Any] | None:
     """``residual.yml`` of a run that learns a residual on the controller (either residual wrapper), else None."""
     import inspect
 
-    from agents.residual import ResidualActionWrapper, ResidualVecEnv
+    from agents.residual import Residual, ResidualActionWrapper, ResidualVecEnv
 
     for spec in (params.env_wrapper, params.vec_env_wrapper):
         wrapper, kwargs = resolve_wrapper(spec)
         if wrapper is not None and issubclass(wrapper, (ResidualActionWrapper, ResidualVecEnv)):
             defaults = inspect.signature(wrapper).parameters  # the wrapper's own defaults
-            meta = {"env": env_id, "scale": float(kwargs.get("scale", defaults["scale"].default))}
-            if kwargs.get("common_mode", defaults["common_mode"].default):
-                meta["common_mode"] = True
-            return meta
+            shape = Residual(
+                **{key: kwargs.get(key, defaults[key].default) for key in ("scale", "common_mode", "deadzone")}
+            )
+            return {"env": env_id, **shape.meta()}
     return None
 
 

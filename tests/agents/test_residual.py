@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from agents.residual import ResidualActionWrapper, ResidualPolicy
+from agents.residual import Residual, ResidualActionWrapper, ResidualPolicy
 from baselines.membership import MembershipController
 from fin_env.envs.spaces import Obs
 
@@ -48,7 +48,7 @@ class _ZeroModel:
 def test_residual_policy_with_zero_model_acts_like_the_controller() -> None:
     env = gym.make("FinUUV-Turn-v0")
     obs, _ = env.reset(seed=1)
-    policy = ResidualPolicy(_ZeroModel(), env.unwrapped.vehicle, scale=0.5)
+    policy = ResidualPolicy(_ZeroModel(), env.unwrapped.vehicle, 0.5)
     controller = MembershipController(env.unwrapped.vehicle)
     a, _ = policy.predict(obs[None], episode_start=np.array([True]))
     b, _ = controller.predict(obs[None], episode_start=np.array([True]))
@@ -133,7 +133,7 @@ def test_common_mode_policy_and_vec_env_agree() -> None:
     venv = ResidualVecEnv(make_sb3_vec_env("FinUUV-Straight-v0", 2, seed=5), scale=0.3, common_mode=True)
     assert venv.action_space.shape == (3,)
     env = gym.make("FinUUV-Straight-v0")
-    policy = ResidualPolicy(_ConstantModel(triple), env.unwrapped.vehicle, scale=0.3, common_mode=True)
+    policy = ResidualPolicy(_ConstantModel(triple), env.unwrapped.vehicle, Residual(0.3, common_mode=True))
     obs_v = venv.reset()
     obs_s, _ = env.reset(seed=5)
     for k in range(10):
@@ -144,3 +144,16 @@ def test_common_mode_policy_and_vec_env_agree() -> None:
         assert rewards[0] == np.float32(reward)
     with pytest.raises(ValueError, match="width 4"):
         ResidualPolicy(_ConstantModel(np.zeros(4, np.float32)), env.unwrapped.vehicle, 0.3).predict(obs_s[None])
+
+
+def test_deadzone_leaves_small_corrections_to_the_controller_and_keeps_full_authority() -> None:
+    shape = Residual(0.2, deadzone=0.25)
+    base = np.array([[0.1, -0.2, 0.0, 0.3, 0.0, -0.5]], dtype=np.float32)
+    small = np.array([[0.25, -0.2, 0.1, -0.25, 0.0, 0.2]], dtype=np.float32)
+    assert np.array_equal(shape.command(base, small), base)  # |a| <= deadzone: the controller's command, bit for bit
+    large = np.array([[1.0, -1.0, 0.625, -0.625, 2.0, 0.0]], dtype=np.float32)
+    expected = base + 0.2 * np.array([[1.0, -1.0, 0.5, -0.5, 1.0, 0.0]], dtype=np.float32)
+    np.testing.assert_allclose(shape.command(base, large), expected, atol=1e-7)
+    assert shape.meta() == {"scale": 0.2, "deadzone": 0.25}
+    with pytest.raises(ValueError, match="deadzone"):
+        Residual(0.2, deadzone=1.0)
