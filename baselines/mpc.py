@@ -42,9 +42,9 @@ MPC_POLICIES = ("mpc", "mpc-oracle")  # the policy names ``load_policy`` and the
 class MPCConfig(StrictModel):
     """The planner's settings (the defaults solve a step within one fin cycle on 2 cores: ``fin-env bench --mpc``)."""
 
-    samples: int = Field(default=96, ge=2, le=8192, description="K, action sequences per iteration, in [2, 8192].")
+    samples: int = Field(default=192, ge=2, le=8192, description="K, action sequences per iteration, in [2, 8192].")
     horizon: int = Field(default=8, ge=1, le=100, description="H, fin cycles planned ahead, in [1, 100].")
-    iterations: int = Field(default=3, ge=1, le=50, description="Refinements per step, in [1, 50].")
+    iterations: int = Field(default=4, ge=1, le=50, description="Refinements per step, in [1, 50].")
     noise_std: float = Field(default=0.35, gt=0.0, le=2.0, description="Std of the first iteration's noise, (0, 2].")
     noise_decay: float = Field(default=0.6, gt=0.0, le=1.0, description="Noise std factor per iteration, (0, 1].")
     temperature: float = Field(
