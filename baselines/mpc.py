@@ -34,13 +34,29 @@ from baselines.rollout import PlanningStart, RolloutModel, nominal_start, oracle
 from fin_env.config import ConfigError, StrictModel, format_validation_error
 from fin_env.envs.base import FinUUVEnv
 
-__all__ = ["MPC_POLICIES", "MPCConfig", "MPCPolicy", "PlanResult", "SamplingPlanner", "make_mpc_policy"]
+__all__ = [
+    "HOOK_TASK_BUDGET",
+    "MPC_POLICIES",
+    "MPCConfig",
+    "MPCPolicy",
+    "PlanResult",
+    "SamplingPlanner",
+    "make_mpc_policy",
+]
 
 MPC_POLICIES = ("mpc", "mpc-oracle")  # the policy names ``load_policy`` and the robustness benchmark accept
 
 
+# The sampling budget where the task's reward runs in Python hooks (Hover, Waypoint: about 30 µs per rollout cycle,
+# ten times the compiled tasks'): half the samples and one iteration fewer keep a solve within one fin cycle.
+HOOK_TASK_BUDGET: dict[str, int] = {"samples": 96, "iterations": 3}
+
+
 class MPCConfig(StrictModel):
-    """The planner's settings (the defaults solve a step within one fin cycle on 2 cores: ``fin-env bench --mpc``)."""
+    """The planner's settings (the defaults solve a step within one fin cycle on 2 cores: ``fin-env bench --mpc``).
+
+    ``for_env`` gives the tasks scored in Python hooks the smaller ``HOOK_TASK_BUDGET`` unless the caller sets it.
+    """
 
     samples: int = Field(default=192, ge=2, le=8192, description="K, action sequences per iteration, in [2, 8192].")
     horizon: int = Field(default=8, ge=1, le=100, description="H, fin cycles planned ahead, in [1, 100].")
@@ -64,6 +80,13 @@ class MPCConfig(StrictModel):
         description="A proposal sampled every iteration: the membership controller flown closed loop (or none).",
     )
     seed: int = Field(default=0, ge=0, le=2**32 - 1, description="Seed of the sampling noise, in [0, 2**32 - 1].")
+
+    @classmethod
+    def for_env(cls, env: gym.Env[Any, Any], source: str = "MPCConfig", **kwargs: Any) -> MPCConfig:
+        """``from_kwargs`` with the budget defaults of ``env``'s task (``HOOK_TASK_BUDGET`` for hook-scored tasks)."""
+        base = env.unwrapped
+        hooks = isinstance(base, FinUUVEnv) and not base._scores_in_kernel
+        return cls.from_kwargs(source, **{**(HOOK_TASK_BUDGET if hooks else {}), **kwargs})
 
     @classmethod
     def from_kwargs(cls, source: str = "MPCConfig", **kwargs: Any) -> MPCConfig:
@@ -294,5 +317,5 @@ def make_mpc_policy(name: str, env: gym.Env[Any, Any], seed: int = 0, **settings
     """
     if name not in MPC_POLICIES:
         raise ConfigError(f"policy = {name!r}: the MPC variants are {list(MPC_POLICIES)}")
-    config = MPCConfig.from_kwargs(f"policy {name}", **{"seed": seed, **settings})
+    config = MPCConfig.for_env(env, f"policy {name}", **{"seed": seed, **settings})
     return MPCPolicy(env, oracle=name == "mpc-oracle", config=config)

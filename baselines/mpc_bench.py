@@ -33,7 +33,10 @@ MPC_BENCH_TASKS = (
 def bench_mpc_task(
     env_id: str, variant: str = "mpc-oracle", solves: int = 8, repeats: int = 3, **settings: Any
 ) -> dict[str, float]:
-    """One task's ``mpc_solve_s``, ``mpc_rollouts_per_s``, ``mpc_fin_cycles_per_s`` and ``cycle_s`` (medians)."""
+    """One task's ``mpc_solve_s``, ``mpc_rollouts_per_s``, ``mpc_fin_cycles_per_s`` (medians) and ``cycle_s``.
+
+    Also the planner's ``samples``, ``horizon`` and ``iterations`` (the task's budget, ``MPCConfig.for_env``).
+    """
     import fin_env  # noqa: F401  (registers the IDs)
 
     env = gym.make(env_id)
@@ -60,6 +63,9 @@ def bench_mpc_task(
         "mpc_rollouts_per_s": rollouts,
         "mpc_fin_cycles_per_s": rollouts * config.horizon,
         "cycle_s": float(policy.model.cycle_s),
+        "samples": config.samples,
+        "horizon": config.horizon,
+        "iterations": config.iterations,
     }
 
 
@@ -80,20 +86,20 @@ def bench_mpc(
         ``variant``, ``solves``, ``repeats`` and ``by_task`` (the four figures of every task).
     """
     say = progress or (lambda _: None)
-    config = MPCConfig.from_kwargs("bench --mpc", **settings)
+    MPCConfig.from_kwargs("bench --mpc", **settings)  # refuse bad settings before any task runs
     names = list(dict.fromkeys([env_id, *tasks]))
     by_task = {}
     for name in names:
-        say(f"{variant} on {name}: K = {config.samples}, H = {config.horizon}, {config.iterations} iterations")
+        say(f"{variant} on {name}")
         by_task[name] = bench_mpc_task(name, variant, solves, repeats, **settings)
     head = by_task[env_id]
     return {
         "env_id": env_id,
         **head,
         "within_cycle": head["mpc_solve_s"] <= head["cycle_s"],
-        "samples": config.samples,
-        "horizon": config.horizon,
-        "iterations": config.iterations,
+        "samples": head["samples"],
+        "horizon": head["horizon"],
+        "iterations": head["iterations"],
         "variant": variant,
         "solves": solves,
         "repeats": repeats,

@@ -223,3 +223,14 @@ def test_rollouts_flag_the_cycles_that_meet_the_success_condition(env_id: str) -
     plain = SamplingPlanner(model, MPCConfig(samples=2, horizon=4, success_bonus=0.0))
     gain = planner.values(oracle_start(base), actions) - plain.values(oracle_start(base), actions)
     assert gain[0] == pytest.approx(2.0 * sum(expected))
+
+
+def test_hook_scored_tasks_get_the_smaller_budget_unless_set() -> None:
+    from baselines.mpc import HOOK_TASK_BUDGET
+
+    straight = MPCConfig.for_env(gym.make("FinUUV-Straight-v0"))
+    hover = MPCConfig.for_env(gym.make("FinUUV-Hover-v0"))
+    assert (straight.samples, straight.iterations) == (MPCConfig().samples, MPCConfig().iterations)
+    assert (hover.samples, hover.iterations) == (HOOK_TASK_BUDGET["samples"], HOOK_TASK_BUDGET["iterations"])
+    assert hover.samples < straight.samples
+    assert MPCConfig.for_env(gym.make("FinUUV-Waypoint-v0"), samples=12).samples == 12
