@@ -123,6 +123,11 @@ CASES = {
         _beside_bundled_model("residual.yml", b"scale: 0.3\n"),
         "residual.yml: needs 'env'",
     ),
+    "model-residual-deadzone": (
+        EVALUATE,
+        _beside_bundled_model("residual.yml", b"env: FinUUV-Straight-v0\nscale: 0.3\ndeadzone: 1.5\n"),
+        r"residual.yml: residual deadzone = 1.5 must be in \[0, 1\)",
+    ),
     "recording-not-npz": (["replay"], _text("e.npz", "not an episode"), "not a fin-env episode recording"),
     "recording-missing-arrays": (["replay"], _npz("e.npz", header=np.array("{}")), "missing .*'actions'"),
     "recording-header-json": (

@@ -338,7 +338,7 @@ def test_residual_meta_records_common_mode_and_the_loader_reads_it(tmp_path: Pat
     conf = tmp_path / "ppo.yml"
     conf.write_text(
         "FinUUV-Climb-v0:\n  n_timesteps: 100\n  vec_env_wrapper:\n"
-        "    - agents.residual.ResidualVecEnv: {scale: 0.2, common_mode: true}\n"
+        "    - agents.residual.ResidualVecEnv: {scale: 0.2, common_mode: true, deadzone: 0.1}\n"
     )
     meta = _residual_meta("FinUUV-Climb-v0", load_hyperparams("ppo", "FinUUV-Climb-v0", conf))
-    assert meta == {"env": "FinUUV-Climb-v0", "scale": 0.2, "common_mode": True}
+    assert meta == {"env": "FinUUV-Climb-v0", "scale": 0.2, "common_mode": True, "deadzone": 0.1}
