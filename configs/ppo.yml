@@ -49,8 +49,10 @@ default: &default
   policy_kwargs:
     net_arch: [128, 128]
     log_std_init: -2.5             # exploration of about ±0.08 × scale around the controller's command
-  vec_env_wrapper:
-    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.5}
+  vec_env_wrapper:                 # a dead zone of 0.08: the controller's commands, bit for bit, wherever the
+                                   # learner's correction is small (Climb: 19 of 19 cells; 0.15 with penalty 0.5:
+                                   # the learner never left the dead zone, strictly better in 0 cells)
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.2, deadzone: 0.08}
   callback:
     - agents.callbacks.CriticWarmup: {rollouts: 15}
   env_kwargs:
@@ -80,8 +82,6 @@ FinUUV-Hover-v0:                   # the bundled ppo-hover (no native vector env
   <<: *default
   n_envs: 8
   n_steps: 512
-  vec_env_wrapper:
-    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 1.0}
   env_kwargs:
     # heading at the default 0.5 and a residual penalty of 0.5: heading 0.03-0.8 deg worse than the controller's
     reward_weights: {heading: 3.0, action_rate: 0.5}
@@ -91,8 +91,8 @@ FinUUV-Waypoint-v0:                # the bundled ppo-waypoint (DummyVecEnv)
   <<: *default
   n_envs: 8
   n_steps: 512
-  vec_env_wrapper:                 # penalty 0.5: speed error 0.002-0.013 m/s worse than the controller's in most cells
-    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 1.0}
   env_kwargs:
-    reward_weights: {action_rate: 0.5}
+    # the speed term: without it (progress pays for going fast) the residual's speed error was 0.001-0.013 m/s worse
+    # than the controller's in 13 of 19 cells; with weight 1 (penalty 1.0, no dead zone) 14 of 19 cells passed
+    reward_weights: {action_rate: 0.5, speed: 1.0}
     degradation: *faults
