@@ -57,7 +57,7 @@ def load_trained_policy(name: str) -> Any:
             raise ConfigError(
                 f"{residual}: needs 'env' (an ID) and 'scale' (a number); {type(exc).__name__}: {exc}"
             ) from None
-        return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), scale)
+        return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), scale, env_id)
     return model
 
 

@@ -118,11 +118,13 @@ class ResidualPolicy:
         model: the trained SB3 model (its ``vec_normalize`` statistics, if any, normalise its input).
         vehicle: the vehicle the controller flies.
         scale: the residual scale the model was trained with.
+        env_id: the environment the model was trained on (the residual file's ``env``), kept for the exporters.
     """
 
-    def __init__(self, model: Any, vehicle: Any, scale: float) -> None:
+    def __init__(self, model: Any, vehicle: Any, scale: float, env_id: str | None = None) -> None:
         self.model = model
         self.scale = scale
+        self.env_id = env_id
         self.controller = MembershipController(vehicle)
         self.vec_normalize = None  # normalisation is applied inside predict
 
