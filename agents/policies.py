@@ -20,17 +20,26 @@ def bundled_policies() -> list[str]:
 def load_trained_policy(name: str) -> Any:
     """Load a bundled policy by name, or an SB3 model from a path (``.zip``; a ``vecnormalize.pkl`` beside it is used).
 
-    The algorithm is read from the name (``ppo-…``, ``sac-…``) or, for a path, tried as PPO then SAC.
+    An exported policy (``fin-env export``) loads too: ``DIR/model.onnx`` (onnxruntime), ``DIR`` (the float32 C export,
+    compiled with the system ``cc``) or ``DIR/fin_policy_q8.c`` (the int8 one). The algorithm is read from the name (``ppo-…``, ``sac-…``) or, for a path, tried as PPO then SAC.
     """
     from stable_baselines3 import PPO, SAC
 
     path = Path(name)
+    if path.suffix == ".onnx":
+        from agents.export.onnx_export import OnnxPolicy
+
+        return OnnxPolicy(path)
+    if path.is_dir() or path.name in ("fin_policy.c", "fin_policy_q8.c"):
+        from agents.export.c_runtime import CPolicy
+
+        return CPolicy(path)
     if path.suffix != ".zip":
         path = TRAINED_DIR / f"{name}.zip"
     if not path.is_file():
         raise ConfigError(
             f"unknown policy {name!r}: use 'membership', 'random', a bundled policy {bundled_policies()} "
-            "or a path to an SB3 model .zip"
+            "a path to an SB3 model .zip, an exported model.onnx or a C export directory"
         )
     algos: list[Any] = [SAC, PPO] if path.stem.startswith("sac") else [PPO, SAC]
     errors = []

@@ -347,6 +347,25 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    """Export a policy to ONNX and dependency-free C (float32, int8), check it against torch, measure its footprint."""
+    from agents.export.report import export_policy
+
+    formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    result = export_policy(args.policy, Path(args.out), formats, quantize=args.quantize, target=args.target)
+    if args.json:
+        print(json.dumps(_json_safe(result)))
+        return 0
+    avr = result.pop("avr", None)
+    files = result.pop("files")
+    _emit(args, result, f"export of {args.policy} to {args.out}")
+    for name, value in (avr or {}).items():
+        print(f"  avr.{name}  {value:.4f}" if isinstance(value, float) else f"  avr.{name}  {value}")
+    for path in files:
+        print(f"  wrote {path}")
+    return 0
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     """Fly a recorded episode again from its seed and actions; confirm it bit for bit or name the first difference."""
     from fin_env.envs.replay import replay_recording
@@ -472,6 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
         "maneuver": (cmd_maneuver, "a paper maneuver closed loop (straight, yaw, climb, hover)"),
         "paper": (cmd_paper, "the paper's acceptance table (§8), every target with its band"),
         "evaluate": (cmd_evaluate, "evaluate a policy (membership, random, a trained model) on an environment"),
+        "export": (cmd_export, "export a policy to ONNX and C (float32, int8) for the vehicle; footprint, --target"),
         "replay": (cmd_replay, "replay a recorded episode (evaluate --record), check it bit for bit; --video"),
         "train": (cmd_train, "train PPO or SAC (rl-zoo3 flags, configs/<algo>.yml, logs/<algo>/<env>_<n>/)"),
         "robustness": (cmd_robustness, "benchmark policies over degradations × severities × tasks (CSV, report)"),
@@ -532,7 +552,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     p = parsers["evaluate"]
     p.add_argument(
-        "--policy", default="membership", help="membership, random, mpc, mpc-oracle, a bundled policy or a model .zip"
+        "--policy",
+        default="membership",
+        help="membership, random, mpc, mpc-oracle, a bundled policy, a model .zip, an exported model.onnx or C dir",
     )
     p.add_argument("--env", default="FinUUV-Straight-v0", help=f"environment ID {list(ENV_IDS)}")
     p.add_argument("--episodes", type=int, default=20, help="seeded episodes (default 20)")
@@ -540,6 +562,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle", default=None, help="override the environment's vehicle")
     p.add_argument("--degrade", action="append", metavar="FIN=EFFICIENCY", help="thrust efficiency of a fin, in [0, 1]")
     p.add_argument("--record", metavar="DIR", default=None, help="save every episode flown to DIR (fin-env replay)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p = parsers["export"]
+    p.add_argument("--policy", required=True, help="membership, a bundled policy or a model .zip (as evaluate takes)")
+    p.add_argument("--format", default="onnx,c", help="comma-separated: onnx, c (default onnx,c)")
+    p.add_argument("--out", required=True, metavar="DIR", help="the export directory")
+    p.add_argument("--quantize", default=None, help="int8: also write the int8 C variant (fin_policy_q8.{h,c})")
+    p.add_argument("--target", default=None, help="atmega2560: cross-compile the int8 export, size it, time it in simavr")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["replay"]
     p.add_argument("file", metavar="FILE", help="a recorded episode (.npz, from evaluate --record)")

@@ -21,6 +21,7 @@ __all__ = [
     "MAX_OBJECT_BYTES",
     "TANH_TABLE",
     "CSources",
+    "f32_literal",
     "float_bytes",
     "int8_bytes",
     "quantize_rows",
@@ -63,7 +64,8 @@ def int8_bytes(net: PolicyNetwork) -> int:
     return weights + 4 * (2 * rows + 2 * net.obs_dim + 2 * net.act_dim) + TANH_TABLE.size
 
 
-def _f32(value: float) -> str:
+def f32_literal(value: float) -> str:
+    """A C float literal that reads back to ``value`` as float32 (±3e38 for an infinity)."""
     if not math.isfinite(value):
         return "3.0e38f" if value > 0 else "-3.0e38f"
     text = f"{float(np.float32(value)):.9g}"
@@ -72,7 +74,7 @@ def _f32(value: float) -> str:
 
 def _array(kind: str, name: str, values: np.ndarray, rom: str = "", per_line: int = 8) -> str:
     flat = np.asarray(values).ravel()
-    items = [_f32(float(v)) for v in flat] if kind == "float" else [str(int(v)) for v in flat]
+    items = [f32_literal(float(v)) for v in flat] if kind == "float" else [str(int(v)) for v in flat]
     lines = [", ".join(items[i : i + per_line]) for i in range(0, len(items), per_line)]
     body = ",\n    ".join(lines)
     return f"static const {kind} {name}[{flat.size}] {rom}= {{\n    {body}\n}};\n".replace("  =", " =")
@@ -98,9 +100,9 @@ def _common(net: PolicyNetwork) -> dict[str, str]:
         "MAX_WIDTH": str(net.max_width),
         "MACS": str(net.macs),
         "RESIDUAL": "1" if residual else "0",
-        "SCALE": _f32(net.residual_scale if residual else 0.0),
+        "SCALE": f32_literal(net.residual_scale if residual else 0.0),
         "N_LAYERS": str(len(net.layers)),
-        "OBS_CLIP": _f32(net.obs_clip),
+        "OBS_CLIP": f32_literal(net.obs_clip),
         "SQUASH": "1" if net.squash else "0",
     }
 

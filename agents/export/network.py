@@ -16,7 +16,7 @@ import numpy as np
 
 from fin_env.config import ConfigError
 
-__all__ = ["Dense", "PolicyNetwork", "extract_network", "reference_action"]
+__all__ = ["Dense", "PolicyNetwork", "extract_network", "reference_action", "residual_controller", "unwrap_residual"]
 
 Activation = Literal["tanh", "relu", "identity"]
 
@@ -128,7 +128,8 @@ def _dense(linear: Any, activation: Activation) -> Dense:
     return Dense(weight, bias, activation)
 
 
-def _model_and_residual(policy: Any) -> tuple[Any, float | None, str | None]:
+def unwrap_residual(policy: Any) -> tuple[Any, float | None, str | None]:
+    """``(SB3 model, residual scale or None, env ID or None)`` of a loaded policy."""
     from agents.residual import ResidualPolicy
 
     if isinstance(policy, ResidualPolicy):
@@ -145,7 +146,7 @@ def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
-    model, scale, env_id = _model_and_residual(policy)
+    model, scale, env_id = unwrap_residual(policy)
     if not isinstance(model, PPO | SAC):
         raise ConfigError(f"{source}: a {type(model).__name__} has no network to export (PPO or SAC only)")
     obs_space, act_space = model.observation_space, model.action_space
@@ -185,7 +186,7 @@ def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
 
 def reference_action(policy: Any, obs: np.ndarray, controller_action: np.ndarray | None = None) -> np.ndarray:
     """SB3's own deterministic action for raw ``obs`` (a residual one composed with ``controller_action``)."""
-    model, scale, _ = _model_and_residual(policy)
+    model, scale, _ = unwrap_residual(policy)
     batch = np.atleast_2d(np.asarray(obs, dtype=np.float32))
     stats = getattr(model, "vec_normalize", None)
     action, _ = model.predict(stats.normalize_obs(batch) if stats is not None else batch, deterministic=True)
@@ -195,3 +196,16 @@ def reference_action(policy: Any, obs: np.ndarray, controller_action: np.ndarray
         action = np.clip(np.atleast_2d(controller_action) + scale * action, -1.0, 1.0)
     out = np.asarray(action, dtype=np.float32)
     return out[0] if np.ndim(obs) == 1 else out
+
+
+def residual_controller(env_id: str, where: Any, vehicle: Any = None) -> Any:
+    """A fresh ``MembershipController`` for an exported residual policy: of ``vehicle``, else ``env_id``'s default."""
+    from baselines.membership import MembershipController
+    from fin_env.config import load_vehicle
+    from fin_env.envs import default_vehicle
+
+    if vehicle is None:
+        if not env_id:
+            raise ConfigError(f"{where}: a residual export that does not name its env (the controller's vehicle)")
+        vehicle = load_vehicle(default_vehicle(env_id))
+    return MembershipController(vehicle)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.export.network import PolicyNetwork
+from agents.export.network import PolicyNetwork, residual_controller
 from fin_env.config import ConfigError
 
 __all__ = ["OPSET", "OnnxPolicy", "build_onnx", "onnx_metadata", "require_onnx", "write_onnx"]
@@ -127,7 +127,8 @@ class OnnxPolicy:
         self.path = path
         self.metadata = meta
         self.vec_normalize = None  # the normalisation is inside the graph
-        self.controller = _residual_controller(meta, path, vehicle) if meta.get("fin_env.kind") == "residual" else None
+        residual = meta.get("fin_env.kind") == "residual"
+        self.controller = residual_controller(meta.get("fin_env.env_id", ""), path, vehicle) if residual else None
 
     def predict(
         self,
@@ -146,16 +147,3 @@ class OnnxPolicy:
         (action,) = self.session.run(["action"], feeds)
         return (action[0] if obs.ndim == 1 else action), state
 
-
-def _residual_controller(meta: dict[str, str], path: Path, vehicle: Any) -> Any:
-    """The membership controller a residual export composes with."""
-    from baselines.membership import MembershipController
-    from fin_env.config import load_vehicle
-    from fin_env.envs import default_vehicle
-
-    if vehicle is None:
-        env_id = meta.get("fin_env.env_id", "")
-        if not env_id:
-            raise ConfigError(f"{path}: a residual export without fin_env.env_id (its controller's vehicle)")
-        vehicle = load_vehicle(default_vehicle(env_id))
-    return MembershipController(vehicle)

@@ -1,0 +1,127 @@
+"""The int8 export on the paper's ATmega2560: cross-compiled with avr-gcc, sized with avr-size, timed in simavr.
+
+``avr_report`` builds ``fin_policy_q8.c`` alone (its flash and SRAM, ``avr-size`` of the object; its stack, avr-gcc's
+``-fstack-usage``) and a benchmark firmware (``csrc/fin_policy_avr_main.c`` with recorded inputs in flash), runs the
+firmware in simavr at 16 MHz and reads the cycles of every policy step and the actions the AVR computed (checked
+against the host build of the same source). A fin cycle is 0.4 s, 6.4 M cycles at 16 MHz.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import struct
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.export.c_policy import CSRC, f32_literal
+from fin_env.config import ConfigError
+
+__all__ = ["AVR_PACKAGES", "F_CPU", "MCU", "avr_report", "require_avr_tools"]
+
+MCU, F_CPU = "atmega2560", 16_000_000
+FLASH_BYTES, SRAM_BYTES = 256 * 1024, 8 * 1024
+AVR_PACKAGES = "gcc-avr avr-libc simavr"
+_AVR_CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-Os", f"-mmcu={MCU}", f"-DF_CPU={F_CPU}UL"]
+
+
+def require_avr_tools() -> dict[str, str]:
+    """Paths of avr-gcc, avr-size and simavr, or a ConfigError naming the Debian packages to install."""
+    tools = {name: shutil.which(name) for name in ("avr-gcc", "avr-size", "simavr")}
+    missing = [name for name, path in tools.items() if path is None]
+    if missing:
+        raise ConfigError(
+            f"--target {MCU} needs {', '.join(missing)}: install the Debian packages {AVR_PACKAGES} "
+            f"(apt-get install {AVR_PACKAGES})"
+        )
+    return {k: str(v) for k, v in tools.items()}
+
+
+def _run(argv: list[str], what: str, timeout: float = 600.0) -> str:
+    result = subprocess.run(argv, capture_output=True, text=True, timeout=timeout, check=False)
+    if result.returncode != 0:
+        first = next((line for line in result.stderr.splitlines() if "error" in line), result.stderr.strip()[-300:])
+        raise ConfigError(f"{what} failed: {first}")
+    return result.stdout + result.stderr
+
+
+def _sizes(avr_size: str, path: Path) -> dict[str, int]:
+    """Berkeley text/data/bss of an object or ELF."""
+    line = _run([avr_size, "-B", str(path)], "avr-size").strip().splitlines()[-1].split()
+    text, data, bss = (int(v) for v in line[:3])
+    return {"text": text, "data": data, "bss": bss}
+
+
+def _inputs_header(obs: np.ndarray, controller: np.ndarray | None) -> str:
+    def rows(name: str, values: np.ndarray) -> str:
+        body = ",\n".join("    {" + ", ".join(f32_literal(float(v)) for v in row) + "}" for row in values)
+        return f"static const float {name}[{len(values)}][{values.shape[1]}] PROGMEM = {{\n{body}\n}};\n"
+
+    text = f"#define FIN_AVR_N_INPUTS {len(obs)}\n" + rows("FIN_AVR_OBS", obs)
+    return text + (rows("FIN_AVR_CONTROLLER", controller) if controller is not None else "")
+
+
+def _stack_bytes(su: Path) -> int:
+    """Sum of every function's frame in a ``-fstack-usage`` file: an upper bound on the deepest call chain."""
+    return sum(int(line.split("\t")[1]) for line in su.read_text().splitlines() if "\t" in line)
+
+
+def avr_report(
+    directory: Path, obs: np.ndarray, controller: np.ndarray | None, host_actions: np.ndarray
+) -> dict[str, Any]:
+    """Flash, SRAM, stack and simavr cycles of ``directory``'s int8 export on the ATmega2560.
+
+    Args:
+        directory: the export (``fin_policy_q8.{h,c}``); the build goes to ``directory/avr``.
+        obs: recorded raw observations, one per row.
+        controller: the controller's command for each (a residual export), else None.
+        host_actions: the host build's commands for the same inputs, to check the AVR's against.
+    """
+    tools = require_avr_tools()
+    build = directory / "avr"
+    build.mkdir(parents=True, exist_ok=True)
+    source = directory / "fin_policy_q8.c"
+    obj = build / "fin_policy_q8.o"
+    _run(
+        [tools["avr-gcc"], *_AVR_CFLAGS, "-fstack-usage", f"-I{directory}", "-c", str(source), "-o", str(obj)],
+        "avr-gcc",
+    )
+    policy = _sizes(tools["avr-size"], obj)
+    (build / "fin_avr_inputs.h").write_text(_inputs_header(obs, controller))
+    elf = build / "fin_policy_bench.elf"
+    main = CSRC / "fin_policy_avr_main.c"
+    _run(
+        [tools["avr-gcc"], *_AVR_CFLAGS, f"-I{directory}", f"-I{build}", str(main), str(source), "-o", str(elf), "-lm"],
+        "avr-gcc (benchmark firmware)",
+    )
+    firmware = _sizes(tools["avr-size"], elf)
+    output = _run([tools["simavr"], "-m", MCU, "-f", str(F_CPU), str(elf)], "simavr")
+    overhead_match = re.search(r"overhead (\d+)", output)
+    overhead = int(overhead_match.group(1)) if overhead_match else 0
+    cycles, actions = [], []
+    for match in re.finditer(r"step (\d+) cycles (\d+) action((?: [0-9a-f]{8})+)", output):
+        cycles.append(int(match.group(2)) - overhead)
+        actions.append([struct.unpack("<f", struct.pack("<I", int(h, 16)))[0] for h in match.group(3).split()])
+    if len(cycles) != len(obs) or "done" not in output:
+        raise ConfigError(f"simavr: expected {len(obs)} steps, read {len(cycles)} ({output.strip()[-200:]!r})")
+    cycle_budget = 0.4 * F_CPU
+    return {
+        "mcu": MCU,
+        "f_cpu_hz": F_CPU,
+        "policy_flash_bytes": policy["text"] + policy["data"],
+        "policy_sram_bytes": policy["data"] + policy["bss"],
+        "policy_stack_bytes_bound": _stack_bytes(obj.with_suffix(".su")),
+        "firmware_flash_bytes": firmware["text"] + firmware["data"],
+        "firmware_sram_bytes": firmware["data"] + firmware["bss"],
+        "flash_capacity_bytes": FLASH_BYTES,
+        "sram_capacity_bytes": SRAM_BYTES,
+        "cycles_per_step_median": float(np.median(cycles)),
+        "cycles_per_step_max": int(np.max(cycles)),
+        "ms_per_step": 1e3 * float(np.median(cycles)) / F_CPU,
+        "fin_cycle_budget_fraction": float(np.max(cycles)) / cycle_budget,
+        "steps_timed": len(cycles),
+        "max_abs_diff_vs_host_int8": float(np.max(np.abs(np.asarray(actions, np.float32) - host_actions))),
+    }
