@@ -352,17 +352,28 @@ def cmd_export(args: argparse.Namespace) -> int:
     from agents.export.report import export_policy
 
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    if args.verify is not None and args.quantize != "int8":
+        raise ConfigError("--verify compares the int8 export too: add --quantize int8")
     result = export_policy(args.policy, Path(args.out), formats, quantize=args.quantize, target=args.target)
+    if args.verify is not None:
+        from agents.export.verify import verify_export
+
+        if result.get("network") is None or not {"onnx", "c"} <= set(formats):
+            raise ConfigError("--verify needs a policy with a network and --format onnx,c")
+        result["verify"] = verify_export(args.policy, Path(args.out), result["env_id"], episodes=args.verify)
     if args.json:
         print(json.dumps(_json_safe(result)))
         return 0
     avr = result.pop("avr", None)
     files = result.pop("files")
+    verify = result.pop("verify", None)
     _emit(args, result, f"export of {args.policy} to {args.out}")
     for name, value in (avr or {}).items():
         print(f"  avr.{name}  {value:.4f}" if isinstance(value, float) else f"  avr.{name}  {value}")
     for path in files:
         print(f"  wrote {path}")
+    if verify is not None:
+        print(json.dumps(_json_safe(verify), indent=2))
     return 0
 
 
@@ -569,6 +580,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="the export directory")
     p.add_argument("--quantize", default=None, help="int8: also write the int8 C variant (fin_policy_q8.{h,c})")
     p.add_argument("--target", default=None, help="atmega2560: cross-compile the int8 export, size it, time it in simavr")
+    p.add_argument(
+        "--verify", type=_positive_int, default=None, metavar="N", help="N seeded episodes, nominal and left fin 0.4"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["replay"]
     p.add_argument("file", metavar="FILE", help="a recorded episode (.npz, from evaluate --record)")

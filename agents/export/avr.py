@@ -25,7 +25,7 @@ __all__ = ["AVR_PACKAGES", "F_CPU", "MCU", "avr_report", "require_avr_tools"]
 MCU, F_CPU = "atmega2560", 16_000_000
 FLASH_BYTES, SRAM_BYTES = 256 * 1024, 8 * 1024
 AVR_PACKAGES = "gcc-avr avr-libc simavr"
-_AVR_CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-Os", f"-mmcu={MCU}", f"-DF_CPU={F_CPU}UL"]
+_AVR_CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", f"-mmcu={MCU}", f"-DF_CPU={F_CPU}UL"]
 
 
 def require_avr_tools() -> dict[str, str]:

@@ -21,7 +21,7 @@ import numpy as np
 from agents.export.network import PolicyNetwork, extract_network, reference_action
 from fin_env.config import ConfigError
 
-__all__ = ["FORMATS", "TARGETS", "export_policy", "record_inputs"]
+__all__ = ["FORMATS", "TARGETS", "export_policy", "fly_reference"]
 
 FORMATS = ("onnx", "c")
 TARGETS = ("atmega2560",)
@@ -39,29 +39,29 @@ def _median_us(call: Callable[[], Any], repeats: int, calls: int) -> float:
     return float(np.median(times))
 
 
-def record_inputs(policy: Any, env_id: str, steps: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray | None]:
-    """Raw observations (and a residual policy's controller commands) of ``steps`` cycles flown by ``policy``."""
+def fly_reference(
+    policy: Any, env_id: str, seed: int = 0, degradation: Any = None, steps: int | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """One seeded episode flown by the torch ``policy`` (at most ``steps`` cycles): its raw observations and, for
+    a residual policy, the controller's command at each (the inputs every exported form is checked on)."""
     import gymnasium as gym
 
     from agents.export.network import residual_controller
 
-    env = gym.make(env_id)
+    env = gym.make(env_id, **({"degradation": degradation} if degradation is not None else {}))
     residual = getattr(policy, "scale", None) is not None
     controller = residual_controller(env_id, env_id, env.unwrapped.vehicle) if residual else None  # type: ignore[attr-defined]
     obs, _ = env.reset(seed=seed)
     observations, commands = [], []
-    start = True
-    for _ in range(steps):
+    done = False
+    while not done and (steps is None or len(observations) < steps):
         base = None
         if controller is not None:
-            base, _ = controller.predict(obs[None], episode_start=np.array([start]))
+            base, _ = controller.predict(obs[None], episode_start=np.array([not observations]))
             commands.append(base[0])
         observations.append(obs)
-        action = reference_action(policy, obs, None if base is None else base[0])
-        obs, _, terminated, truncated, _ = env.step(action)
-        start = terminated or truncated
-        if start:
-            obs, _ = env.reset(seed=seed + 1)
+        obs, _, terminated, truncated, _ = env.step(reference_action(policy, obs, None if base is None else base[0]))
+        done = terminated or truncated
     env.close()
     return np.asarray(observations, np.float32), (np.asarray(commands, np.float32) if residual else None)
 
@@ -173,7 +173,7 @@ def export_policy(
 def _inputs(loaded: Any, net: PolicyNetwork, steps: int) -> tuple[np.ndarray, np.ndarray | None]:
     """Recorded inputs from ``net.env_id``, or (a model without one) draws around its normalisation statistics."""
     if net.env_id:
-        return record_inputs(loaded, net.env_id, steps)
+        return fly_reference(loaded, net.env_id, steps=steps)
     rng = np.random.default_rng(0)
     obs = net.obs_mean + rng.normal(size=(steps, net.obs_dim)).astype(np.float32) / net.obs_inv_std
     return obs.astype(np.float32), None
