@@ -21,7 +21,8 @@ def load_trained_policy(name: str) -> Any:
     """Load a bundled policy by name, or an SB3 model from a path (``.zip``; a ``vecnormalize.pkl`` beside it is used).
 
     An exported policy (``fin-env export``) loads too: ``DIR/model.onnx`` (onnxruntime), ``DIR`` (the float32 C export,
-    compiled with the system ``cc``) or ``DIR/fin_policy_q8.c`` (the int8 one). The algorithm is read from the name (``ppo-…``, ``sac-…``) or, for a path, tried as PPO then SAC.
+    compiled with the system ``cc``) or ``DIR/fin_policy_q8.c`` (the int8 one). The algorithm is read from the name
+    (``ppo-…``, ``sac-…``) or, for a path, tried as PPO then SAC.
     """
     from stable_baselines3 import PPO, SAC
 

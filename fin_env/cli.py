@@ -579,7 +579,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", default="onnx,c", help="comma-separated: onnx, c (default onnx,c)")
     p.add_argument("--out", required=True, metavar="DIR", help="the export directory")
     p.add_argument("--quantize", default=None, help="int8: also write the int8 C variant (fin_policy_q8.{h,c})")
-    p.add_argument("--target", default=None, help="atmega2560: cross-compile the int8 export, size it, time it in simavr")
+    p.add_argument(
+        "--target", default=None, help="atmega2560: cross-compile the int8 export, size it, time it in simavr"
+    )
     p.add_argument(
         "--verify", type=_positive_int, default=None, metavar="N", help="N seeded episodes, nominal and left fin 0.4"
     )

@@ -49,10 +49,23 @@ def _run(argv: list[str], what: str, timeout: float = 600.0) -> str:
 
 
 def _sizes(avr_size: str, path: Path) -> dict[str, int]:
-    """Berkeley text/data/bss of an object or ELF."""
-    line = _run([avr_size, "-B", str(path)], "avr-size").strip().splitlines()[-1].split()
-    text, data, bss = (int(v) for v in line[:3])
-    return {"text": text, "data": data, "bss": bss}
+    """Flash and SRAM bytes of an object or ELF from ``avr-size -A``.
+
+    Flash: every allocated section but ``.bss``/``.noinit`` (``.text``, the PROGMEM data, the initial values of
+    ``.data`` and ``.rodata``); SRAM: ``.data``, ``.rodata`` (avr-gcc keeps const data that is not PROGMEM in SRAM)
+    and ``.bss``/``.noinit``.
+    """
+    flash = sram = 0
+    for line in _run([avr_size, "-A", str(path)], "avr-size").splitlines():
+        parts = line.split()
+        if len(parts) < 2 or not parts[0].startswith(".") or not parts[1].isdigit():
+            continue
+        name, size = parts[0], int(parts[1])
+        in_ram = name.startswith((".data", ".rodata", ".bss", ".noinit"))
+        in_flash = name.startswith((".text", ".progmem", ".data", ".rodata", ".trampolines", ".vectors", ".init"))
+        flash += size if in_flash and not name.startswith((".bss", ".noinit")) else 0
+        sram += size if in_ram else 0
+    return {"flash": flash, "sram": sram}
 
 
 def _inputs_header(obs: np.ndarray, controller: np.ndarray | None) -> str:
@@ -111,11 +124,11 @@ def avr_report(
     return {
         "mcu": MCU,
         "f_cpu_hz": F_CPU,
-        "policy_flash_bytes": policy["text"] + policy["data"],
-        "policy_sram_bytes": policy["data"] + policy["bss"],
+        "policy_flash_bytes": policy["flash"],
+        "policy_sram_bytes": policy["sram"],
         "policy_stack_bytes_bound": _stack_bytes(obj.with_suffix(".su")),
-        "firmware_flash_bytes": firmware["text"] + firmware["data"],
-        "firmware_sram_bytes": firmware["data"] + firmware["bss"],
+        "firmware_flash_bytes": firmware["flash"],
+        "firmware_sram_bytes": firmware["sram"],
         "flash_capacity_bytes": FLASH_BYTES,
         "sram_capacity_bytes": SRAM_BYTES,
         "cycles_per_step_median": float(np.median(cycles)),

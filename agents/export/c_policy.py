@@ -100,7 +100,7 @@ def _common(net: PolicyNetwork) -> dict[str, str]:
         "MAX_WIDTH": str(net.max_width),
         "MACS": str(net.macs),
         "RESIDUAL": "1" if residual else "0",
-        "SCALE": f32_literal(net.residual_scale if residual else 0.0),
+        "SCALE": f32_literal(net.residual_scale if net.residual_scale is not None else 0.0),
         "N_LAYERS": str(len(net.layers)),
         "OBS_CLIP": f32_literal(net.obs_clip),
         "SQUASH": "1" if net.squash else "0",
@@ -141,7 +141,9 @@ def q8_source(net: PolicyNetwork) -> tuple[str, str]:
             arrays.append(_array("int8_t", name, q[k * rows : (k + 1) * rows], rom, 24))
         arrays.append(f"static const int8_t *const FIN_Q{i}[{len(chunks)}] = {{{', '.join(chunks)}}};\n")
         arrays += [_array("float", f"FIN_S{i}", scale, rom), _array("float", f"FIN_B{i}", layer.bias, rom)]
-        layers.append(f"    {{FIN_Q{i}, FIN_S{i}, FIN_B{i}, {rows}, {n_in}, {n_out}, {_ACTIVATION[layer.activation]}}},")
+        layers.append(
+            f"    {{FIN_Q{i}, FIN_S{i}, FIN_B{i}, {rows}, {n_in}, {n_out}, {_ACTIVATION[layer.activation]}}},"
+        )
     bound = max(127 * 127 * layer.weight.shape[1] for layer in net.layers)
     values = {**_common(net), "ACC_BOUND": str(bound), "ARRAYS": "\n".join(arrays), "LAYERS": "\n".join(layers)}
     return _fill("fin_policy_q8.h.in", values), _fill("fin_policy_q8.c.in", values)

@@ -44,7 +44,18 @@ def compile_shared(
     cc = find_cc()
     if cc is None:
         raise ConfigError("no C compiler: install one (Debian: apt-get install gcc) or set CC")
-    argv = [cc, *CFLAGS, "-shared", "-fPIC", *(f"-D{d}" for d in defines), *(f"-I{i}" for i in include), *map(str, sources), "-o", str(out), "-lm"]
+    argv = [
+        cc,
+        *CFLAGS,
+        "-shared",
+        "-fPIC",
+        *(f"-D{d}" for d in defines),
+        *(f"-I{i}" for i in include),
+        *map(str, sources),
+        "-o",
+        str(out),
+        "-lm",
+    ]
     result = subprocess.run(argv, capture_output=True, text=True, check=False)
     if result.returncode != 0:
         first = next((line for line in result.stderr.splitlines() if "error" in line), result.stderr.strip())

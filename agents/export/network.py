@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
+from gymnasium import spaces
 
 from fin_env.config import ConfigError
 
@@ -150,13 +151,20 @@ def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
     if not isinstance(model, PPO | SAC):
         raise ConfigError(f"{source}: a {type(model).__name__} has no network to export (PPO or SAC only)")
     obs_space, act_space = model.observation_space, model.action_space
-    if len(obs_space.shape or ()) != 1 or len(act_space.shape or ()) != 1:
+    if not isinstance(obs_space, spaces.Box) or not isinstance(act_space, spaces.Box):
+        raise ConfigError(f"{source}: only Box observations and actions can be exported")
+    if len(obs_space.shape) != 1 or len(act_space.shape) != 1:
         raise ConfigError(f"{source}: only flat Box observations and actions can be exported")
     if getattr(model, "use_sde", False):
         raise ConfigError(f"{source}: a gSDE policy cannot be exported (its deterministic action is not an MLP's)")
     if isinstance(model, PPO):
         net = model.policy
-        extractor, modules, head, squash = net.pi_features_extractor, net.mlp_extractor.policy_net, net.action_net, False
+        extractor, modules, head, squash = (
+            net.pi_features_extractor,
+            net.mlp_extractor.policy_net,
+            net.action_net,
+            False,
+        )
     else:
         actor = model.policy.actor
         extractor, modules, head, squash = actor.features_extractor, actor.latent_pi, actor.mu, True

@@ -146,4 +146,3 @@ class OnnxPolicy:
             feeds["controller_action"] = np.asarray(base, dtype=np.float32)
         (action,) = self.session.run(["action"], feeds)
         return (action[0] if obs.ndim == 1 else action), state
-

@@ -42,8 +42,12 @@ def _median_us(call: Callable[[], Any], repeats: int, calls: int) -> float:
 def fly_reference(
     policy: Any, env_id: str, seed: int = 0, degradation: Any = None, steps: int | None = None
 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """One seeded episode flown by the torch ``policy`` (at most ``steps`` cycles): its raw observations and, for
-    a residual policy, the controller's command at each (the inputs every exported form is checked on)."""
+    """One seeded episode flown by the torch ``policy``, at most ``steps`` cycles.
+
+    Returns:
+        Its raw observations and, for a residual policy, the controller's command at each (else None): the inputs
+        every exported form is checked on.
+    """
     import gymnasium as gym
 
     from agents.export.network import residual_controller
@@ -52,7 +56,8 @@ def fly_reference(
     residual = getattr(policy, "scale", None) is not None
     controller = residual_controller(env_id, env_id, env.unwrapped.vehicle) if residual else None  # type: ignore[attr-defined]
     obs, _ = env.reset(seed=seed)
-    observations, commands = [], []
+    observations: list[np.ndarray] = []
+    commands: list[np.ndarray] = []
     done = False
     while not done and (steps is None or len(observations) < steps):
         base = None

@@ -25,7 +25,9 @@ CELLS: dict[str, list[dict[str, Any]] | None] = {
 _METRICS = ("success_rate", "mean_heading_error_deg", "mean_speed_error_mps", "mean_reward")
 
 
-def _step_diffs(policy: str, directory: Path, env_id: str, episodes: int, seed: int, degradation: Any) -> dict[str, Any]:
+def _step_diffs(
+    policy: str, directory: Path, env_id: str, episodes: int, seed: int, degradation: Any
+) -> dict[str, Any]:
     from agents.export.c_runtime import CLibrary
     from agents.export.onnx_export import OnnxPolicy
     from agents.export.report import fly_reference
