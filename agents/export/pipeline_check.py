@@ -1,0 +1,201 @@
+"""The C pipeline and membership controller against the Python env and controller, step by step.
+
+Per env step the harness reads what the Python env's INS consumed — the cycle's sensor samples
+(``InertialNavigation.last_samples``, turned back into the ADC counts and compass updates the vehicle reads), the
+position fix it fused, the command row and the applied action — feeds them to the compiled pipeline
+(``agents.export.pipeline_c.CPipeline``) and compares the observations. Read-only: the env is stepped exactly as
+without the harness.
+
+``compare_episode`` flies one seeded episode with the Python membership controller (or a fixed action sequence) and
+reports the largest observation and action differences; ``closed_loop_episode`` flies the Python plant with the C
+pipeline and the C controller in the loop instead, and ``episode_metrics`` summarises an episode for both.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.export.pipeline_c import CMembership, CPipeline
+from baselines.membership import MembershipController
+from fin_env.dynamics.packing import I_NU
+from fin_env.envs.rows import CMD_DEPTH, CMD_HEADING, CMD_PITCH, CMD_SPEED, CMD_TARGET
+from fin_env.sensing.suite import CycleSamples
+
+__all__ = [
+    "closed_loop_episode",
+    "commands_struct",
+    "compare_episode",
+    "episode_metrics",
+    "samples_struct",
+]
+
+
+def _counts(values: np.ndarray, to_counts: Any, from_counts: Any, what: str) -> np.ndarray:
+    """Integer counts of sample ``values``, checked to convert back to exactly the same values."""
+    counts = np.rint(to_counts(values))
+    back = from_counts(counts)
+    if not np.array_equal(back, values):
+        raise ValueError(f"{what} samples are not whole ADC counts (max deviation {np.max(np.abs(back - values))})")
+    return counts.astype(np.int64)
+
+
+def samples_struct(cp: CPipeline, samples: CycleSamples, fix: tuple[float, float] | None) -> ctypes.Structure:
+    """The ``fin_samples`` of one cycle of the Python sensor suite (and the fix the INS fused at its end, if any)."""
+    s = cp.Samples()
+    h = cp.header_constants
+    lsb, k, d_lsb, zero = h["accel_lsb"], h["gyro_k"], h["depth_lsb"], h["depth_zero"]
+    acc = _counts(samples.accel_m_s2, lambda v: v / lsb, lambda c: lsb * c, "accelerometer")
+    gyro = _counts(
+        samples.rate_rad_s,
+        lambda v: np.sign(v) * np.sqrt(np.abs(v) / k),
+        lambda c: k * c * np.abs(c),
+        "gyro",
+    )
+    depth = _counts(samples.depth_m, lambda v: v / d_lsb + zero, lambda c: d_lsb * (c - zero), "depth")
+    for j in range(cp.n_samples):
+        for c in range(3):
+            s.accel_counts[j][c] = int(acc[j, c])
+        for c in range(2):
+            s.gyro_counts[j][c] = int(gyro[j, c])
+        s.depth_counts[j] = int(depth[j])
+    for i in range(1, cp.n_compass + 1):  # update i is the heading of the first sample that holds it
+        held = np.flatnonzero(cp.compass_hold == i)
+        if held.size == 0:
+            raise ValueError(f"compass update {i} is held by no sample: the harness cannot read it back")
+        s.compass_rad[i - 1] = float(samples.heading_rad[held[0]])
+    s.has_fix = 0 if fix is None else 1
+    if fix is not None:
+        s.fix_north_m, s.fix_east_m = fix
+    return s
+
+
+def commands_struct(cp: CPipeline, cmd_row: np.ndarray, previous: np.ndarray) -> ctypes.Structure:
+    """The ``fin_commands`` of a command row (``fin_env.envs.rows`` ``CMD_*``) and the applied action."""
+    c = cp.Commands()
+    c.speed_mps, c.heading_rad, c.pitch_rad = (float(cmd_row[i]) for i in (CMD_SPEED, CMD_HEADING, CMD_PITCH))
+    c.has_depth = 0 if math.isnan(cmd_row[CMD_DEPTH]) else 1
+    c.depth_m = 0.0 if not c.has_depth else float(cmd_row[CMD_DEPTH])
+    c.has_target = 0 if math.isnan(cmd_row[CMD_TARGET]) else 1
+    for i in range(3):
+        c.target_ned_m[i] = float(cmd_row[CMD_TARGET + i]) if c.has_target else 0.0
+    for f in range(cp.n_fins):
+        c.previous[f].thrust, c.previous[f].lift, c.previous[f].bias = (float(v) for v in previous[3 * f : 3 * f + 3])
+    return c
+
+
+class _Tap:
+    """What the Python env's INS used in its last cycle, read off the env after ``reset``/``step``."""
+
+    def __init__(self, env: gym.Env[Any, Any], cp: CPipeline) -> None:
+        self.base: Any = env.unwrapped
+        self.cp = cp
+        self.fixes = 0
+
+    def start(self) -> None:
+        base = self.base
+        self.fixes = int(base._ins.navigation.fix_count[0])
+        self.cp.reset(np.asarray(base.plant.position_ned_m), float(base.plant.state[I_NU]))
+
+    def observe(self) -> np.ndarray:
+        """The C observation of the cycle the env just ran."""
+        base = self.base
+        nav = base._ins.navigation
+        fix = None
+        if int(nav.fix_count[0]) > self.fixes:  # the row fused fix k = the previous count: true + σ·noise
+            k, sigma = self.fixes, float(nav.dr[2])
+            state = base.plant.state
+            fix = (float(state[0] + sigma * nav.fix_noise[0, k, 0]), float(state[1] + sigma * nav.fix_noise[0, k, 1]))
+            self.fixes = int(nav.fix_count[0])
+        samples = samples_struct(self.cp, base._ins.last_samples, fix)
+        commands = commands_struct(self.cp, base._cmd_row, base._prev_action)
+        return self.cp.observe(samples, commands)
+
+
+def episode_metrics(infos: list[dict[str, Any]], rewards: list[float]) -> dict[str, float]:
+    """Success, return and the tracking metrics of ``agents.evaluation.evaluate`` for one episode."""
+    return {
+        "success": float(bool(infos[-1].get("is_success", False))),
+        "return": float(np.sum(rewards)),
+        "mean_heading_error_deg": float(np.mean([abs(i["heading_error_deg"]) for i in infos])),
+        "mean_speed_error_mps": float(np.mean([abs(i["speed_error_mps"]) for i in infos])),
+        "max_attitude_deg": float(np.max([max(abs(i["true_roll_deg"]), abs(i["true_pitch_deg"])) for i in infos])),
+        "length": float(len(infos)),
+    }
+
+
+def compare_episode(
+    env_id: str,
+    seed: int,
+    cp: CPipeline,
+    degradation: Any = None,
+    max_steps: int | None = None,
+    actions: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """One seeded episode flown by the Python membership controller (or ``actions``), the C code alongside.
+
+    Returns:
+        ``max_obs_diff`` (over every step and slot, the pre-launch observation included), ``max_action_diff``
+        (C controller vs Python controller on the Python observation), ``steps``, the per-step ``obs_diff`` and the
+        Python episode's metrics (``metrics``).
+    """
+    env = gym.make(env_id, degradation=degradation)
+    tap = _Tap(env, cp)
+    controller = MembershipController(tap.base.vehicle)
+    cm = CMembership(cp)
+    obs, _ = env.reset(seed=seed)
+    tap.start()
+    obs_diff = [float(np.max(np.abs(tap.observe() - obs)))]
+    action_diff: list[float] = []
+    infos: list[dict[str, Any]] = []
+    rewards: list[float] = []
+    step = 0
+    while True:
+        py_action, _ = controller.predict(obs, episode_start=np.array([step == 0]))
+        c_action = cm.step(obs)
+        action_diff.append(float(np.max(np.abs(c_action - py_action))))
+        action = py_action if actions is None else actions[step]
+        obs, reward, terminated, truncated, info = env.step(action)
+        step += 1
+        infos.append(info)
+        rewards.append(float(reward))
+        if "termination_reason" not in info or info["termination_reason"] == "success":
+            obs_diff.append(float(np.max(np.abs(tap.observe() - obs))))
+        if terminated or truncated or (max_steps is not None and step >= max_steps):
+            break
+    env.close()
+    return {
+        "max_obs_diff": max(obs_diff),
+        "max_action_diff": max(action_diff),
+        "steps": step,
+        "obs_diff": obs_diff,
+        "metrics": episode_metrics(infos, rewards),
+    }
+
+
+def closed_loop_episode(env_id: str, seed: int, cp: CPipeline, degradation: Any = None) -> dict[str, float]:
+    """One seeded episode of the Python plant flown by the C pipeline and the C membership controller; its metrics.
+
+    The env still builds its own observation (ignored here): the C controller sees only the C pipeline's.
+    """
+    env = gym.make(env_id, degradation=degradation)
+    tap = _Tap(env, cp)
+    cm = CMembership(cp)
+    env.reset(seed=seed)
+    tap.start()
+    obs = tap.observe()
+    infos: list[dict[str, Any]] = []
+    rewards: list[float] = []
+    while True:
+        _, reward, terminated, truncated, info = env.step(cm.step(obs))
+        infos.append(info)
+        rewards.append(float(reward))
+        if terminated or truncated:
+            break
+        obs = tap.observe()
+    env.close()
+    return episode_metrics(infos, rewards)
