@@ -33,9 +33,11 @@ def test_every_shipped_config_and_data_file_matches_a_package_data_glob() -> Non
     globs = PYPROJECT["package-data"]
     folders = {"agents.configs": ROOT / "configs", "agents.trained": ROOT / "agents" / "trained"}
     folders["fin_env.vehicles"] = ROOT / "fin_env" / "vehicles"
+    folders["agents.export"] = ROOT / "agents" / "export" / "csrc"
     for package, folder in folders.items():
         files = {p.name for p in folder.iterdir() if p.is_file()}
-        matched = {p.name for pattern in globs[package] for p in folder.glob(pattern)}
+        base = ROOT / "agents" / "export" if package == "agents.export" else folder
+        matched = {p.name for pattern in globs[package] for p in base.glob(pattern)}
         assert files and files == matched, f"{folder}: not shipped: {sorted(files - matched)}"
 
 

@@ -103,6 +103,10 @@ class _Tap:
 
     def observe(self) -> np.ndarray:
         """The C observation of the cycle the env just ran."""
+        return self.cp.observe(*self.inputs())
+
+    def inputs(self) -> tuple[ctypes.Structure, ctypes.Structure]:
+        """The ``fin_samples`` and ``fin_commands`` of the cycle the env just ran."""
         base = self.base
         nav = base._ins.navigation
         fix = None
@@ -112,8 +116,7 @@ class _Tap:
             fix = (float(state[0] + sigma * nav.fix_noise[0, k, 0]), float(state[1] + sigma * nav.fix_noise[0, k, 1]))
             self.fixes = int(nav.fix_count[0])
         samples = samples_struct(self.cp, base._ins.last_samples, fix)
-        commands = commands_struct(self.cp, base._cmd_row, base._prev_action)
-        return self.cp.observe(samples, commands)
+        return samples, commands_struct(self.cp, base._cmd_row, base._prev_action)
 
 
 def episode_metrics(infos: list[dict[str, Any]], rewards: list[float]) -> dict[str, float]:
@@ -140,8 +143,8 @@ def compare_episode(
 
     Returns:
         ``max_obs_diff`` (over every step and slot, the pre-launch observation included), ``max_action_diff``
-        (C controller vs Python controller on the Python observation), ``steps``, the per-step ``obs_diff`` and the
-        Python episode's metrics (``metrics``).
+        (C controller vs Python controller on the Python observation), ``steps``, the per-step ``obs_diff``, the
+        last C observation (``last_c_obs``), the last commanded speed and the Python episode's ``metrics``.
     """
     env = gym.make(env_id, degradation=degradation)
     tap = _Tap(env, cp)
@@ -149,7 +152,8 @@ def compare_episode(
     cm = CMembership(cp)
     obs, _ = env.reset(seed=seed)
     tap.start()
-    obs_diff = [float(np.max(np.abs(tap.observe() - obs)))]
+    c_obs = tap.observe()
+    obs_diff = [float(np.max(np.abs(c_obs - obs)))]
     action_diff: list[float] = []
     infos: list[dict[str, Any]] = []
     rewards: list[float] = []
@@ -163,8 +167,9 @@ def compare_episode(
         step += 1
         infos.append(info)
         rewards.append(float(reward))
-        if "termination_reason" not in info or info["termination_reason"] == "success":
-            obs_diff.append(float(np.max(np.abs(tap.observe() - obs))))
+        if "termination_reason" not in info or info["termination_reason"] == "success":  # a failed step has no INS
+            c_obs = tap.observe()
+            obs_diff.append(float(np.max(np.abs(c_obs - obs))))
         if terminated or truncated or (max_steps is not None and step >= max_steps):
             break
     env.close()
@@ -173,6 +178,8 @@ def compare_episode(
         "max_action_diff": max(action_diff),
         "steps": step,
         "obs_diff": obs_diff,
+        "last_c_obs": c_obs,
+        "speed_command": float(tap.base._cmd_row[CMD_SPEED]),
         "metrics": episode_metrics(infos, rewards),
     }
 
@@ -180,22 +187,21 @@ def compare_episode(
 def closed_loop_episode(env_id: str, seed: int, cp: CPipeline, degradation: Any = None) -> dict[str, float]:
     """One seeded episode of the Python plant flown by the C pipeline and the C membership controller; its metrics.
 
-    The env still builds its own observation (ignored here): the C controller sees only the C pipeline's.
+    Every cycle is one ``fin_membership_cycle`` call (pipeline then controller, what the vehicle runs). The env still
+    builds its own observation (ignored here): the controller sees only the C pipeline's.
     """
     env = gym.make(env_id, degradation=degradation)
     tap = _Tap(env, cp)
     cm = CMembership(cp)
     env.reset(seed=seed)
     tap.start()
-    obs = tap.observe()
     infos: list[dict[str, Any]] = []
     rewards: list[float] = []
     while True:
-        _, reward, terminated, truncated, info = env.step(cm.step(obs))
+        _, reward, terminated, truncated, info = env.step(cm.cycle(*tap.inputs()))
         infos.append(info)
         rewards.append(float(reward))
         if terminated or truncated:
             break
-        obs = tap.observe()
     env.close()
     return episode_metrics(infos, rewards)

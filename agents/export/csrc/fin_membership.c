@@ -171,3 +171,16 @@ void fin_membership_step(fin_membership_state *s, const float *obs, float *actio
         action[3 * f + 2] = 0.0f;
     }
 }
+
+void fin_membership_cycle(fin_pipeline_state *pipeline, fin_membership_state *controller, const fin_samples *samples,
+                          const fin_commands *commands, fin_command *out) {
+    float obs[FIN_OBS_DIM], action[FIN_ACT_DIM];
+    int f;
+    fin_pipeline_observe(pipeline, samples, commands, obs);
+    fin_membership_step(controller, obs, action);
+    for (f = 0; f < FIN_N_FINS; ++f) {
+        out[f].thrust = (fin_real)action[3 * f];
+        out[f].lift = (fin_real)action[3 * f + 1];
+        out[f].bias = (fin_real)action[3 * f + 2];
+    }
+}

@@ -46,4 +46,10 @@ void fin_membership_reset(fin_membership_state *s);
  * floats: per fin thrust membership, lift membership, bias; the bias is always 0). */
 void fin_membership_step(fin_membership_state *s, const float *obs, float *action);
 
+/* One whole fin cycle on the vehicle: fin_pipeline_observe on this cycle's samples and commands, then
+ * fin_membership_step; the fin command for the next cycle into out (FIN_N_FINS commands). Reset both states (the
+ * pipeline's with the launch state) at the episode start; the first cycle is the pre-launch one. */
+void fin_membership_cycle(fin_pipeline_state *pipeline, fin_membership_state *controller, const fin_samples *samples,
+                          const fin_commands *commands, fin_command *out);
+
 #endif /* FIN_MEMBERSHIP_H */
