@@ -1,1 +1,2 @@
-"""Export a trained policy to ONNX and to dependency-free C99 (float and int8), and measure its footprint."""
+"""Exporting fin-env controllers off Python: trained policies to ONNX and dependency-free C99 (float32, int8),
+the on-board pipeline and the membership controller in C, and their footprint on the vehicle's ATmega2560."""
