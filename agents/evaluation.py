@@ -38,7 +38,11 @@ class RandomPolicy:
 
 
 def load_policy(name: str, env: gym.Env[Any, Any], seed: int = 0) -> Any:
-    """A policy by name: ``membership``, ``random``, ``mpc``/``mpc-oracle`` (planning on ``env``), a trained one."""
+    """A policy by name: ``membership``, ``random``, ``mpc``/``mpc-oracle`` (planning on ``env``), a trained one.
+
+    A C export with its controller (``fin_controller.c``: ``fin-env export`` of a policy with an env) flies as the
+    whole on-board controller, reading ``env``'s raw sensor samples (``agents.export.controller_c``).
+    """
     from fin_env.envs.base import FinUUVEnv
 
     base: FinUUVEnv = env.unwrapped  # type: ignore[assignment]
@@ -52,6 +56,12 @@ def load_policy(name: str, env: gym.Env[Any, Any], seed: int = 0) -> Any:
         from baselines.mpc import make_mpc_policy
 
         return make_mpc_policy(name, env, seed)
+    path = Path(name)
+    folder = path if path.is_dir() else path.parent
+    if (path.is_dir() or path.name == "fin_policy_q8.c") and (folder / "fin_controller.c").is_file():
+        from agents.export.controller_c import ControllerPolicy
+
+        return ControllerPolicy(path, env)  # the whole C controller: pipeline, membership controller, policy
     from agents.policies import load_trained_policy
 
     return load_trained_policy(name)

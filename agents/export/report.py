@@ -216,6 +216,10 @@ def _c_part(
 
     paths = write_c(net, out)
     files = [str(paths.header), str(paths.source)]
+    if net.env_id:
+        from agents.export.controller_c import write_controller
+
+        files += [str(p) for p in write_controller(out, net.env_id)]
     if quantize == "int8":
         files += [str(paths.q8_header), str(paths.q8_source)]
     else:
@@ -235,4 +239,8 @@ def _c_part(
                 from agents.export.avr import avr_report
 
                 part["avr"] = avr_report(out, obs[:8], None if ctrl is None else ctrl[:8], actions[:8])
+                if net.env_id:
+                    from agents.export.avr import avr_controller_report
+
+                    part["avr"].update(avr_controller_report(out, net.env_id))
     return {**part, "files": files}
