@@ -15,6 +15,7 @@ from agents.policies import load_trained_policy
 from fin_env.cli import main
 
 ENV = "FinUUV-Straight-v0"
+LEFT_04 = [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.4}]
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) on this machine")
 onnx = pytest.importorskip("onnx", reason="onnx not installed (pip install 'fin-env[export]')")
 ort = pytest.importorskip("onnxruntime", reason="onnxruntime not installed (pip install 'fin-env[export]')")
@@ -139,14 +140,27 @@ def test_export_command_end_to_end_json(tmp_path: Path, capsys: pytest.CaptureFi
     assert result["max_abs_diff_onnx_vs_torch"] <= 1e-5 and result["max_abs_diff_c_float_vs_torch"] <= 1e-5
     for key in ("torch", "onnxruntime", "c_float", "c_int8"):
         assert result[f"us_per_call_{key}"] > 0
-    assert {Path(f).name for f in result["files"]} == {
-        "model.onnx",
-        "fin_policy.h",
-        "fin_policy.c",
-        "fin_policy_q8.h",
-        "fin_policy_q8.c",
-        "export.json",
-    }
+    names = {Path(f).name for f in result["files"]}
+    assert {"model.onnx", "fin_policy.h", "fin_policy.c", "fin_policy_q8.h", "fin_policy_q8.c", "export.json"} <= names
+    assert {"fin_controller.c", "fin_pipeline.c", "fin_membership.c", "fin_pipeline_config.h"} <= names
+
+
+@needs_cc
+def test_the_whole_c_controller_flies_the_torch_policys_episode(tmp_path: Path) -> None:
+    """evaluate --policy DIR: the C pipeline builds the observation from raw samples, then controller and policy."""
+    from agents.evaluation import evaluate
+    from agents.export.controller_c import ControllerPolicy
+
+    assert main(["export", "--policy", "ppo-straight", "--out", str(tmp_path), "--format", "c", "--json"]) == 0
+    import gymnasium as gym
+
+    from agents.evaluation import load_policy
+
+    assert isinstance(load_policy(str(tmp_path), gym.make(ENV)), ControllerPolicy)
+    torch = evaluate("ppo-straight", ENV, episodes=1, seed=5, degradation=LEFT_04)
+    exported = evaluate(str(tmp_path), ENV, episodes=1, seed=5, degradation=LEFT_04)
+    for key in ("success_rate", "mean_heading_error_deg", "mean_speed_error_mps", "mean_reward"):
+        assert round(exported[key], 3) == round(torch[key], 3), key
 
 
 def test_membership_export_says_its_network_is_absent(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -199,7 +213,11 @@ def test_atmega2560_build_fits_and_computes_what_the_host_does(
     argv = ["export", "--policy", "ppo-straight", "--out", str(tmp_path), "--target", "atmega2560", "--json"]
     assert main(argv) == 0
     avr = json.loads(capsys.readouterr().out)["avr"]
-    assert avr["firmware_flash_bytes"] < 256 * 1024 and avr["firmware_sram_bytes"] < 8 * 1024
     assert avr["policy_flash_bytes"] > 20480  # the int8 weights are in flash
-    assert avr["cycles_per_step_median"] > 20480  # at least a cycle per multiply-accumulate
-    assert avr["max_abs_diff_vs_host_int8"] <= 1e-5
+    assert avr["policy_cycles_median"] > 20480  # at least a cycle per multiply-accumulate
+    assert avr["policy_max_abs_diff_vs_host"] <= 1e-5
+    # the whole controller (pipeline, membership controller, int8 policy): the vehicle's memory, the same commands
+    assert avr["controller_firmware_flash_bytes"] < 256 * 1024 and avr["controller_firmware_sram_bytes"] < 8 * 1024
+    assert avr["controller_flash_bytes"] > avr["policy_flash_bytes"]
+    assert avr["controller_cycles_median"] > avr["policy_cycles_median"]
+    assert avr["controller_max_abs_diff_vs_host"] <= 1e-5
