@@ -71,16 +71,22 @@ def fly_reference(
     return np.asarray(observations, np.float32), (np.asarray(commands, np.float32) if residual else None)
 
 
-def _membership_result(out: Path) -> dict[str, Any]:
+def _membership_result(out: Path, env_id: str) -> dict[str, Any]:
+    from agents.export.pipeline_c import config_headers, write_sources
+    from fin_env.config import load_vehicle
+    from fin_env.envs import default_vehicle
+
+    files = write_sources(out, config_headers(load_vehicle(default_vehicle(env_id))))
     return {
         "policy": "membership",
         "kind": "controller",
+        "env_id": env_id,
         "network": None,
-        "files": [],
+        "files": [str(p) for p in files],
         "note": (
-            "the membership controller has no network, so there is no ONNX or C policy part to export; its on-board "
-            "form is the C pipeline's membership controller (agents/export/csrc/fin_membership.c, written by "
-            "agents.export.pipeline_c)"
+            "the membership controller has no network, so there is no ONNX or C policy part; its on-board form is the "
+            f"C pipeline and controller written here for {env_id}'s vehicle (fin_pipeline.c, fin_membership.c: "
+            "fin_membership_cycle is one fin cycle of both)"
         ),
         "out": str(out),
     }
@@ -128,8 +134,11 @@ def export_policy(
     target: str | None = None,
     repeats: int = 7,
     steps: int = 60,
+    env_id: str = "FinUUV-Straight-v0",
 ) -> dict[str, Any]:
     """Export ``policy`` into ``out`` (see the module docstring); the ``--json`` result of ``fin-env export``.
+
+    ``env_id`` names the vehicle of the membership controller's pipeline (a trained policy's is its own env's).
 
     Raises:
         ConfigError: an unknown format, quantisation, target or policy; a policy without a network to export.
@@ -149,7 +158,7 @@ def export_policy(
         require_avr_tools()
         quantize = "int8"  # the MCU variant: software float is ~300 cycles a multiply-add on the AVR
     if policy == "membership":
-        return _membership_result(out)
+        return _membership_result(out, env_id)
     if policy in _NOT_NETWORKS:
         raise ConfigError(f"--policy {policy}: has no network to export (export a trained policy or membership)")
     from agents.policies import load_trained_policy

@@ -166,7 +166,9 @@ def test_the_whole_c_controller_flies_the_torch_policys_episode(tmp_path: Path) 
 def test_membership_export_says_its_network_is_absent(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["export", "--policy", "membership", "--out", str(tmp_path), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["network"] is None and "pipeline" in result["note"] and result["files"] == []
+    assert result["network"] is None and "pipeline" in result["note"]
+    assert {"fin_pipeline.c", "fin_membership.c", "fin_membership_config.h"} <= {Path(f).name for f in result["files"]}
+    assert not (tmp_path / "fin_policy.c").exists() and not (tmp_path / "model.onnx").exists()
 
 
 @pytest.mark.parametrize(
