@@ -141,6 +141,16 @@ class ControllerPolicy:
         variant = "int8" if path.name.startswith("fin_policy_q8") else "float"
         directory = path if path.is_dir() else path.parent
         base = env.unwrapped
+        from agents.export.c_runtime import header_defines
+        from fin_env.envs import default_vehicle
+
+        header = directory / "fin_policy.h"
+        exported = header_defines(header).get("FIN_POLICY_ENV_ID", '""').strip('"') if header.is_file() else ""
+        if exported and load_vehicle(default_vehicle(exported)).name != base.vehicle.name:
+            raise ConfigError(
+                f"{directory}: exported for {exported} (vehicle {load_vehicle(default_vehicle(exported)).name}); "
+                f"this env flies {base.vehicle.name}: evaluate it on an env of that vehicle"
+            )
         self.controller = CController.build_controller(directory, base.vehicle, variant)
         self.tap = _Tap(env, self.controller)
         self.vec_normalize = None

@@ -201,6 +201,15 @@ def test_missing_avr_tools_name_the_debian_packages(
     assert len(err.splitlines()) == 1 and "gcc-avr avr-libc simavr" in err
 
 
+@needs_cc
+def test_evaluate_rejects_an_export_of_another_vehicle(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["export", "--policy", "ppo-straight", "--out", str(tmp_path), "--format", "c", "--json"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--policy", str(tmp_path), "--env", "FinUUV-Hover-v0", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "four_fin" in err and "two_fin" in err
+
+
 def test_evaluate_rejects_a_folder_that_is_not_an_export(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["evaluate", "--policy", str(tmp_path), "--episodes", "1"]) == 2
     assert "not a fin-env C export" in capsys.readouterr().err
