@@ -232,3 +232,18 @@ def test_atmega2560_build_fits_and_computes_what_the_host_does(
     assert avr["controller_flash_bytes"] > avr["policy_flash_bytes"]
     assert avr["controller_cycles_median"] > avr["policy_cycles_median"]
     assert avr["controller_max_abs_diff_vs_host"] <= 1e-5
+
+
+@pytest.mark.slow
+@needs_cc
+def test_verify_meets_the_acceptance_on_two_episodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["export", "--policy", "ppo-straight", "--out", str(tmp_path), "--quantize", "int8", "--verify", "2"]
+    assert main([*argv, "--json"]) == 0
+    verify = json.loads(capsys.readouterr().out)["verify"]
+    for cell in ("nominal", "left_fin_0.4"):
+        row = verify[cell]
+        assert row["steps"] > 100
+        assert row["max_abs_diff_onnx_vs_torch"] <= 1e-5 and row["max_abs_diff_c_float_vs_torch"] <= 1e-5
+        assert row["metrics_equal_3_decimals"]
+        assert abs(row["int8_vs_float_mean_heading_error_deg_rel"]) <= 0.05
+        assert abs(row["int8_vs_float_mean_speed_error_mps_rel"]) <= 0.05
