@@ -11,7 +11,6 @@ import ctypes
 import hashlib
 import os
 import re
-import shutil
 import subprocess
 import tempfile
 from pathlib import Path
@@ -20,35 +19,27 @@ from typing import Any
 import numpy as np
 
 from agents.export.network import residual_controller
+from agents.export.pipeline_c import CFLAGS, find_compiler
 from fin_env.config import ConfigError
 
-__all__ = ["CFLAGS", "CLibrary", "CPolicy", "compile_shared", "find_cc", "header_defines"]
-
-CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2"]
+__all__ = ["CLibrary", "CPolicy", "compile_shared", "header_defines"]
 _FLOAT_P = ctypes.POINTER(ctypes.c_float)
-
-
-def find_cc() -> str | None:
-    """The C compiler (``$CC``, else ``cc``), or None where there is none."""
-    return shutil.which(os.environ.get("CC", "cc"))
 
 
 def compile_shared(
     sources: list[Path], out: Path, defines: tuple[str, ...] = (), include: tuple[Path, ...] = ()
 ) -> Path:
-    """``cc -std=c99 -Wall -Wextra -Werror -O2 -shared -fPIC`` of ``sources`` into ``out``.
+    """``cc -std=c99 -Wall -Wextra -Werror -O2 -shared -fPIC`` (``pipeline_c.CFLAGS``) of ``sources`` into ``out``.
 
     Raises:
         ConfigError: no C compiler, or the compiler failed (its first error line).
     """
-    cc = find_cc()
+    cc = find_compiler()
     if cc is None:
-        raise ConfigError("no C compiler: install one (Debian: apt-get install gcc) or set CC")
+        raise ConfigError("no C compiler found (cc, gcc or clang): install one, e.g. `apt-get install gcc`")
     argv = [
         cc,
         *CFLAGS,
-        "-shared",
-        "-fPIC",
         *(f"-D{d}" for d in defines),
         *(f"-I{i}" for i in include),
         *map(str, sources),

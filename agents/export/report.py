@@ -221,7 +221,8 @@ def _c_part(
     target: str | None,
 ) -> dict[str, Any]:
     from agents.export.c_policy import write_c
-    from agents.export.c_runtime import CLibrary, find_cc
+    from agents.export.c_runtime import CLibrary
+    from agents.export.pipeline_c import find_compiler
 
     paths = write_c(net, out)
     files = [str(paths.header), str(paths.source)]
@@ -235,7 +236,7 @@ def _c_part(
         paths.q8_header.unlink()
         paths.q8_source.unlink()
     part: dict[str, Any] = {}
-    if find_cc() is None:
+    if find_compiler() is None:
         part["c_note"] = "no C compiler (cc) here: the C sources were written but not compiled or checked"
     else:
         for variant in ("float", "int8") if quantize == "int8" else ("float",):
