@@ -160,8 +160,12 @@ def avr_report(
     }
 
 
-def avr_controller_report(directory: Path, env_id: str, cycles: int = 8, seed: int = 0) -> dict[str, Any]:
+def avr_controller_report(
+    directory: Path, env_id: str, variant: str = "int8", cycles: int = 8, seed: int = 0
+) -> dict[str, Any]:
     """The whole controller (``fin_controller_cycle``: pipeline, membership controller, int8 policy) on the AVR.
+
+    ``variant="membership"``: the membership controller alone (no policy), the paper's own controller.
 
     The inputs are the first ``cycles`` fin cycles (the pre-launch one first) of a seeded episode flown by the host
     build of the same sources with the AVR's arithmetic (``FIN_REAL_FLOAT``, int8 policy); its commands are what
@@ -172,7 +176,7 @@ def avr_controller_report(directory: Path, env_id: str, cycles: int = 8, seed: i
     from fin_env.envs import default_vehicle
 
     tools = require_avr_tools()
-    host = CController.build_controller(directory, load_vehicle(default_vehicle(env_id)), "int8", real="float")
+    host = CController.build_controller(directory, load_vehicle(default_vehicle(env_id)), variant, real="float")
     record: list[Any] = []
     controller_episode(env_id, seed, host, record=record)
     record = record[:cycles]
@@ -190,8 +194,13 @@ def avr_controller_report(directory: Path, env_id: str, cycles: int = 8, seed: i
         ",\n".join(c_initializer(r[1]) for r in record) + "};",
     ]
     (build / "fin_controller_avr_inputs.h").write_text("\n".join(lines) + "\n")
-    flags = [f"-I{directory}", "-DFIN_REAL_FLOAT", "-DFIN_CONTROLLER_Q8"]
-    names = ("fin_pipeline.c", "fin_membership.c", "fin_policy_q8.c", "fin_controller.c")
+    membership = variant == "membership"
+    flags = [
+        f"-I{directory}",
+        "-DFIN_REAL_FLOAT",
+        "-DFIN_CONTROLLER_MEMBERSHIP" if membership else "-DFIN_CONTROLLER_Q8",
+    ]
+    names = ("fin_pipeline.c", "fin_membership.c", *(() if membership else ("fin_policy_q8.c",)), "fin_controller.c")
     sources = [directory / name for name in names]
     code = _objects(tools, sources, build, flags)
     elf = build / "fin_controller_bench.elf"

@@ -30,6 +30,7 @@ __all__ = [
 ]
 
 CONTROLLER_SOURCES = ("fin_controller.h", "fin_controller.c")
+VARIANTS = {"float": "fin_policy", "int8": "fin_policy_q8", "membership": ""}  # the policy source each builds with
 
 
 def write_controller(directory: Path, env_id: str) -> list[Path]:
@@ -43,7 +44,9 @@ def write_controller(directory: Path, env_id: str) -> list[Path]:
 
 
 class CController(CPipeline):
-    """A host build of ``fin_controller.c`` with its pipeline, controller and policy (``variant``: float or int8).
+    """A host build of ``fin_controller.c`` with its pipeline, controller and policy.
+
+    ``variant``: ``float`` or ``int8`` (the policy it calls), or ``membership`` (the membership controller alone).
 
     The ``CPipeline`` structs and ``samples``/``commands`` helpers apply; ``reset`` starts the controller's own
     (file-static) state and ``cycle`` runs one fin cycle.
@@ -56,15 +59,16 @@ class CController(CPipeline):
         """Compile ``directory``'s controller (written by ``write_controller``) into ``directory/build-<variant>``."""
         if not (directory / "fin_controller.c").is_file():
             raise ConfigError(f"{directory}: no fin_controller.c (export a policy with an env to get one)")
+        if variant not in VARIANTS:
+            raise ConfigError(f"controller variant {variant!r}: use one of {list(VARIANTS)}")
         build = directory / f"build-{variant}-{real}"
         build.mkdir(exist_ok=True)
-        policy = "fin_policy_q8" if variant == "int8" else "fin_policy"
-        for name in (*SOURCES, *CONTROLLER_SOURCES, f"{policy}.h", f"{policy}.c"):
+        policy = VARIANTS[variant]
+        policy_files = (f"{policy}.h", f"{policy}.c") if policy else ()
+        for name in (*SOURCES, *CONTROLLER_SOURCES, *policy_files, "fin_pipeline_config.h", "fin_membership_config.h"):
             shutil.copyfile(directory / name, build / name)
-        for name in ("fin_pipeline_config.h", "fin_membership_config.h"):
-            shutil.copyfile(directory / name, build / name)
-        flags = [f"{build / policy}.c", str(build / "fin_controller.c")]
-        flags += ["-DFIN_CONTROLLER_Q8"] if variant == "int8" else []
+        flags = [*([f"{build / policy}.c"] if policy else []), str(build / "fin_controller.c")]
+        flags += {"int8": ["-DFIN_CONTROLLER_Q8"], "membership": ["-DFIN_CONTROLLER_MEMBERSHIP"]}.get(variant, [])
         flags += ["-DFIN_REAL_FLOAT"] if real == "float" else []
         library = build_host_library(build, extra_flags=tuple(flags))
         return cls(library, vehicle, real=real)

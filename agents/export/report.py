@@ -71,13 +71,11 @@ def fly_reference(
     return np.asarray(observations, np.float32), (np.asarray(commands, np.float32) if residual else None)
 
 
-def _membership_result(out: Path, env_id: str) -> dict[str, Any]:
-    from agents.export.pipeline_c import config_headers, write_sources
-    from fin_env.config import load_vehicle
-    from fin_env.envs import default_vehicle
+def _membership_result(out: Path, env_id: str, target: str | None) -> dict[str, Any]:
+    from agents.export.controller_c import write_controller
 
-    files = write_sources(out, config_headers(load_vehicle(default_vehicle(env_id))))
-    return {
+    files = write_controller(out, env_id)
+    result: dict[str, Any] = {
         "policy": "membership",
         "kind": "controller",
         "env_id": env_id,
@@ -85,11 +83,16 @@ def _membership_result(out: Path, env_id: str) -> dict[str, Any]:
         "files": [str(p) for p in files],
         "note": (
             "the membership controller has no network, so there is no ONNX or C policy part; its on-board form is the "
-            f"C pipeline and controller written here for {env_id}'s vehicle (fin_pipeline.c, fin_membership.c: "
-            "fin_membership_cycle is one fin cycle of both)"
+            f"C pipeline and controller written here for {env_id}'s vehicle (fin_membership_cycle, or "
+            "fin_controller_cycle built with -DFIN_CONTROLLER_MEMBERSHIP)"
         ),
         "out": str(out),
     }
+    if target is not None:
+        from agents.export.avr import avr_controller_report
+
+        result["avr"] = avr_controller_report(out, env_id, variant="membership")
+    return result
 
 
 def _network_summary(net: PolicyNetwork) -> dict[str, Any]:
@@ -158,7 +161,7 @@ def export_policy(
         require_avr_tools()
         quantize = "int8"  # the MCU variant: software float is ~300 cycles a multiply-add on the AVR
     if policy == "membership":
-        return _membership_result(out, env_id)
+        return _membership_result(out, env_id, target)
     if policy in _NOT_NETWORKS:
         raise ConfigError(f"--policy {policy}: has no network to export (export a trained policy or membership)")
     from agents.policies import load_trained_policy

@@ -171,6 +171,20 @@ def test_membership_export_says_its_network_is_absent(tmp_path: Path, capsys: py
     assert not (tmp_path / "fin_policy.c").exists() and not (tmp_path / "model.onnx").exists()
 
 
+@needs_cc
+def test_membership_c_controller_flies_the_python_controllers_episode(tmp_path: Path) -> None:
+    from agents.evaluation import evaluate
+    from agents.export.controller_c import CController, controller_episode, write_controller
+    from fin_env.config import load_vehicle
+
+    write_controller(tmp_path, ENV)
+    c = CController.build_controller(tmp_path, load_vehicle("two_fin"), "membership")
+    flown = controller_episode(ENV, 6, c, degradation=LEFT_04)
+    python = evaluate("membership", ENV, episodes=1, seed=6, degradation=LEFT_04)
+    assert round(flown["return"], 3) == round(python["mean_reward"], 3)
+    assert round(flown["mean_heading_error_deg"], 4) == round(python["mean_heading_error_deg"], 4)
+
+
 @pytest.mark.parametrize(
     ("extra", "needle"),
     [
@@ -247,3 +261,15 @@ def test_verify_meets_the_acceptance_on_two_episodes(tmp_path: Path, capsys: pyt
         assert row["metrics_equal_3_decimals"]
         assert abs(row["int8_vs_float_mean_heading_error_deg_rel"]) <= 0.05
         assert abs(row["int8_vs_float_mean_speed_error_mps_rel"]) <= 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("avr-gcc") is None, reason="avr-gcc not installed (Debian: gcc-avr avr-libc simavr)")
+@pytest.mark.skipif(shutil.which("simavr") is None, reason="simavr not installed (Debian: simavr)")
+def test_atmega2560_build_of_the_membership_controller(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["export", "--policy", "membership", "--out", str(tmp_path), "--target", "atmega2560", "--json"]
+    assert main(argv) == 0
+    avr = json.loads(capsys.readouterr().out)["avr"]
+    assert avr["controller_firmware_flash_bytes"] < 256 * 1024 and avr["controller_firmware_sram_bytes"] < 8 * 1024
+    assert avr["controller_steps_timed"] == 8 and avr["controller_cycles_median"] > 0
+    assert avr["controller_max_abs_diff_vs_host"] <= 1e-5

@@ -3,7 +3,11 @@
 
 #include "fin_membership.h"
 
-#ifdef FIN_CONTROLLER_Q8
+#if defined(FIN_CONTROLLER_MEMBERSHIP) /* the paper's controller alone: no policy */
+#define FIN_CTL_POLICY_OBS_DIM FIN_OBS_DIM
+#define FIN_CTL_POLICY_ACT_DIM (3 * FIN_N_FINS)
+#define FIN_CTL_RESIDUAL 0
+#elif defined(FIN_CONTROLLER_Q8)
 #include "fin_policy_q8.h"
 #define FIN_CTL_POLICY_OBS_DIM FIN_POLICY_Q8_OBS_DIM
 #define FIN_CTL_POLICY_ACT_DIM FIN_POLICY_Q8_ACT_DIM
@@ -43,6 +47,9 @@ int fin_controller_cycle(const fin_samples *samples, const fin_commands *command
         fin_membership_step(&fin_ctl_membership, obs, base);
         status = FIN_CTL_RESIDUAL_STEP(obs, base, action);
     }
+#elif defined(FIN_CONTROLLER_MEMBERSHIP)
+    fin_membership_step(&fin_ctl_membership, obs, action);
+    status = 0;
 #else
     status = FIN_CTL_STEP(obs, action);
 #endif

@@ -6,7 +6,8 @@
  * fin_controller_cycle = fin_pipeline_observe (EKF, compass, depth, dead reckoning, error integrals: the
  * observation) -> fin_membership_step (the paper's controller) -> the exported policy: for a residual policy
  * clip(controller + scale * residual, -1, 1), for a plain one its own command. Built with FIN_CONTROLLER_Q8 it calls
- * the int8 policy (fin_policy_q8.h, the microcontroller's), else the float32 one (fin_policy.h).
+ * the int8 policy (fin_policy_q8.h, the microcontroller's), else the float32 one (fin_policy.h); built with
+ * FIN_CONTROLLER_MEMBERSHIP it is the membership controller alone (no policy).
  */
 #ifndef FIN_CONTROLLER_H
 #define FIN_CONTROLLER_H
