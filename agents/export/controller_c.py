@@ -168,6 +168,8 @@ class ControllerPolicy:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         """The C controller's command for the cycle the env just ran (the observation is not read)."""
+        if np.ndim(observation) == 2 and len(observation) != 1:
+            raise ValueError(f"the C controller flies one vehicle: got a batch of {len(observation)} observations")
         if not self._started or (episode_start is not None and bool(np.asarray(episode_start).ravel()[0])):
             self.tap.start()
             self._started = True
