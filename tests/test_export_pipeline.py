@@ -52,6 +52,25 @@ def test_c_controller_flies_the_plant_like_the_python_controller(two_fin: CPipel
         assert round(c[key], 3) == round(python[key], 3), key
 
 
+def test_actuator_faults_match_with_the_command_the_fins_ran(two_fin: CPipeline) -> None:
+    # stuck fin, delay and a bias error: the Python speed model integrates what the fins ran (fin_commands.actuated)
+    faults = [
+        {"kind": "stuck_fin", "fin": "left", "thrust": 0.3, "lift": -0.2, "bias": 0.4},
+        {"kind": "actuator_delay", "cycles": 2},
+        {"kind": "bias_offset", "fin": "right", "offset_deg": 10.0},
+    ]
+    result = compare_episode("FinUUV-Straight-v0", 7, two_fin, degradation=faults, max_steps=25)
+    assert result["max_obs_diff"] <= 1e-5
+
+
+def test_sensor_noise_needs_the_build_of_the_episode_noise_scale(two_fin: CPipeline, tmp_path: Path) -> None:
+    noisy = [{"kind": "sensor_noise", "scale": 3.0}]
+    with pytest.raises(ValueError, match="sensor-noise scale is 3.0"):
+        compare_episode("FinUUV-Straight-v0", 7, two_fin, degradation=noisy, max_steps=2)
+    cp = CPipeline.build(load_vehicle("two_fin"), noise_scale=3.0, build_dir=tmp_path)
+    assert compare_episode("FinUUV-Straight-v0", 7, cp, degradation=noisy, max_steps=25)["max_obs_diff"] <= 1e-5
+
+
 def test_waypoint_target_rotation_and_depth_hold_match(two_fin: CPipeline) -> None:
     # Waypoint holds a target position (the body-frame rotation of the position error) and switches commands
     result = compare_episode("FinUUV-Waypoint-v0", 1, two_fin, max_steps=40)

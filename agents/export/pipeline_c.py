@@ -339,6 +339,7 @@ class CPipeline:
         if real not in ("double", "float"):
             raise ConfigError(f"real = {real!r}: use 'double' or 'float'")
         self.vehicle = vehicle
+        self.noise_scale = float(noise_scale)
         self.library_path = Path(library_path)
         self.lib = ctypes.CDLL(str(self.library_path))
         sp = pack_sensor_params(scale_sensor_noise(parse_ins_config(sensors), noise_scale).sensors, vehicle)
@@ -378,6 +379,7 @@ class CPipeline:
                 ("has_target", ctypes.c_uint8),
                 ("target_ned_m", c_real * 3),
                 ("previous", command * nf),
+                ("actuated", command * nf),
             ],
         )
         sizes = self.lib.fin_host_sizes

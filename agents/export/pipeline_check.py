@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections import deque
 from typing import Any
 
 import gymnasium as gym
@@ -74,8 +75,13 @@ def samples_struct(cp: CPipeline, samples: CycleSamples, fix: tuple[float, float
     return s
 
 
-def commands_struct(cp: CPipeline, cmd_row: np.ndarray, previous: np.ndarray) -> ctypes.Structure:
-    """The ``fin_commands`` of a command row (``fin_env.envs.rows`` ``CMD_*``) and the applied action."""
+def commands_struct(
+    cp: CPipeline, cmd_row: np.ndarray, previous: np.ndarray, actuated: np.ndarray | None = None
+) -> ctypes.Structure:
+    """The ``fin_commands`` of a command row (``fin_env.envs.rows`` ``CMD_*``) and the applied action.
+
+    ``actuated`` is the command the fins ran (default: the applied action).
+    """
     c = cp.Commands()
     c.speed_mps, c.heading_rad, c.pitch_rad = (float(cmd_row[i]) for i in (CMD_SPEED, CMD_HEADING, CMD_PITCH))
     c.has_depth = 0 if math.isnan(cmd_row[CMD_DEPTH]) else 1
@@ -83,8 +89,10 @@ def commands_struct(cp: CPipeline, cmd_row: np.ndarray, previous: np.ndarray) ->
     c.has_target = 0 if math.isnan(cmd_row[CMD_TARGET]) else 1
     for i in range(3):
         c.target_ned_m[i] = float(cmd_row[CMD_TARGET + i]) if c.has_target else 0.0
+    ran = previous if actuated is None else actuated
     for f in range(cp.n_fins):
         c.previous[f].thrust, c.previous[f].lift, c.previous[f].bias = (float(v) for v in previous[3 * f : 3 * f + 3])
+        c.actuated[f].thrust, c.actuated[f].lift, c.actuated[f].bias = (float(v) for v in ran[3 * f : 3 * f + 3])
     return c
 
 
@@ -95,10 +103,20 @@ class _Tap:
         self.base: Any = env.unwrapped
         self.cp = cp
         self.fixes = 0
+        self.first = True
+        self.queue: deque[np.ndarray] = deque()
 
     def start(self) -> None:
         base = self.base
         self.fixes = int(base._ins.navigation.fix_count[0])
+        self.first = True
+        scale = float(base.active_degradation.sensor_noise_scale)
+        if scale != self.cp.noise_scale:
+            raise ValueError(
+                f"the episode's sensor-noise scale is {scale}, the C pipeline was built for {self.cp.noise_scale}: "
+                "build it with CPipeline.build(..., noise_scale=...) of the episode"
+            )
+        self.queue = deque(np.zeros(3 * self.cp.n_fins) for _ in range(base.active_degradation.delay_cycles))
         self.cp.reset(np.asarray(base.plant.position_ned_m), float(base.plant.state[I_NU]))
 
     def observe(self) -> np.ndarray:
@@ -116,7 +134,23 @@ class _Tap:
             fix = (float(state[0] + sigma * nav.fix_noise[0, k, 0]), float(state[1] + sigma * nav.fix_noise[0, k, 1]))
             self.fixes = int(nav.fix_count[0])
         samples = samples_struct(self.cp, base._ins.last_samples, fix)
-        return samples, commands_struct(self.cp, base._cmd_row, base._prev_action)
+        actuated = base._prev_action if self.first else self._actuated()
+        self.first = False
+        return samples, commands_struct(self.cp, base._cmd_row, base._prev_action, actuated)
+
+    def _actuated(self) -> np.ndarray:
+        """The command the fins ran in the step just taken: ``FinUUVEnv.step``'s stuck fins and delay queue."""
+        base = self.base
+        deg = base.active_degradation
+        command: np.ndarray = base._prev_action
+        if deg.stuck.any() or deg.delay_cycles:
+            per_fin = command.reshape(self.cp.n_fins, 3).copy()
+            per_fin[deg.stuck] = deg.stuck_action[deg.stuck]
+            command = per_fin.ravel()
+            if deg.delay_cycles:
+                self.queue.append(command)
+                command = self.queue.popleft()
+        return command
 
 
 def episode_metrics(infos: list[dict[str, Any]], rewards: list[float]) -> dict[str, float]:
@@ -138,6 +172,7 @@ def compare_episode(
     degradation: Any = None,
     max_steps: int | None = None,
     actions: np.ndarray | None = None,
+    options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One seeded episode flown by the Python membership controller (or ``actions``), the C code alongside.
 
@@ -150,7 +185,7 @@ def compare_episode(
     tap = _Tap(env, cp)
     controller = MembershipController(tap.base.vehicle)
     cm = CMembership(cp)
-    obs, _ = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed, options=options)
     tap.start()
     c_obs = tap.observe()
     obs_diff = [float(np.max(np.abs(c_obs - obs)))]

@@ -489,7 +489,7 @@ void fin_pipeline_observe(fin_pipeline_state *s, const fin_samples *samples, con
         speed = s->speed_mps;
         depth_rate = 0.0;
     } else {
-        speed = fin_model_speed(s, commands->previous);
+        speed = fin_model_speed(s, commands->actuated);
         horizontal = speed * FIN_CYCLE_S * (fin_real)cos(s->attitude[1]);
         s->position[0] += horizontal * (fin_real)cos(a.heading_mean);
         s->position[1] += horizontal * (fin_real)sin(a.heading_mean);

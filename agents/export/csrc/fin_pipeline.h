@@ -61,8 +61,12 @@ typedef struct {
     uint8_t has_target;    /* 1 when the task holds a target position, else 0 (the position-error slots are 0) */
     fin_real target_ned_m[3]; /* target position, north, east, down (m), read when has_target */
     /* the fin command applied over the cycle that just ended (the clipped action; all zero at the pre-launch
-     * cycle): the observation's previous-action slots and the input of the fin-model speed estimate */
+     * cycle): the observation's previous-action slots */
     fin_command previous[FIN_N_FINS];
+    /* the fin command the fins ran over that cycle, the input of the fin-model speed estimate: the same as
+     * previous on the vehicle; the simulator's stuck fins and actuator delay make them differ (the Python env's
+     * speed model integrates what the fins ran) */
+    fin_command actuated[FIN_N_FINS];
 } fin_commands;
 
 /* Everything the pipeline carries from one cycle to the next. */
