@@ -71,6 +71,23 @@ def test_sensor_noise_needs_the_build_of_the_episode_noise_scale(two_fin: CPipel
     assert compare_episode("FinUUV-Straight-v0", 7, cp, degradation=noisy, max_steps=25)["max_obs_diff"] <= 1e-5
 
 
+@pytest.mark.parametrize(
+    ("sensors", "vehicle_overrides"),
+    [
+        ({"ekf": {"policy": "honest"}}, {}),
+        ({"ekf": {"alignment": "cycle_end"}, "dead_reckoning": {"fix_interval_s": 2.0}}, {}),
+        ({"sensors": {"sample_rate_hz": 25.0, "compass": {"update_rate_hz": 5.0}}}, {}),
+        ({}, {"fin_model": {"composition": "normalize"}}),
+    ],
+    ids=["honest", "cycle_end_fixes_2s", "25hz_5hz", "normalize"],
+)
+def test_each_configuration_branch_builds_and_matches(tmp_path: Path, sensors: dict, vehicle_overrides: dict) -> None:
+    # the generated headers switch #if branches of the C code; each must build with -Werror and still match
+    cp = CPipeline.build(load_vehicle("two_fin", **vehicle_overrides), sensors=sensors, build_dir=tmp_path)
+    result = compare_episode("FinUUV-Waypoint-v0", 4, cp, max_steps=30)
+    assert result["max_obs_diff"] <= 1e-5 and result["max_action_diff"] <= 1e-5
+
+
 def test_waypoint_target_rotation_and_depth_hold_match(two_fin: CPipeline) -> None:
     # Waypoint holds a target position (the body-frame rotation of the position error) and switches commands
     result = compare_episode("FinUUV-Waypoint-v0", 1, two_fin, max_steps=40)

@@ -7,9 +7,8 @@ one vehicle and sensor configuration. ``write_sources`` puts the sources and the
 ``build_host_library`` compiles them with the system ``cc`` into a shared library, and ``CPipeline`` /
 ``CMembership`` call it through ctypes (the test and closed-loop harness: ``agents.export.pipeline_check``).
 
-The pipeline mirrors the ``ekf`` observation mode with hardware sensors (the vehicle's), the cycle-mode EKF (either
-alignment, either noise policy) and the fin-model speed; any other configuration is refused with a ``ConfigError``
-naming the field.
+The pipeline mirrors the ``ekf`` observation mode with hardware sensors (the vehicle's) and the cycle-mode EKF (either
+alignment, either noise policy); any other configuration is refused with a ``ConfigError`` naming the field.
 """
 
 from __future__ import annotations
@@ -115,11 +114,6 @@ def _check_hardware(ins: InsConfig) -> None:
                 )
     if ins.ekf.mode != "cycle":
         raise ConfigError(f"ekf.mode = {ins.ekf.mode!r}: the C pipeline runs the cycle-mode EKF; allowed: 'cycle'")
-    if ins.dead_reckoning.speed_source != "fin_model":
-        raise ConfigError(
-            f"dead_reckoning.speed_source = {ins.dead_reckoning.speed_source!r}: the C pipeline estimates speed "
-            "from the fin model; allowed: 'fin_model'"
-        )
 
 
 def compass_hold_map(params: np.ndarray) -> tuple[int, np.ndarray]:
@@ -141,7 +135,7 @@ def _pipeline_header(vehicle: VehicleConfig, ins: InsConfig) -> str:
     cycle_s = vehicle.fin_model.cycle_s
     sp = pack_sensor_params(ins.sensors, vehicle)
     n_upd, hold = compass_hold_map(sp)
-    if n_upd > 255 or int(sp[P_N_SAMPLES]) < 1:
+    if n_upd > 255:
         raise ConfigError(f"sensors.compass.update_rate_hz gives {n_upd} updates per cycle: at most 255 are allowed")
     policy = NoisePolicy(ins.ekf, ins.sensors, g, cycle_s)
     npr = pack_noise_policy(policy)
@@ -256,6 +250,8 @@ def config_headers(
     Raises:
         ConfigError: for a configuration the C pipeline does not mirror (named field and the allowed values).
     """
+    if not 0.0 <= noise_scale <= 10.0:
+        raise ConfigError(f"noise_scale = {noise_scale!r}: allowed 0 to 10 (the sensor_noise degradation's range)")
     ins = scale_sensor_noise(parse_ins_config(sensors), noise_scale)
     return {
         "fin_pipeline_config.h": _pipeline_header(vehicle, ins),
@@ -339,6 +335,7 @@ class CPipeline:
         if real not in ("double", "float"):
             raise ConfigError(f"real = {real!r}: use 'double' or 'float'")
         self.vehicle = vehicle
+        self.sensors = sensors
         self.noise_scale = float(noise_scale)
         self.library_path = Path(library_path)
         self.lib = ctypes.CDLL(str(self.library_path))

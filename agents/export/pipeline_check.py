@@ -6,9 +6,10 @@ position fix it fused, the command row and the applied action — feeds them to 
 (``agents.export.pipeline_c.CPipeline``) and compares the observations. Read-only: the env is stepped exactly as
 without the harness.
 
-``compare_episode`` flies one seeded episode with the Python membership controller (or a fixed action sequence) and
-reports the largest observation and action differences; ``closed_loop_episode`` flies the Python plant with the C
-pipeline and the C controller in the loop instead, and ``episode_metrics`` summarises an episode for both.
+The env is made with the pipeline's vehicle and ``sensors=`` configuration. ``compare_episode`` flies one seeded
+episode with the Python membership controller (or a fixed action sequence) and reports the largest observation and
+action differences; ``closed_loop_episode`` flies the Python plant with the C pipeline and the C controller in the
+loop instead, and ``episode_metrics`` summarises an episode for both.
 """
 
 from __future__ import annotations
@@ -181,7 +182,7 @@ def compare_episode(
         (C controller vs Python controller on the Python observation), ``steps``, the per-step ``obs_diff``, the
         last C observation (``last_c_obs``), the last commanded speed and the Python episode's ``metrics``.
     """
-    env = gym.make(env_id, degradation=degradation)
+    env = gym.make(env_id, vehicle=cp.vehicle, sensors=cp.sensors, degradation=degradation)
     tap = _Tap(env, cp)
     controller = MembershipController(tap.base.vehicle)
     cm = CMembership(cp)
@@ -225,7 +226,7 @@ def closed_loop_episode(env_id: str, seed: int, cp: CPipeline, degradation: Any 
     Every cycle is one ``fin_membership_cycle`` call (pipeline then controller, what the vehicle runs). The env still
     builds its own observation (ignored here): the controller sees only the C pipeline's.
     """
-    env = gym.make(env_id, degradation=degradation)
+    env = gym.make(env_id, vehicle=cp.vehicle, sensors=cp.sensors, degradation=degradation)
     tap = _Tap(env, cp)
     cm = CMembership(cp)
     env.reset(seed=seed)

@@ -309,11 +309,6 @@ static void joseph_update(fin_real x[2], fin_real p[2][2], const fin_real z[3], 
     }
 }
 
-/* the cycle-end output: the filter state carried dt ahead on the rates, not fed back (attitude_batch._extrapolate) */
-static void extrapolate(fin_pipeline_state *s, fin_real rp, fin_real rq, fin_real r, fin_real dt) {
-    euler_step(s->x[0], s->x[1], rp, rq, r, dt, s->attitude);
-}
-
 static void attitude_cycle(fin_pipeline_state *s, const aggregates *a, int first) {
     fin_real up, uq, qn[3], xp[2], pn[2][2], rv[3];
     int i, j;
@@ -348,7 +343,9 @@ static void attitude_cycle(fin_pipeline_state *s, const aggregates *a, int first
 #if FIN_EKF_MID_CYCLE
     s->prev_half[0] = a->half1[0];
     s->prev_half[1] = a->half1[1];
-    extrapolate(s, a->half1[0], a->half1[1], a->yaw_rate, 0.5 * FIN_CYCLE_S);
+    /* the cycle-end output: the posterior carried half a cycle ahead on the second-half rates, not fed back
+     * (attitude_batch._extrapolate; its covariance is not part of the observation) */
+    euler_step(s->x[0], s->x[1], a->half1[0], a->half1[1], a->yaw_rate, 0.5 * FIN_CYCLE_S, s->attitude);
 #else
     s->attitude[0] = s->x[0];
     s->attitude[1] = s->x[1];
