@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from agents.export.pipeline_c import CPipeline, build_host_library, config_headers, find_compiler, write_sources
-from agents.export.pipeline_check import closed_loop_episode, compare_episode
+from agents.export.pipeline_check import agreement, closed_loop_episode, compare_episode
 from fin_env.config import ConfigError, load_vehicle
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler (cc, gcc or clang) on PATH")
@@ -86,6 +86,12 @@ def test_each_configuration_branch_builds_and_matches(tmp_path: Path, sensors: d
     cp = CPipeline.build(load_vehicle("two_fin", **vehicle_overrides), sensors=sensors, build_dir=tmp_path)
     result = compare_episode("FinUUV-Waypoint-v0", 4, cp, max_steps=30)
     assert result["max_obs_diff"] <= 1e-5 and result["max_action_diff"] <= 1e-5
+
+
+def test_agreement_row_counts_steps_and_equal_closed_loops(two_fin: CPipeline) -> None:
+    row = agreement("FinUUV-Turn-v0", two_fin, [0, 1], degradation=WEAK_LEFT)
+    assert row["episodes"] == 2 and row["steps"] > 2
+    assert row["max_obs_diff"] <= 1e-5 and row["max_action_diff"] <= 1e-5 and row["closed_loop_equal"] == 2
 
 
 def test_waypoint_target_rotation_and_depth_hold_match(two_fin: CPipeline) -> None:

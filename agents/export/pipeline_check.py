@@ -29,6 +29,8 @@ from fin_env.envs.rows import CMD_DEPTH, CMD_HEADING, CMD_PITCH, CMD_SPEED, CMD_
 from fin_env.sensing.suite import CycleSamples
 
 __all__ = [
+    "METRIC_KEYS",
+    "agreement",
     "closed_loop_episode",
     "commands_struct",
     "compare_episode",
@@ -241,3 +243,31 @@ def closed_loop_episode(env_id: str, seed: int, cp: CPipeline, degradation: Any 
             break
     env.close()
     return episode_metrics(infos, rewards)
+
+
+METRIC_KEYS = ("mean_heading_error_deg", "mean_speed_error_mps", "max_attitude_deg", "return", "length")
+
+
+def agreement(
+    env_id: str, cp: CPipeline, seeds: range | list[int], degradation: Any = None, max_steps: int | None = None
+) -> dict[str, Any]:
+    """The README's agreement row for one task and degradation over ``seeds``.
+
+    Returns:
+        ``episodes``, ``steps``, the largest observation and action differences over every step (``max_obs_diff``,
+        ``max_action_diff``), and ``closed_loop_equal``: the number of episodes whose closed-loop run (C pipeline
+        and controller) has the Python run's success and ``METRIC_KEYS`` to three decimals.
+    """
+    row: dict[str, Any] = {"episodes": 0, "steps": 0, "max_obs_diff": 0.0, "max_action_diff": 0.0}
+    row["closed_loop_equal"] = 0
+    for seed in seeds:
+        r = compare_episode(env_id, seed, cp, degradation=degradation, max_steps=max_steps)
+        row["episodes"] += 1
+        row["steps"] += r["steps"]
+        row["max_obs_diff"] = max(row["max_obs_diff"], r["max_obs_diff"])
+        row["max_action_diff"] = max(row["max_action_diff"], r["max_action_diff"])
+        if max_steps is None:
+            c, p = closed_loop_episode(env_id, seed, cp, degradation=degradation), r["metrics"]
+            same = c["success"] == p["success"] and all(round(c[k], 3) == round(p[k], 3) for k in METRIC_KEYS)
+            row["closed_loop_equal"] += int(same)
+    return row
