@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from agents.export.pipeline_c import CPipeline, build_host_library, config_headers, find_compiler, write_sources
-from agents.export.pipeline_check import closed_loop_episode, compare_episode
+from agents.export.pipeline_check import agreement, closed_loop_episode, compare_episode
 from fin_env.config import ConfigError, load_vehicle
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler (cc, gcc or clang) on PATH")
@@ -50,6 +50,48 @@ def test_c_controller_flies_the_plant_like_the_python_controller(two_fin: CPipel
     assert c["success"] == python["success"]
     for key in ("mean_heading_error_deg", "mean_speed_error_mps", "max_attitude_deg", "return"):
         assert round(c[key], 3) == round(python[key], 3), key
+
+
+def test_actuator_faults_match_with_the_command_the_fins_ran(two_fin: CPipeline) -> None:
+    # stuck fin, delay and a bias error: the Python speed model integrates what the fins ran (fin_commands.actuated)
+    faults = [
+        {"kind": "stuck_fin", "fin": "left", "thrust": 0.3, "lift": -0.2, "bias": 0.4},
+        {"kind": "actuator_delay", "cycles": 2},
+        {"kind": "bias_offset", "fin": "right", "offset_deg": 10.0},
+    ]
+    result = compare_episode("FinUUV-Straight-v0", 7, two_fin, degradation=faults, max_steps=25)
+    assert result["max_obs_diff"] <= 1e-5
+
+
+def test_sensor_noise_needs_the_build_of_the_episode_noise_scale(two_fin: CPipeline, tmp_path: Path) -> None:
+    noisy = [{"kind": "sensor_noise", "scale": 3.0}]
+    with pytest.raises(ValueError, match="sensor-noise scale is 3.0"):
+        compare_episode("FinUUV-Straight-v0", 7, two_fin, degradation=noisy, max_steps=2)
+    cp = CPipeline.build(load_vehicle("two_fin"), noise_scale=3.0, build_dir=tmp_path)
+    assert compare_episode("FinUUV-Straight-v0", 7, cp, degradation=noisy, max_steps=25)["max_obs_diff"] <= 1e-5
+
+
+@pytest.mark.parametrize(
+    ("sensors", "vehicle_overrides"),
+    [
+        ({"ekf": {"policy": "honest"}}, {}),
+        ({"ekf": {"alignment": "cycle_end"}, "dead_reckoning": {"fix_interval_s": 2.0}}, {}),
+        ({"sensors": {"sample_rate_hz": 25.0, "compass": {"update_rate_hz": 5.0}}}, {}),
+        ({}, {"fin_model": {"composition": "normalize"}}),
+    ],
+    ids=["honest", "cycle_end_fixes_2s", "25hz_5hz", "normalize"],
+)
+def test_each_configuration_branch_builds_and_matches(tmp_path: Path, sensors: dict, vehicle_overrides: dict) -> None:
+    # the generated headers switch #if branches of the C code; each must build with -Werror and still match
+    cp = CPipeline.build(load_vehicle("two_fin", **vehicle_overrides), sensors=sensors, build_dir=tmp_path)
+    result = compare_episode("FinUUV-Waypoint-v0", 4, cp, max_steps=30)
+    assert result["max_obs_diff"] <= 1e-5 and result["max_action_diff"] <= 1e-5
+
+
+def test_agreement_row_counts_steps_and_equal_closed_loops(two_fin: CPipeline) -> None:
+    row = agreement("FinUUV-Turn-v0", two_fin, [0, 1], degradation=WEAK_LEFT)
+    assert row["episodes"] == 2 and row["steps"] > 2
+    assert row["max_obs_diff"] <= 1e-5 and row["max_action_diff"] <= 1e-5 and row["closed_loop_equal"] == 2
 
 
 def test_waypoint_target_rotation_and_depth_hold_match(two_fin: CPipeline) -> None:
