@@ -25,6 +25,7 @@ __all__ = ["AVR_PACKAGES", "F_CPU", "MCU", "avr_controller_report", "avr_report"
 MCU, F_CPU = "atmega2560", 16_000_000
 FIN_CYCLE_S = 0.4  # one fin cycle, the controller's period
 FLASH_BYTES, SRAM_BYTES = 256 * 1024, 8 * 1024
+NEAR_FLASH_BYTES = 60 * 1024  # PROGMEM read with 16-bit pointers: the first 64 KB, less the vectors and startup code
 AVR_PACKAGES = "gcc-avr avr-libc simavr"
 _AVR_CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", f"-mmcu={MCU}", f"-DF_CPU={F_CPU}UL"]
 
@@ -141,6 +142,11 @@ def avr_report(
     build.mkdir(parents=True, exist_ok=True)
     source = directory / "fin_policy_q8.c"
     code = _objects(tools, [source], build, [f"-I{directory}"])
+    if code["flash"] > NEAR_FLASH_BYTES:
+        raise ConfigError(
+            f"{source}: {code['flash']} bytes of int8 policy in flash: past the first 64 KB the reads would need "
+            "pgm_read_*_far, which this export does not generate; use a smaller network (fewer or narrower layers)"
+        )
     (build / "fin_avr_inputs.h").write_text(_inputs_header(obs, controller))
     elf = build / "fin_policy_bench.elf"
     main = CSRC / "fin_policy_avr_main.c"
