@@ -213,12 +213,14 @@ class ResidualPolicy:
         model: the trained SB3 model (its ``vec_normalize`` statistics, if any, normalise its input).
         vehicle: the vehicle the controller flies.
         residual: how the model was trained to correct the controller (a ``Residual``, or its scale alone).
+        env_id: the environment the model was trained on (the residual file's ``env``), kept for the exporters.
     """
 
-    def __init__(self, model: Any, vehicle: Any, residual: Residual | float) -> None:
+    def __init__(self, model: Any, vehicle: Any, residual: Residual | float, env_id: str | None = None) -> None:
         self.model = model
         self.residual = residual if isinstance(residual, Residual) else Residual(float(residual))
         self.scale = self.residual.scale
+        self.env_id = env_id
         self.controller = MembershipController(vehicle)
         self.vec_normalize = None  # normalisation is applied inside predict
 
