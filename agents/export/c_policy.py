@@ -101,6 +101,7 @@ def _common(net: PolicyNetwork) -> dict[str, str]:
         "MACS": str(net.macs),
         "RESIDUAL": "1" if residual else "0",
         "SCALE": f32_literal(net.residual_scale if net.residual_scale is not None else 0.0),
+        "DEADZONE": f32_literal(net.residual_deadzone),
         "N_LAYERS": str(len(net.layers)),
         "OBS_CLIP": f32_literal(net.obs_clip),
         "SQUASH": "1" if net.squash else "0",

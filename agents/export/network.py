@@ -10,12 +10,15 @@ residual policy, its scale. ``reference_action`` computes the action the way SB3
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from gymnasium import spaces
 
 from fin_env.config import ConfigError
+
+if TYPE_CHECKING:
+    from agents.residual import Residual
 
 __all__ = ["Dense", "PolicyNetwork", "extract_network", "reference_action", "residual_controller", "unwrap_residual"]
 
@@ -42,7 +45,8 @@ class PolicyNetwork:
 
     ``normalised = clip((obs - obs_mean) * obs_inv_std, -obs_clip, obs_clip)``; the layers map it to ``y``; the
     action is ``clip(y, low, high)`` or, with ``squash``, ``low + (tanh(y) + 1) / 2 * (high - low)``; a residual
-    policy's command is ``clip(controller_action + residual_scale * action, -1, 1)``.
+    policy's command is ``clip(controller_action + residual_scale * shrink(action), -1, 1)``, where ``shrink`` is
+    the residual's dead zone (``agents.residual.Residual``: |a| ≤ d gives 0, beyond it (|a| − d)/(1 − d), signed).
     """
 
     obs_mean: np.ndarray
@@ -53,6 +57,7 @@ class PolicyNetwork:
     action_high: np.ndarray
     squash: bool
     residual_scale: float | None = None
+    residual_deadzone: float = 0.0
     env_id: str | None = None
     source: str = ""
     algo: str = "ppo"
@@ -97,8 +102,17 @@ class PolicyNetwork:
         if self.residual_scale is not None:
             if controller_action is None:
                 raise ValueError("a residual policy needs the controller's action")
-            x = np.clip(np.asarray(controller_action, np.float32) + np.float32(self.residual_scale) * x, -1.0, 1.0)
+            x = np.clip(
+                np.asarray(controller_action, np.float32) + np.float32(self.residual_scale) * self.shrink(x), -1.0, 1.0
+            )
         return np.asarray(x, dtype=np.float32)
+
+    def shrink(self, action: np.ndarray) -> np.ndarray:
+        """The residual's dead zone on the learner's action (float32; the identity without a dead zone)."""
+        d = np.float32(self.residual_deadzone)
+        if d == 0.0:
+            return action
+        return np.asarray(np.sign(action) * np.maximum(np.abs(action) - d, 0) / (np.float32(1.0) - d), np.float32)
 
 
 def _dense_stack(modules: Any, head: Any, source: str) -> tuple[Dense, ...]:
@@ -129,12 +143,18 @@ def _dense(linear: Any, activation: Activation) -> Dense:
     return Dense(weight, bias, activation)
 
 
-def unwrap_residual(policy: Any) -> tuple[Any, float | None, str | None]:
-    """``(SB3 model, residual scale or None, env ID or None)`` of a loaded policy."""
+def unwrap_residual(policy: Any) -> tuple[Any, Residual | None, str | None]:
+    """``(SB3 model, residual shape or None, env ID or None)`` of a loaded policy.
+
+    Raises:
+        ConfigError: a common-mode residual (one correction for every fin), which the exporters do not lay out.
+    """
     from agents.residual import ResidualPolicy
 
     if isinstance(policy, ResidualPolicy):
-        return policy.model, float(policy.scale), policy.env_id
+        if policy.residual.common_mode:
+            raise ConfigError("a common-mode residual cannot be exported yet (its one triple is spread over the fins)")
+        return policy.model, policy.residual, policy.env_id
     return policy, None, None
 
 
@@ -147,7 +167,7 @@ def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
-    model, scale, env_id = unwrap_residual(policy)
+    model, shape, env_id = unwrap_residual(policy)
     if not isinstance(model, PPO | SAC):
         raise ConfigError(f"{source}: a {type(model).__name__} has no network to export (PPO or SAC only)")
     obs_space, act_space = model.observation_space, model.action_space
@@ -185,7 +205,8 @@ def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
         action_low=np.asarray(act_space.low, np.float32),
         action_high=np.asarray(act_space.high, np.float32),
         squash=squash,
-        residual_scale=scale,
+        residual_scale=None if shape is None else float(shape.scale),
+        residual_deadzone=0.0 if shape is None else float(shape.deadzone),
         env_id=env_id,
         source=source,
         algo="sac" if squash else "ppo",
@@ -194,14 +215,14 @@ def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
 
 def reference_action(policy: Any, obs: np.ndarray, controller_action: np.ndarray | None = None) -> np.ndarray:
     """SB3's own deterministic action for raw ``obs`` (a residual one composed with ``controller_action``)."""
-    model, scale, _ = unwrap_residual(policy)
+    model, shape, _ = unwrap_residual(policy)
     batch = np.atleast_2d(np.asarray(obs, dtype=np.float32))
     stats = getattr(model, "vec_normalize", None)
     action, _ = model.predict(stats.normalize_obs(batch) if stats is not None else batch, deterministic=True)
-    if scale is not None:
+    if shape is not None:
         if controller_action is None:
             raise ValueError("a residual policy needs the controller's action")
-        action = np.clip(np.atleast_2d(controller_action) + scale * action, -1.0, 1.0)
+        action = shape.command(np.atleast_2d(np.asarray(controller_action, np.float32)), action)
     out = np.asarray(action, dtype=np.float32)
     return out[0] if np.ndim(obs) == 1 else out
 

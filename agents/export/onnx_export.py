@@ -72,6 +72,12 @@ def build_onnx(net: PolicyNetwork) -> Any:
     inputs = [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", net.obs_dim])]
     if net.residual_scale is not None:
         inputs.append(helper.make_tensor_value_info("controller_action", TensorProto.FLOAT, ["batch", net.act_dim]))
+        if net.residual_deadzone:
+            d = net.residual_deadzone
+            past = node("Sub", [node("Abs", [x], "magnitude"), const("deadzone", d)], "past")
+            beyond = node("Relu", [past], "beyond")
+            shrunk = node("Mul", [node("Sign", [x], "sign"), beyond], "signed")
+            x = node("Div", [shrunk, const("deadzone_span", 1.0 - d)], "shrunk")
         x = node("Mul", [x, const("residual_scale", net.residual_scale)], "residual")
         x = node("Add", [x, "controller_action"], "combined")
         x = node("Clip", [x, const("command_low", -1.0), const("command_high", 1.0)], "action")
@@ -91,6 +97,7 @@ def onnx_metadata(net: PolicyNetwork) -> dict[str, str]:
     return {
         "fin_env.kind": "residual" if net.residual_scale is not None else "policy",
         "fin_env.residual_scale": "" if net.residual_scale is None else repr(net.residual_scale),
+        "fin_env.residual_deadzone": repr(net.residual_deadzone),
         "fin_env.obs_dim": str(net.obs_dim),
         "fin_env.act_dim": str(net.act_dim),
         "fin_env.env_id": net.env_id or "",

@@ -104,6 +104,7 @@ def _network_summary(net: PolicyNetwork) -> dict[str, Any]:
         "algo": net.algo,
         "env_id": net.env_id,
         "residual_scale": net.residual_scale,
+        "residual_deadzone": net.residual_deadzone,
         "obs_dim": net.obs_dim,
         "act_dim": net.act_dim,
         "network": "-".join(map(str, widths)) + " " + "/".join(layer.activation for layer in net.layers),
