@@ -273,3 +273,30 @@ def test_atmega2560_build_of_the_membership_controller(tmp_path: Path, capsys: p
     assert avr["controller_firmware_flash_bytes"] < 256 * 1024 and avr["controller_firmware_sram_bytes"] < 8 * 1024
     assert avr["controller_steps_timed"] == 8 and avr["controller_cycles_median"] > 0
     assert avr["controller_max_abs_diff_vs_host"] <= 1e-5
+
+
+def test_the_dead_zone_is_exported_as_the_residual_applies_it(straight, tmp_path: Path) -> None:
+    """A wide dead zone (0.02) on the bundled network: ONNX and C give Residual.command's action, zeroed and not."""
+    import dataclasses
+
+    from agents.export.c_policy import write_c
+    from agents.export.onnx_export import write_onnx
+    from agents.residual import Residual, ResidualPolicy
+
+    policy, obs, ctrl = straight
+    wide = ResidualPolicy(policy.model, policy.controller.vehicle, Residual(0.3, deadzone=0.02), policy.env_id)
+    net = dataclasses.replace(extract_network(policy, "ppo-straight"), residual_deadzone=0.02)
+    write_onnx(net, tmp_path / "model.onnx")
+    expected = reference_action(wide, obs, ctrl)
+    learner = reference_action(policy.model, obs)
+    assert np.any(np.abs(learner) <= 0.02) and np.any(np.abs(learner) > 0.02)  # both sides of the dead zone occur
+    session = ort.InferenceSession(str(tmp_path / "model.onnx"), providers=["CPUExecutionProvider"])
+    (actions,) = session.run(["action"], {"obs": obs, "controller_action": ctrl})
+    assert np.max(np.abs(actions - expected)) <= 1e-5
+    assert np.max(np.abs(net.forward(obs, ctrl) - expected)) <= 1e-5
+    if shutil.which("cc"):
+        from agents.export.c_runtime import CLibrary
+
+        write_c(net, tmp_path)
+        c_float = CLibrary(tmp_path, "float", build_dir=tmp_path / "build")
+        assert np.max(np.abs(c_float.command(obs, ctrl) - expected)) <= 1e-5
