@@ -33,7 +33,7 @@ default: &default
     net_arch: [128, 128]
     log_std_init: -2.5
   vec_env_wrapper:
-    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.5}
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.2, deadzone: 0.08}
   env_kwargs:
     degradation: *faults
 
@@ -64,5 +64,5 @@ FinUUV-Hover-v0:
 FinUUV-Waypoint-v0:
   <<: *default
   env_kwargs:
-    reward_weights: {action_rate: 0.5}
+    reward_weights: {action_rate: 0.5, speed: 1.0}
     degradation: *faults

@@ -146,7 +146,9 @@ def test_hyperparams_are_validated_and_never_evaluated(tmp_path: Path) -> None:
     params = load_hyperparams("ppo", "FinUUV-Straight-v0")
     assert params.n_envs == 16 and params.normalize is True and params.algo_kwargs["gamma"] == 0.98
     assert params.env_kwargs["reward_weights"]["action_rate"] == 0.5 and params.policy_kwargs["net_arch"] == [128, 128]
-    assert params.vec_env_wrapper == {"agents.residual.ResidualVecEnv": {"scale": 0.3, "penalty": 0.5}}
+    assert params.vec_env_wrapper == {
+        "agents.residual.ResidualVecEnv": {"scale": 0.3, "penalty": 0.2, "deadzone": 0.08}
+    }
     kinds = {item["kind"] for item in params.env_kwargs["degradation"]}
     assert len(kinds) == 8 and "dead_fin" not in kinds  # every kind a two-fin vehicle can survive
     hover = {item["kind"] for item in load_hyperparams("ppo", "FinUUV-Hover-v0").env_kwargs["degradation"]}
