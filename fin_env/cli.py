@@ -139,6 +139,21 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.plant and args.mpc:
         print("error: --plant and --mpc time different things: pass one", file=sys.stderr)
         return 2
+    if args.cold:
+        if args.plant or args.mpc:
+            print("error: --cold times the cold start of the envs, not --plant or --mpc: pass one", file=sys.stderr)
+            return 2
+        from fin_env.coldstart import bench_cold
+
+        say = None if args.json else (lambda what: print(f"  {what} ...", file=sys.stderr, flush=True))
+        runs = args.runs if args.runs > 1 else 3
+        try:
+            cold = bench_cold(runs, paper=not args.no_paper, progress=say)
+        except RuntimeError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        _emit(args, cold, f"cold start from an empty numba cache (medians of {runs} fresh processes)")
+        return 0
     if args.mpc:
         from baselines.mpc_bench import bench_mpc
 
@@ -516,6 +531,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="whole bench runs, each in its own process; > 1 reports every run, the medians and the targets",
     )
+    p.add_argument(
+        "--cold",
+        action="store_true",
+        help="time the cold start (fresh processes, empty numba cache; medians of --runs, default 3) and compiles",
+    )
+    p.add_argument("--no-paper", action="store_true", help="with --cold: skip the paper table's cold start")
     p = parsers["maneuver"]
     p.add_argument("name", choices=["straight", "yaw", "climb", "hover"], help="the maneuver")
     p.add_argument("--vehicle", default=None, help="vehicle (default: the maneuver's own; two_fin, four_fin or a YAML)")

@@ -92,3 +92,28 @@ def test_bench_cli_runs_each_run_in_its_own_process_and_forwards_the_options(mon
     assert "bench run 1 of 2 failed (1): boom" in capsys.readouterr().err
     assert main(["bench", "--plant", "--runs", "2"]) == 2
     assert "--runs applies to the env bench" in capsys.readouterr().err
+
+
+def test_compile_recorder_subtracts_nested_compiles_from_their_caller(monkeypatch) -> None:
+    from fin_env import coldstart
+    from fin_env.coldstart import CompileRecorder
+
+    clock = iter([0.0, 1.0, 4.0, 10.0])  # outer starts at 0, inner runs 1 → 4, outer ends at 10
+    monkeypatch.setattr(coldstart.time, "perf_counter", lambda: next(clock))
+    recorder = CompileRecorder()
+    recorder._start("outer")
+    recorder._start("inner")
+    recorder._end()
+    recorder._end()
+    assert recorder.times() == {"outer": 7.0, "inner": 3.0}
+    assert list(recorder.times()) == ["outer", "inner"]  # largest first
+
+
+def test_bench_cold_rejects_plant_and_no_runs(capsys) -> None:
+    from fin_env.cli import main
+    from fin_env.coldstart import bench_cold
+
+    assert main(["bench", "--cold", "--plant"]) == 2
+    assert "--cold" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="runs must be at least 1"):
+        bench_cold(0)
