@@ -243,7 +243,7 @@ def normalised_markdown(
 
 def normalised_csv(scores: Sequence[dict[str, Any]], metrics: Sequence[str] = NORMALISED_METRICS) -> str:
     """The per-cell scores as CSV text (``normalised.csv``)."""
-    from agents.robustness import rows_to_csv
+    from agents.robustness_cells import rows_to_csv
 
     columns = ["policy", "task", "degradation", "severity", *(f"{m}_score" for m in metrics)]
     return rows_to_csv(scores, columns)

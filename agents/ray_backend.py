@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
 
-from agents.robustness import CellResult, _CellJob, _run_cell, split_cell_job
+from agents.robustness_cells import CellResult, _CellJob, _run_cell, split_cell_job
 from fin_env.config import ConfigError
 
 __all__ = ["RAY_EXTRA", "RayBackend", "ray_session", "require_ray"]
@@ -82,7 +82,7 @@ class RayBackend:
         cpus_per_task: CPUs each task reserves (> 0; one episode loop is single-threaded: 1).
         max_retries: resubmissions of a task whose worker died, in [0, 100].
         episodes_per_task: split each cell into tasks of this many episodes (≥ 1); ``None``: one task per cell.
-        cell_fn: what a task runs on a job (``agents.robustness._run_cell``; tests wrap it to inject failures).
+        cell_fn: what a task runs on a job (``agents.robustness_cells._run_cell``; tests wrap it to inject failures).
     """
 
     address: str | None = None

@@ -18,8 +18,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from agents.robustness_grid import format_severity
+
 if TYPE_CHECKING:
-    from agents.robustness import BootstrapConfig, GridResult
+    from agents.robustness_cells import GridResult
+    from agents.robustness_grid import BootstrapConfig
 
 __all__ = ["METRICS", "Metric", "bootstrap_ci", "format_severity", "paired_differences", "summarise", "write_report"]
 
@@ -89,11 +92,6 @@ def bootstrap_ci(values: Sequence[float] | np.ndarray, config: BootstrapConfig) 
         if np.isfinite(low) and np.isfinite(high):
             break
     return mean, low, high
-
-
-def format_severity(severity: float | str) -> str:
-    """A severity as the report prints it (``0.4``, ``left``)."""
-    return severity if isinstance(severity, str) else f"{severity:g}"
 
 
 def _severity(value: Any) -> float | str:
@@ -172,7 +170,7 @@ def _ci(row: dict[str, Any], column: str, fmt: str) -> str:
 
 
 def _slug(task: str) -> str:
-    from agents.robustness import _task_short_name
+    from agents.robustness_grid import _task_short_name
 
     return _task_short_name(task)
 
@@ -185,7 +183,7 @@ def _markdown(
     cell_verdicts: list[dict[str, Any]],
     normalised: Sequence[str] = (),
 ) -> str:
-    from agents.robustness import build_cells, evaluation_seeds
+    from agents.robustness_grid import build_cells, evaluation_seeds
 
     config = grid.config
     seeds = evaluation_seeds(config)
@@ -346,7 +344,7 @@ def _trajectory_cases(grid: GridResult, task: str) -> list[tuple[str, float | st
 
 def plot_trajectories(grid: GridResult, task: str, path: Path) -> Path:
     """Top-view paths and heading error against time of the representative seed, every policy, per case."""
-    from agents.robustness import evaluation_seeds
+    from agents.robustness_grid import evaluation_seeds
     from fin_env.rendering import plt, save_figure
 
     cases = _trajectory_cases(grid, task)
@@ -380,7 +378,7 @@ def plot_trajectories(grid: GridResult, task: str, path: Path) -> Path:
 
 
 def _summary_csv(summary: list[dict[str, Any]]) -> str:
-    from agents.robustness import rows_to_csv
+    from agents.robustness_cells import rows_to_csv
 
     columns = ["policy", "task", "degradation", "parameter", "severity", "episodes", "failures"]
     for metric in METRICS:
@@ -391,7 +389,7 @@ def _summary_csv(summary: list[dict[str, Any]]) -> str:
 def verdicts(grid: GridResult, summary: list[dict[str, Any]], paired: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """``agents.acceptance.cell_verdicts`` of every other policy against the first, on this grid's cells."""
     from agents.acceptance import cell_verdicts, is_weak_fin_cell
-    from agents.robustness import _task_fin_names, build_cells
+    from agents.robustness_grid import _task_fin_names, build_cells
 
     fins = {task: _task_fin_names(task) for task in grid.config.tasks}
     weak = {
@@ -461,7 +459,7 @@ def write_report(grid: GridResult, out: Path) -> dict[str, Any]:
         ``{"summary_csv": Path, "report": Path, "figures": [Path, ...], "summary": rows, "paired": rows,
         "verdicts": rows, "normalised": rows, "normalised_aggregates": {metric: {policy: IQM, CI, ...}}}``.
     """
-    from agents.robustness import rows_to_csv
+    from agents.robustness_cells import rows_to_csv
     from fin_env.trajectory import atomic_write_text
 
     config = grid.config

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 from collections import deque
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -31,8 +31,9 @@ from fin_env.snapshot import (
     restore,
 )
 
-if TYPE_CHECKING:
-    from fin_env.envs.base import FinUUVEnv
+# The env is typed loosely: these functions are the base env's own snapshot methods, kept in their own module, and
+# ``fin_env.envs.base`` imports this one (an annotation naming ``FinUUVEnv`` would be an import back).
+FinUUVEnv = Any  # a fin_env.envs.base.FinUUVEnv
 
 __all__ = ["episode_state", "restore_episode_state", "snapshot_header"]
 

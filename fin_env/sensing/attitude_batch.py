@@ -22,7 +22,6 @@ share every expression except the filter update itself.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,10 +35,8 @@ from fin_env.sensing.layout import (
     A_YAW_RATE_CYCLE,
     N_AGGREGATES,
 )
+from fin_env.sensing.noise_policy import R_FLOOR_M_S2, NoisePolicy
 from fin_env.sensing.sensors import DEG
-
-if TYPE_CHECKING:
-    from fin_env.sensing.attitude import NoisePolicy
 
 __all__ = [
     "ALIGNMENT_CODES",
@@ -55,9 +52,6 @@ __all__ = [
     "pack_noise_policy",
     "stage_cycle",
 ]
-
-R_FLOOR_M_S2 = 1e-4
-"""Standard deviation floor of R (m/s²), so H P Hᵀ + R stays invertible with ideal sensors."""
 
 ALIGN_MID_CYCLE, ALIGN_CYCLE_END = 0, 1
 ALIGNMENT_CODES = {"mid_cycle": ALIGN_MID_CYCLE, "cycle_end": ALIGN_CYCLE_END}

@@ -14,7 +14,7 @@ import numpy as np
 from fin_env.rendering import save_figure  # also selects the Agg backend
 
 if TYPE_CHECKING:
-    from fin_env.sensing.experiment import InsRun
+    from fin_env.sensing.ins_run import InsRun
 
 __all__ = ["plot_ins_run"]
 
