@@ -36,5 +36,6 @@ type: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/fin-env bench --json
 
-clean:
+clean:  # also numba's cache of our kernels (fin_env/__pycache__/numba, see fin_env/_cache.py)
 	rm -rf $(VENV) build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -36,6 +36,9 @@ thread_id: Any  # the calling thread's index in numba's pool (0 … max_threads(
 if JIT_ENABLED:
     import numba
 
+    from fin_env._cache import install_cache_locator
+
+    install_cache_locator()  # before the first @jit: every cached function of ours is keyed on the source hash
     prange = numba.prange
     thread_id = numba.get_thread_id
 else:

@@ -1,0 +1,116 @@
+"""Where numba's on-disk cache of our compiled functions lives: one directory per hash of all our sources.
+
+numba checks a cached function against its own file only (modification time and size), so a kernel that calls
+into another file keeps running the old machine code after that file changes: with a warm cache a sign flipped in
+``dynamics/lanes.py`` reached the plant tests but not the vector env, whose kernels were loaded from their cache.
+Here every compiled function of ``fin_env`` and ``baselines`` is cached under
+
+    <cache root>/<source hash>/<package folder>/
+
+where the source hash covers the bytes of every ``.py`` file of both packages (and the numba version): any edit
+anywhere moves every function to a fresh, empty directory, and entries of another source tree (another checkout,
+an older install) are never read, because they sit under another hash. Processes of one tree (a process pool,
+``SubprocVecEnv`` or Ray workers on the same machine) compute the same hash and share the directory; numba writes
+each entry to a temporary file and renames it, so concurrent writers are safe.
+
+The cache root is ``$NUMBA_CACHE_DIR`` when set, else ``fin_env/__pycache__/numba`` in the installed tree (removed
+by ``make clean`` with the other ``__pycache__`` folders), else, when that is not writable, a ``fin-env-numba``
+folder under ``$XDG_CACHE_HOME`` (``~/.cache``). Functions of other packages keep numba's own locators.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+from pathlib import Path
+from typing import Any
+
+__all__ = ["SOURCE_ROOTS", "cache_dir", "install_cache_locator", "source_hash"]
+
+_TREE = Path(__file__).resolve().parent.parent
+SOURCE_ROOTS = tuple(p for p in (_TREE / "fin_env", _TREE / "baselines") if p.is_dir())
+
+
+def source_hash(roots: tuple[Path, ...] = SOURCE_ROOTS, salt: str = "") -> str:
+    """SHA-256 (first 16 hex digits) over the relative path and bytes of every ``.py`` file under ``roots``."""
+    digest = hashlib.sha256(salt.encode())
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            digest.update(str(path.relative_to(root.parent)).encode() + b"\0")
+            digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+@functools.cache
+def _this_tree_hash() -> str:
+    import numba
+
+    return source_hash(SOURCE_ROOTS, salt=f"numba {numba.__version__}")
+
+
+def _writable(path: Path) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".probe-{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+    except OSError:
+        return False
+    return True
+
+
+@functools.cache
+def _cache_root() -> Path:
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    in_tree = _TREE / "fin_env" / "__pycache__" / "numba"
+    if _writable(in_tree):
+        return in_tree
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "fin-env-numba"
+
+
+def cache_dir() -> Path:
+    """This tree's cache directory: ``<cache root>/<source hash>``."""
+    return _cache_root() / _this_tree_hash()
+
+
+def _ours(py_file: str) -> Path | None:
+    """``py_file`` relative to the tree when it lies in one of ``SOURCE_ROOTS``, else None."""
+    path = Path(py_file).resolve()
+    for root in SOURCE_ROOTS:
+        if path.is_relative_to(root):
+            return path.relative_to(_TREE)
+    return None
+
+
+def install_cache_locator() -> None:
+    """Put the per-source-hash locator first in numba's list (once; a user's ``NUMBA_CACHE_LOCATOR_CLASSES`` wins)."""
+    from numba.core import caching
+
+    classes: list[Any] = caching.CacheImpl._locator_classes
+    if any(getattr(c, "_fin_env", False) for c in classes):
+        return
+
+    class SourceHashCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
+        """Our functions under ``cache_dir() / <their folder>``; others are left to numba's locators."""
+
+        _fin_env = True
+
+        def __init__(self, py_func: Any, py_file: str) -> None:
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            relative = _ours(py_file)
+            assert relative is not None
+            self._cache_path = str(cache_dir() / relative.parent)
+
+        def get_cache_path(self) -> str:
+            return self._cache_path
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            if _ours(py_file) is None:
+                return None
+            return super().from_function(py_func, py_file)
+
+    classes.insert(0, SourceHashCacheLocator)
