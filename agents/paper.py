@@ -1,4 +1,4 @@
-"""The paper's acceptance table (paper-model §8): every row run closed loop, with its band and verdict.
+"""The paper's acceptance table (docs/model.md §8): every row run closed loop, with its band and verdict.
 
 ``paper_table`` runs the 11 targets with sensors and the EKF in the loop and the membership controller acting on
 what the vehicle knows; ``write_report`` turns the result into a Markdown report with every figure.
@@ -230,7 +230,7 @@ def write_report(rows: list[Target], runs: dict[str, Any], out: Path) -> Path:
     lines = [
         "# fin-env: the paper's acceptance table",
         "",
-        f"{passed} of {len(rows)} targets pass (paper-model §8; closed loop with sensors and the EKF).",
+        f"{passed} of {len(rows)} targets pass (docs/model.md §8; closed loop with sensors and the EKF).",
         "",
         "| # | target | value | band | pass |",
         "|---|---|---|---|---|",

@@ -33,7 +33,7 @@ class LoopGains(StrictModel):
 
 
 class CruiseGains(StrictModel):
-    """Two-fin cruise laws (paper-model §6.0, §12.3)."""
+    """Two-fin cruise laws (docs/model.md §6.0, §12.3)."""
 
     speed: LoopGains
     heading: LoopGains
@@ -45,7 +45,7 @@ class CruiseGains(StrictModel):
 
 
 class HoverGains(StrictModel):
-    """Four-fin station-keeping laws (paper-model §7, §12.3)."""
+    """Four-fin station-keeping laws (docs/model.md §7, §12.3)."""
 
     heave: LoopGains
     pitch: LoopGains

@@ -1,4 +1,4 @@
-"""The paper's membership controller as an SB3 ``PolicyPredictor`` (paper-model §6, gains per §12.3).
+"""The paper's membership controller as an SB3 ``PolicyPredictor`` (docs/model.md §6, gains per §12.3).
 
 PID outer loops for speed, heading, pitch/depth and roll map desired forces to per-fin kinematics-set memberships.
 It runs once per fin cycle on the observation the environment gives every policy (EKF attitude, compass heading,
@@ -18,7 +18,7 @@ Cruise law (two fins, or any vehicle outside hover):
 Hover law (four fins, §12.3): per fin, lift = heave + sign(x_i)·Δθ + side_i·Δφ and thrust = surge + side_i·Δψ.
 
 The heading error is unwrapped across cycles per environment (a wrapped error at exactly π would turn the vehicle
-back and forth, paper-model §12.5). Integrators reset on ``episode_start``.
+back and forth, docs/model.md §12.5). Integrators reset on ``episode_start``.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Open-loop characterisation of a vehicle: thrust against hull drag (the paper's Fig. 8) and the open-loop run.
 
-These are the plant checks of paper-model §8 rows 1, 3 and 4 that need no sensors or controller.
+These are the plant checks of docs/model.md §8 rows 1, 3 and 4 that need no sensors or controller.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ class ThrustDragCurve:
 
 
 def thrust_drag_curve(vehicle: VehicleConfig, drag_scale: float = 1.0, max_speed_mps: float = 0.6) -> ThrustDragCurve:
-    """Thrust and drag over [0, max_speed] and their crossing (paper-model §8 row 4)."""
+    """Thrust and drag over [0, max_speed] and their crossing (docs/model.md §8 row 4)."""
     plant = Plant(vehicle)
     n_fins = plant.n_fins
     x_u, x_uu = vehicle.damping.X_u * drag_scale, vehicle.damping.X_uu * drag_scale
@@ -104,7 +104,7 @@ def open_loop_run(
 
 
 def straight_speed_metrics(traj: Trajectory) -> dict[str, float]:
-    """The straight-line speed metrics of paper-model §8 rows 1 and 3 (m/s).
+    """The straight-line speed metrics of docs/model.md §8 rows 1 and 3 (m/s).
 
     ``speed_at_5s`` is the speed at t = 5 s; ``top_speed`` the largest fin-cycle mean speed (the intra-cycle ripple
     averaged out); ``mean_speed_10s`` and ``mean_speed_15s`` time averages from t = 0. A metric whose window the run

@@ -200,7 +200,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     say = print if not args.quiet else (lambda *a, **k: None)
-    say("fin-env demo 1/3: the paper's acceptance table (paper-model §8), sensors and EKF in the loop", file=sys.stderr)
+    say("fin-env demo 1/3: the paper's acceptance table (model §8), sensors and EKF in the loop", file=sys.stderr)
     rows, runs = paper_table(seed=0, progress=lambda key: say(f"  running {key} ...", file=sys.stderr))
     report = write_report(rows, runs, out)
     plot_thrust_drag(thrust_drag_curve(load_vehicle("two_fin")), out / "thrust_drag.png")
@@ -307,7 +307,7 @@ def cmd_maneuver(args: argparse.Namespace) -> int:
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
-    """Every acceptance target of the paper (paper-model §8), closed loop, with bands and verdicts."""
+    """Every acceptance target of the paper (docs/model.md §8), closed loop, with bands and verdicts."""
     from agents.paper import paper_table, write_report
 
     progress = None if args.json else (lambda key: print(f"  running {key} ...", file=sys.stderr))

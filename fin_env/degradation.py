@@ -101,7 +101,7 @@ class DeadFin(_Item):
 
 
 class ActuatorDelay(_Item):
-    """Transport delay: the command computed in cycle k acts in cycle k + cycles (paper-model §4.2)."""
+    """Transport delay: the command computed in cycle k acts in cycle k + cycles (docs/model.md §4.2)."""
 
     kind: Literal["actuator_delay"] = "actuator_delay"
     cycles: int = Field(default=1, ge=1, le=10, description="Delay in fin cycles (-).")

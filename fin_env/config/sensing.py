@@ -1,7 +1,7 @@
-"""Sensor, attitude-EKF and dead-reckoning configuration (paper-model §2, §3).
+"""Sensor, attitude-EKF and dead-reckoning configuration (docs/model.md §2, §3).
 
 Every sensor number of the INS lives here with its unit in the field description and its source tag as in
-paper-model.md: [SEED] stated in the paper, [INFER] derived, [ASSUME] engineering assumption, [RECALL] unverified.
+docs/model.md: [SEED] stated in the paper, [INFER] derived, [ASSUME] engineering assumption, [RECALL] unverified.
 Angles in these models are in degrees where the field name says so (``_deg``, ``_dps``); the sensing code converts
 them to radians once, when it is built.
 
@@ -58,7 +58,7 @@ class _SensorSwitches(StrictModel):
 
 
 class AccelerometerConfig(_SensorSwitches):
-    """ADXL330 three-axis accelerometer on an 8-bit ADC (paper-model §3.1). Axes are the body u, v, w axes."""
+    """ADXL330 three-axis accelerometer on an 8-bit ADC (docs/model.md §3.1). Axes are the body u, v, w axes."""
 
     lsb_m_s2: float = Field(default=0.46, gt=0, description="ADC step: specific force per count (m/s²) [SEED].")
     range_g: float = Field(default=3.0, gt=0, description="Saturation ±range in units of g = 9.80665 m/s² [SEED].")
@@ -86,7 +86,7 @@ class AccelerometerConfig(_SensorSwitches):
 
 
 class GyroConfig(_SensorSwitches):
-    """IDG300 two-axis gyro (p and q only) with the paper's square-law count conversion (paper-model §3.2).
+    """IDG300 two-axis gyro (p and q only) with the paper's square-law count conversion (docs/model.md §3.2).
 
     The on-board conversion is ω = k·n·|n| (°/s) with n the signed count from the zero-rate count; the seed's
     "sensitivity 0.85·(gyro output) °/s" is the slope dω/dn = 2k·|n|, so k = 0.425 [INFER]; 0.85 is the alternative
@@ -125,7 +125,7 @@ class GyroConfig(_SensorSwitches):
 
 
 class DepthSensorConfig(_SensorSwitches):
-    """Analog pressure sensor on an 8-bit ADC (paper-model §3.3; the part fits an MPX5100 gauge sensor)."""
+    """Analog pressure sensor on an 8-bit ADC (docs/model.md §3.3; the part fits an MPX5100 gauge sensor)."""
 
     lsb_m: float = Field(default=0.044, gt=0, description="Depth per ADC count (m) [SEED].")
     zero_offset_count: float = Field(
@@ -140,7 +140,7 @@ class DepthSensorConfig(_SensorSwitches):
 
 
 class CompassConfig(_SensorSwitches):
-    """Digital tilt-compensated compass (paper-model §3.4).
+    """Digital tilt-compensated compass (docs/model.md §3.4).
 
     The heading error of each update is uniform in ±e_max, e_max = accuracy below the tilt threshold, growing
     linearly beyond it up to the maximum; tilt = max(|φ|, |θ|).
@@ -189,7 +189,7 @@ class SensorsConfig(StrictModel):
 
 
 class EKFConfig(StrictModel):
-    """The two-state attitude EKF (paper-model §2) and its noise policy (§2.6)."""
+    """The two-state attitude EKF (docs/model.md §2) and its noise policy (§2.6)."""
 
     policy: Literal["paper", "honest"] = Field(
         default="paper",
@@ -277,7 +277,7 @@ class InsConfig(StrictModel):
 
 
 class ExcitationConfig(StrictModel):
-    """Scripted open-loop fin commands that excite pitch and roll (the Fig. 5 run, paper-model §8 row 10).
+    """Scripted open-loop fin commands that excite pitch and roll (the Fig. 5 run, docs/model.md §8 row 10).
 
     Per fin: thrust membership μ_T ± differential (left +, right −); lift membership
     μ_L = a_θ·A_θ·sin(2πt/T_θ) ± a_φ·A_φ·sin(2πt/T_φ) (left +, right −), latched once per fin cycle. The arm factors

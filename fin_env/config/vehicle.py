@@ -53,7 +53,7 @@ NonPositive = Annotated[float, Field(le=0.0)]
 
 
 class Hull(StrictModel):
-    """Rigid body and hydrostatics of the hull (paper-model §5.2). The body origin is the centre of gravity (CG)."""
+    """Rigid body and hydrostatics of the hull (docs/model.md §5.2). The body origin is the centre of gravity (CG)."""
 
     length_m: float = Field(gt=0, description="Hull length L (m).")
     beam_m: float = Field(gt=0, description="Hull beam B (m).")
@@ -104,7 +104,7 @@ class AddedMass(StrictModel):
 class Damping(StrictModel):
     """Linear and quadratic hull damping derivatives (all ≤ 0, so damping only dissipates).
 
-    Fin and tail drag are lumped into the hull drag (paper-model §4.2).
+    Fin and tail drag are lumped into the hull drag (docs/model.md §4.2).
     """
 
     X_u: NonPositive = Field(description="Linear surge damping X_u (N·s/m).")
@@ -137,7 +137,7 @@ class Tail(StrictModel):
 
 
 class Tails(StrictModel):
-    """The fixed vertical and horizontal stern tails (paper-model §5.2, all [ASSUME])."""
+    """The fixed vertical and horizontal stern tails (docs/model.md §5.2, all [ASSUME])."""
 
     vertical: Tail = Field(description="Vertical tail: resists sway at the stern (yaw damping, weather-vaning).")
     horizontal: Tail = Field(description="Horizontal tail: resists heave at the stern (pitch damping).")
@@ -146,7 +146,7 @@ class Tails(StrictModel):
 
 
 class AnalyticKinematicsSet(StrictModel):
-    """A kinematics set described by its cycle-mean forces and an analytic intra-cycle shape (paper-model §4.2).
+    """A kinematics set described by its cycle-mean forces and an analytic intra-cycle shape (docs/model.md §4.2).
 
     Thrust (body +x) and lift (body -z) at zero bias, per fin, at inflow speed U:
 
@@ -174,7 +174,7 @@ class AnalyticKinematicsSet(StrictModel):
     lift_ripple_phase_rad: float = Field(
         default=0.0,
         description="Phase φ_L of the lift ripple (rad); π/2 gives a cos-phased ripple with no start-up "
-        "impulse (paper-model §12.5).",
+        "impulse (docs/model.md §12.5).",
     )
 
 
@@ -233,7 +233,7 @@ KinematicsSet = Annotated[
 
 
 class KinematicsSets(StrictModel):
-    """The library of kinematics sets (gaits) every fin can blend (paper-model §4.2)."""
+    """The library of kinematics sets (gaits) every fin can blend (docs/model.md §4.2)."""
 
     max_thrust: KinematicsSet = Field(description="S_T, maximum forward thrust.")
     up_lift: KinematicsSet = Field(description="S_L+, maximum up-lift (climb / nose-up when forward of the CG).")
@@ -257,7 +257,7 @@ class FinMount(StrictModel):
 
 
 class FinModel(StrictModel):
-    """Fins, their kinematics-set library and how memberships compose (paper-model §4)."""
+    """Fins, their kinematics-set library and how memberships compose (docs/model.md §4)."""
 
     flap_frequency_hz: float = Field(default=2.5, gt=0, description="Flap frequency; one fin cycle is 1/f (Hz).")
     bias_limit_deg: float = Field(
@@ -269,7 +269,7 @@ class FinModel(StrictModel):
     composition: Literal["lift_priority", "normalize"] = Field(
         default="lift_priority",
         description="How a fin's |thrust| and |lift| memberships share one fin when they sum past 1: lift first "
-        "(paper-model §12.3) or both scaled down (§6.0 step 5).",
+        "(docs/model.md §12.3) or both scaled down (§6.0 step 5).",
     )
     kinematics_sets: KinematicsSets
     fins: tuple[FinMount, ...] = Field(min_length=1, description="The fins, in action order.")
@@ -322,7 +322,7 @@ class VehicleConfig(StrictModel):
         ge=0,
         le=1,
         description="Scale k_munk on the Munk block of C_A (moment rows × linear velocity); 0 zeroes it as in "
-        "Fossen's REMUS-100, 1 is full potential flow (paper-model §5.2, §12.4). Calibrated together with the "
+        "Fossen's REMUS-100, 1 is full potential flow (docs/model.md §5.2, §12.4). Calibrated together with the "
         "horizontal tail area.",
     )
     tails: Tails

@@ -5,11 +5,11 @@ the flap phase τ ∈ [0, 1), at each point of a common inflow-speed grid::
 
     F_c(τ, U) = a0(U) + Σ_k a_k(U)·cos 2πkτ + b_k(U)·sin 2πkτ,     c ∈ {X (forward), Z (down)}
 
-with the coefficients linear in U between grid points (held beyond the ends). The analytic sets of paper-model §4.2
+with the coefficients linear in U between grid points (held beyond the ends). The analytic sets of docs/model.md §4.2
 are represented exactly (their shapes are single harmonics and their speed fall-off is piecewise linear with its
 breakpoints on the grid); a user's CSV set is fitted by its first harmonics.
 
-Because forces superpose linearly in the memberships (paper-model §4.2 "Blending"), and the bias rotation β and the
+Because forces superpose linearly in the memberships (docs/model.md §4.2 "Blending"), and the bias rotation β and the
 thrust efficiency η are constant over a cycle, a fin's whole cycle command collapses into one blended, rotated, scaled
 coefficient table, built once per cycle (``build_command_table``). The substep only interpolates in the fin's local
 inflow speed and sums the harmonics (``add_fin_wrench``).
@@ -206,7 +206,7 @@ def build_command_table(
     """One cycle's per-fin force table: η_i · R(β_i) · Σ_j w_ij · library_j, shape (n_fins, n_U, 2, n_coef).
 
     The bias β rotates the force vector in the body x–z plane, positive nose-up: X = X₀ cos β + Z₀ sin β,
-    Z = −X₀ sin β + Z₀ cos β (paper-model §4.2). One vehicle's commands (n_fins,); ``command_table_row`` on row 0.
+    Z = −X₀ sin β + Z₀ cos β (docs/model.md §4.2). One vehicle's commands (n_fins,); ``command_table_row`` on row 0.
     """
     n_fins = out.shape[0]
     command_table_row(

@@ -7,7 +7,7 @@ so nothing is singular at θ = ±90°. Euler angles are derived only for output.
 Notation (Fossen 2021): η = [x, y, z, φ, θ, ψ] NED, ν = [u, v, w, p, q, r] body. ν_r = ν − ν_c is the velocity
 relative to a constant, irrotational water current ν_c. C(ν) follows Fossen's ``m2c`` form
 C = [[0, −S(M11 ν1 + M12 ν2)], [−S(M11 ν1 + M12 ν2), −S(M21 ν1 + M22 ν2)]]; the Munk block of C_A (moment rows ×
-linear velocity) is scaled by ``k_munk`` (paper-model §5.2, §12.4).
+linear velocity) is scaled by ``k_munk`` (docs/model.md §5.2, §12.4).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""What the vehicle can know: its INS (paper-model §2, §3).
+"""What the vehicle can know: its INS (docs/model.md §2, §3).
 
 - ``sensors``: accelerometer, square-law gyro, depth sensor and compass models (filters, noise, ADC).
 - ``suite``: the four sensors sampled from the plant's substep record after each fin cycle.

@@ -1,4 +1,4 @@
-"""Attitude estimation per fin cycle: the EKF's noise policies (paper-model §2.6) and its schedule (§1, §2.5).
+"""Attitude estimation per fin cycle: the EKF's noise policies (docs/model.md §2.6) and its schedule (§1, §2.5).
 
 **Noise policies.** σ² = (noise density)² × bandwidth for every sensor (the seed's rule); the bandwidth is the
 single-pole filter's equivalent noise bandwidth (π/2)·f_c by default. An average of N independent samples has

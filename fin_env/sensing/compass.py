@@ -1,4 +1,4 @@
-"""Tilt-compensated digital compass and the yaw rate derived from it (paper-model §3.4).
+"""Tilt-compensated digital compass and the yaw rate derived from it (docs/model.md §3.4).
 
 The heading is updated at 10 Hz and held in between; each update's error is uniform in ±e_max, with
 e_max = 1° below 15° of tilt (tilt = max(|φ|, |θ|)), growing 1° per 30° beyond, capped at 2° [SEED, ASSUME]; an
@@ -83,7 +83,7 @@ class Compass:
 
     The yaw rate the EKF needs is the derivative of this output: per update, wrap(ψ_m − ψ_m,prev)/Δt_update, held
     between updates; per block, ``block_rate_rad_s`` = wrap(last update − last update of the previous block)/block
-    duration (paper-model §3.4). With ``ideal`` or ``gaussian_only`` the compass updates at every sample.
+    duration (docs/model.md §3.4). With ``ideal`` or ``gaussian_only`` the compass updates at every sample.
 
     Args:
         config: the compass configuration.

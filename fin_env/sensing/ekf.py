@@ -1,7 +1,7 @@
 """The paper's two-state attitude EKF on filterpy, and the gyro-only integrator it is compared with (§2, §3.5).
 
 State x = [φ, θ], input u = [p, q, r] (p, q from the gyro, r from the compass derivative), measurement z = body
-specific force [a_x, a_y, a_z] (paper-model §2.1-§2.4, NED/body axes, θ positive nose-up)::
+specific force [a_x, a_y, a_z] (docs/model.md §2.1-§2.4, NED/body axes, θ positive nose-up)::
 
     f(x, u) = [ p + q·sinφ·tanθ + r·cosφ·tanθ ,  q·cosφ − r·sinφ ]
     h(x)    = [ g·sinθ ,  −g·cosθ·sinφ ,  −g·cosθ·cosφ ]
@@ -114,7 +114,7 @@ def _require_shape(name: str, value: Any, shape: tuple[int, ...]) -> None:
 
 
 class AttitudeEKF(ExtendedKalmanFilter):
-    """filterpy EKF for x = [φ, θ] with the nonlinear predict of paper-model §2.5.
+    """filterpy EKF for x = [φ, θ] with the nonlinear predict of docs/model.md §2.5.
 
     Args:
         gravity_m_s2: g used in h(x) (m/s²).

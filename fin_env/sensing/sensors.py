@@ -2,7 +2,7 @@
 
 Each model turns a block of true values at the plant's substep rate (uniform spacing ``dt_s``) into the samples the
 microcontroller reads, taken at every ``stride``-th substep starting at ``offset``. The analog parts run at the
-substep rate, the ADC parts at the sample instants (paper-model §3):
+substep rate, the ADC parts at the sample instants (docs/model.md §3):
 
 - **Filters** (the accelerometer's 50 Hz RC, the gyro's 140 Hz) are single-pole low-passes, discretised exactly for
   an input that is linear between substeps (first-order hold): y_k = a·y_{k−1} + b₀·u_{k−1} + b₁·u_k,
@@ -243,7 +243,7 @@ class Gyro(_FilteredSensor):
     """IDG300 (p and q): rate → 140 Hz low-pass → + noise → ±500 °/s → square-law counts → ω̂ = k·n·|n| (rad/s).
 
     The zero-count error δn₀ is added before rounding; near zero rate it reads as a bias of about k·(2|n|·δn₀),
-    the drift that pure gyro integration accumulates (paper-model §3.2). Args as for ``Accelerometer``.
+    the drift that pure gyro integration accumulates (docs/model.md §3.2). Args as for ``Accelerometer``.
     """
 
     def __init__(self, config: GyroConfig, rng: NoiseSource, dt_s: float, stride: int = 1, offset: int = 0) -> None:

@@ -145,7 +145,7 @@ def test_filterpy_shape_trap_exists_and_is_guarded() -> None:
 
 
 # ---------------------------------------------------------------------------------------------------------------------
-# the paper's result: EKF tracks, gyro integration drifts (Fig. 5, paper-model §8 row 10)
+# the paper's result: EKF tracks, gyro integration drifts (Fig. 5, docs/model.md §8 row 10)
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -160,7 +160,7 @@ def test_ekf_tracks_while_gyro_integration_drifts(two_fin: VehicleConfig, seed: 
 
 
 def test_four_fin_vehicle_gets_the_same_excitation_and_result(four_fin: VehicleConfig) -> None:
-    """Fore/aft differential lift on four fins, scaled by the moment arms, swings the same ±10° (paper-model §7)."""
+    """Fore/aft differential lift on four fins, scaled by the moment arms, swings the same ±10° (docs/model.md §7)."""
     m = run_ins_experiment(four_fin, duration_s=30.0, seed=0).metrics
     assert 8.0 < m["true_pitch_peak_deg"] < 13.0 and m["true_roll_peak_deg"] > 3.0
     assert m["ekf_pitch_rms_deg"] < 1.5 and m["ekf_roll_rms_deg"] < 1.5

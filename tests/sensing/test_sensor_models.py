@@ -1,4 +1,4 @@
-"""Each sensor's quantisation step, saturation and filter cutoff, measured from its own output (paper-model §3)."""
+"""Each sensor's quantisation step, saturation and filter cutoff, measured from its own output (docs/model.md §3)."""
 
 from __future__ import annotations
 
