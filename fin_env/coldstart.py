@@ -15,8 +15,8 @@ temporary directory:
 Each is the median over ``runs`` repetitions (each with its own fresh processes and caches). ``compile_s`` lists the
 compile time of every compiled function of the first-step-and-vector script (of the last run), largest first:
 numba's ``numba:compile`` events, each function's time excluding the functions compiled inside it (a caller
-compiles its callees as part of typing itself); ``paper_compile_s`` the same for the paper table. Times are
-measured, never asserted in tests.
+compiles its callees as part of typing itself); ``paper_compile_s`` the same for the paper table;
+``compile_signatures`` how many signatures each function compiled. Times are measured, never asserted in tests.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ venv = gym.make_vec("FinUUV-Straight-v0", num_envs=8)
 venv.reset(seed=0)
 venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
 t_vector = time.time()
-print(json.dumps({"t_step": t_step, "t_vector": t_vector, "compile_s": _rec.times()}))
+print(json.dumps({"t_step": t_step, "t_vector": t_vector, "compile_s": _rec.times(), "signatures": _rec.counts()}))
 """
 )
 
@@ -81,6 +81,7 @@ class CompileRecorder:
     def __init__(self) -> None:
         self._stack: list[tuple[str, float, float]] = []  # (name, start, time of nested compiles)
         self._times: dict[str, float] = {}
+        self._counts: dict[str, int] = {}
 
     @classmethod
     def install(cls) -> CompileRecorder:
@@ -108,6 +109,7 @@ class CompileRecorder:
         name, start, nested = self._stack.pop()
         total = time.perf_counter() - start
         self._times[name] = self._times.get(name, 0.0) + total - nested
+        self._counts[name] = self._counts.get(name, 0) + 1
         if self._stack:
             outer, outer_start, outer_nested = self._stack[-1]
             self._stack[-1] = (outer, outer_start, outer_nested + total)
@@ -115,6 +117,10 @@ class CompileRecorder:
     def times(self) -> dict[str, float]:
         """Seconds per function (``module.qualname``; summed over its signatures), largest first."""
         return dict(sorted(self._times.items(), key=lambda item: -item[1]))
+
+    def counts(self) -> dict[str, int]:
+        """Signatures compiled per function, in the order of ``times`` (more than one: a specialisation per type)."""
+        return {name: self._counts[name] for name in self.times()}
 
 
 def _name(dispatcher: Any) -> str:
@@ -149,6 +155,7 @@ def _one_run(paper: bool) -> dict[str, Any]:
             result[f"{phase}_first_vector_step_s"] = out["t_vector"] - out["t_step"]
             if phase == "cold":
                 result["compile_s"] = out["compile_s"]
+                result["compile_signatures"] = out["signatures"]
     with tempfile.TemporaryDirectory(prefix="fin-env-cold-") as cache:
         spawned, out = run_script(PENDULUM_SCRIPT, cache)
         result["pendulum_cold_s"] = out["t_done"] - spawned
@@ -179,6 +186,8 @@ def bench_cold(runs: int = 3, paper: bool = True, progress: Callable[[str], None
     last = each[-1]
     figures = [key for key, value in last.items() if key.endswith("_s") and isinstance(value, float)]
     result: dict[str, Any] = {key: statistics.median(run[key] for run in each) for key in figures}
+    if "compile_signatures" in last:
+        result["compile_signatures"] = last["compile_signatures"]
     for key in ("compile_s", "paper_compile_s"):
         if key in last:
             result[key] = last[key]
@@ -186,5 +195,5 @@ def bench_cold(runs: int = 3, paper: bool = True, progress: Callable[[str], None
     if "paper_rows_passed" in last:
         result["paper_rows_passed"] = last["paper_rows_passed"]
     result["n_runs"] = runs
-    result["runs"] = [{k: v for k, v in run.items() if not k.endswith("compile_s")} for run in each]
+    result["runs"] = [{k: v for k, v in run.items() if "compile" not in k} for run in each]
     return result

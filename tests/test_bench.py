@@ -107,6 +107,7 @@ def test_compile_recorder_subtracts_nested_compiles_from_their_caller(monkeypatc
     recorder._end()
     assert recorder.times() == {"outer": 7.0, "inner": 3.0}
     assert list(recorder.times()) == ["outer", "inner"]  # largest first
+    assert recorder.counts() == {"outer": 1, "inner": 1}
 
 
 def test_bench_cold_rejects_plant_and_no_runs(capsys) -> None:
