@@ -134,13 +134,16 @@ def run_script(script: str, cache_dir: str, timeout_s: float = 1800.0) -> tuple[
     """Run ``script`` in a fresh ``python -c`` with ``NUMBA_CACHE_DIR=cache_dir``: (spawn time, its last JSON line).
 
     Raises:
-        RuntimeError: if the script fails (its standard error is in the message).
+        RuntimeError: if the script fails (its standard error is in the message) or runs out of time.
     """
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
     spawned = time.time()
-    done = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=timeout_s, check=False
-    )
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=timeout_s, check=False
+        )
+    except subprocess.TimeoutExpired:
+        raise RuntimeError(f"cold-start script did not finish in {timeout_s:g} s") from None
     if done.returncode != 0:
         raise RuntimeError(f"cold-start script failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
     return spawned, json.loads(done.stdout.strip().splitlines()[-1])
