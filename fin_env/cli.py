@@ -139,6 +139,21 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.plant and args.mpc:
         print("error: --plant and --mpc time different things: pass one", file=sys.stderr)
         return 2
+    if args.cold:
+        if args.plant or args.mpc:
+            print("error: --cold times the cold start of the envs, not --plant or --mpc: pass one", file=sys.stderr)
+            return 2
+        from fin_env.coldstart import bench_cold
+
+        say = None if args.json else (lambda what: print(f"  {what} ...", file=sys.stderr, flush=True))
+        runs = args.runs if args.runs > 1 else 3
+        try:
+            cold = bench_cold(runs, paper=not args.no_paper, progress=say)
+        except RuntimeError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        _emit(args, cold, f"cold start from an empty numba cache (medians of {runs} fresh processes)")
+        return 0
     if args.mpc:
         from baselines.mpc_bench import bench_mpc
 
@@ -185,7 +200,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     say = print if not args.quiet else (lambda *a, **k: None)
-    say("fin-env demo 1/3: the paper's acceptance table (paper-model §8), sensors and EKF in the loop", file=sys.stderr)
+    say("fin-env demo 1/3: the paper's acceptance table (model §8), sensors and EKF in the loop", file=sys.stderr)
     rows, runs = paper_table(seed=0, progress=lambda key: say(f"  running {key} ...", file=sys.stderr))
     report = write_report(rows, runs, out)
     plot_thrust_drag(thrust_drag_curve(load_vehicle("two_fin")), out / "thrust_drag.png")
@@ -292,7 +307,7 @@ def cmd_maneuver(args: argparse.Namespace) -> int:
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
-    """Every acceptance target of the paper (paper-model §8), closed loop, with bands and verdicts."""
+    """Every acceptance target of the paper (docs/model.md §8), closed loop, with bands and verdicts."""
     from agents.paper import paper_table, write_report
 
     progress = None if args.json else (lambda key: print(f"  running {key} ...", file=sys.stderr))
@@ -547,6 +562,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="whole bench runs, each in its own process; > 1 reports every run, the medians and the targets",
     )
+    p.add_argument(
+        "--cold",
+        action="store_true",
+        help="time the cold start (fresh processes, empty numba cache; medians of --runs, default 3) and compiles",
+    )
+    p.add_argument("--no-paper", action="store_true", help="with --cold: skip the paper table's cold start")
     p = parsers["maneuver"]
     p.add_argument("name", choices=["straight", "yaw", "climb", "hover"], help="the maneuver")
     p.add_argument("--vehicle", default=None, help="vehicle (default: the maneuver's own; two_fin, four_fin or a YAML)")
