@@ -131,7 +131,11 @@ class SamplingPlanner:
         rewards, ended = self.model.rewards(start, actions)
         failed_in = np.where(ended < 0, -ended - 1, self.model.horizon)
         lost = np.where(ended < 0, self.model.horizon - 1 - failed_in, 0)
-        bonus = self.config.success_bonus * self.model.met.sum(axis=1)
+        # a rollout whose episode ended in success (a task that ends on success) meets the condition from then on:
+        # without those cycles the bonus would pay for staying near the target instead of settling on it
+        succeeded = (ended >= 0) & (ended < self.model.horizon)
+        settled = np.where(succeeded, self.model.horizon - 1 - ended, 0)
+        bonus = self.config.success_bonus * (self.model.met.sum(axis=1) + settled)
         return rewards.sum(axis=1) + self.worst_cycle_reward * lost + bonus
 
     def solve(

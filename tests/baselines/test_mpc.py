@@ -234,3 +234,16 @@ def test_hook_scored_tasks_get_the_smaller_budget_unless_set() -> None:
     assert (hover.samples, hover.iterations) == (HOOK_TASK_BUDGET["samples"], HOOK_TASK_BUDGET["iterations"])
     assert hover.samples < straight.samples
     assert MPCConfig.for_env(gym.make("FinUUV-Waypoint-v0"), samples=12).samples == 12
+
+
+def test_a_rollout_that_ends_in_success_keeps_the_bonus_for_the_cycles_it_no_longer_flies() -> None:
+    """Turn ends on success: settling must not earn less bonus than hovering near the target without settling."""
+    base = gym.make("FinUUV-Turn-v0").unwrapped
+    model = RolloutModel(base, n_rollouts=2, horizon=5)
+    rewards = np.zeros((2, 5))
+    ended = np.array([2, 5])  # rollout 0 succeeds in cycle 2 (streak complete), rollout 1 flies on
+    model.met[:] = [[1, 1, 1, 0, 0], [1, 1, 0, 1, 1]]
+    model.rewards = lambda start, actions: (rewards, ended)  # type: ignore[method-assign]
+    planner = SamplingPlanner(model, MPCConfig(samples=2, horizon=5, success_bonus=1.0))
+    values = planner.values(None, np.zeros((2, 5, 6)))  # type: ignore[arg-type]
+    assert values.tolist() == [5.0, 4.0]
