@@ -29,6 +29,7 @@ __all__ = [
     "ResidualVecEnv",
     "check_scale",
     "residual_space",
+    "shrink",
     "spread",
 ]
 
@@ -49,6 +50,13 @@ def residual_space(action_space: gym.spaces.Space[Any], common_mode: bool) -> gy
     if not common_mode:
         return action_space
     return gym.spaces.Box(-1.0, 1.0, shape=(FIELDS_PER_FIN,), dtype=np.float32)
+
+
+def shrink(action: np.ndarray, deadzone: float) -> np.ndarray:
+    """The dead zone on a learner's action (float32): |a| ≤ deadzone gives 0, beyond it (|a| − d)/(1 − d), signed."""
+    if deadzone == 0.0:
+        return action
+    return (np.sign(action) * np.maximum(np.abs(action) - deadzone, 0.0) / (1.0 - deadzone)).astype(np.float32)
 
 
 def spread(residual: np.ndarray, n_actions: int) -> np.ndarray:
@@ -92,9 +100,7 @@ class Residual:
 
     def command(self, base: np.ndarray, action: np.ndarray) -> np.ndarray:
         """The fin commands (float32, like ``base``) for the controller's ``base`` and the learner's ``action``."""
-        r = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
-        if self.deadzone > 0.0:
-            r = (np.sign(r) * np.maximum(np.abs(r) - self.deadzone, 0.0) / (1.0 - self.deadzone)).astype(np.float32)
+        r = shrink(np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0), self.deadzone)
         return np.clip(base + self.scale * spread(r, base.shape[-1]), -1.0, 1.0).astype(np.float32)
 
     def meta(self) -> dict[str, Any]:
@@ -171,7 +177,7 @@ class ResidualVecEnv(VecEnvWrapper):
         common_mode: bool = False,
         deadzone: float = 0.0,
     ) -> None:
-        self.residual = Residual(check_scale(scale), bool(common_mode), float(deadzone))
+        self.residual = Residual(scale, bool(common_mode), float(deadzone))
         super().__init__(venv, action_space=residual_space(venv.action_space, self.residual.common_mode))
         self.scale = self.residual.scale
         if not 0.0 <= penalty <= 100.0:

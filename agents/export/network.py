@@ -108,11 +108,10 @@ class PolicyNetwork:
         return np.asarray(x, dtype=np.float32)
 
     def shrink(self, action: np.ndarray) -> np.ndarray:
-        """The residual's dead zone on the learner's action (float32; the identity without a dead zone)."""
-        d = np.float32(self.residual_deadzone)
-        if d == 0.0:
-            return action
-        return np.asarray(np.sign(action) * np.maximum(np.abs(action) - d, 0) / (np.float32(1.0) - d), np.float32)
+        """The residual's dead zone on the learner's action (``agents.residual.shrink``)."""
+        from agents.residual import shrink
+
+        return shrink(action, self.residual_deadzone)
 
 
 def _dense_stack(modules: Any, head: Any, source: str) -> tuple[Dense, ...]:
