@@ -35,6 +35,7 @@ __all__ = [
     "COMPOSITION_CODES",
     "KinematicsLibrary",
     "add_fin_wrench",
+    "blended_force",
     "build_command_table",
     "command_table_row",
     "compose_weights",
@@ -240,20 +241,34 @@ def command_table_row(
     two atomic reference-count updates, which stall the vector code around them), with caller-owned ``weights``
     (n_sets,) scratch.
     """
-    n_sets, n_u, _, n_coef = library.shape
+    _, n_u, _, n_coef = library.shape
     for f in range(tables.shape[1]):
         compose_weights(thrust_membership[v, f], lift_membership[v, f], composition, weights)
         c, s = math.cos(bias_rad[v, f]), math.sin(bias_rad[v, f])
         eta = efficiency[v, f]
         for i in range(n_u):
             for k in range(n_coef):
-                x0 = 0.0
-                z0 = 0.0
-                for j in range(n_sets):
-                    x0 += weights[j] * library[j, i, 0, k]
-                    z0 += weights[j] * library[j, i, 1, k]
-                tables[v, f, i, 0, k] = eta * (c * x0 + s * z0)
-                tables[v, f, i, 1, k] = eta * (-s * x0 + c * z0)
+                x, z = blended_force(library, weights, i, k, c, s, eta)
+                tables[v, f, i, 0, k] = x
+                tables[v, f, i, 1, k] = z
+
+
+@jit(inline=True)
+def blended_force(
+    library: np.ndarray, weights: np.ndarray, i: int, k: int, cos_b: float, sin_b: float, eta: float
+) -> tuple[float, float]:
+    """One fin's blended force coefficient (X, Z) = η · R(β) · Σ_j w_j · library_j[i, :, k] (docs/model.md §4.2).
+
+    The one home of the kinematics-set blend and the bias rotation: ``command_table_row`` (every plant path) and
+    the dead-reckoning fin model (``sensing.navigation.fin_model_speed_row``) both call it. ``i`` is the speed-grid
+    point, ``k`` the harmonic coefficient, ``cos_b``, ``sin_b`` of the fin's bias β, ``eta`` its efficiency.
+    """
+    x0 = 0.0
+    z0 = 0.0
+    for j in range(library.shape[0]):
+        x0 += weights[j] * library[j, i, 0, k]
+        z0 += weights[j] * library[j, i, 1, k]
+    return eta * (cos_b * x0 + sin_b * z0), eta * (-sin_b * x0 + cos_b * z0)
 
 
 @jit

@@ -26,7 +26,13 @@ import numpy as np
 
 from fin_env._compile import jit, prange
 from fin_env.config import DeadReckoningConfig, VehicleConfig
-from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, build_command_table, compose_weights
+from fin_env.dynamics.fins import (
+    COMPOSITION_CODES,
+    KinematicsLibrary,
+    blended_force,
+    build_command_table,
+    compose_weights,
+)
 from fin_env.sensing.estimate import (
     NAV_ACCEL,
     NAV_DEPTH,
@@ -238,22 +244,16 @@ def fin_model_speed_row(
     """One vehicle's row of ``fin_model_speed_batch``: (end speed, cycle-mean speed) from ``speed_mps``.
 
     ``weights`` (n_sets,) and ``total_x`` (n_U,) are scratch. Only the cycle-mean thrust column of the command table
-    is evaluated, with the sums of ``build_command_table``, so this equals ``fin_model_speed_cycle``.
+    is evaluated, with the plant's blend (``fins.blended_force``), so this equals ``fin_model_speed_cycle``.
     """
-    n_sets, n_u = library.shape[0], library.shape[1]
+    n_u = library.shape[1]
     for i in range(n_u):
         total_x[i] = 0.0
     for f in range(thrust_membership.shape[0]):
         compose_weights(thrust_membership[f], lift_membership[f], composition, weights)
         c, s = math.cos(bias_rad[f]), math.sin(bias_rad[f])
-        eta = efficiency[f]
         for i in range(n_u):
-            x0 = 0.0
-            z0 = 0.0
-            for j in range(n_sets):
-                x0 += weights[j] * library[j, i, 0, 0]
-                z0 += weights[j] * library[j, i, 1, 0]
-            total_x[i] += eta * (c * x0 + s * z0)
+            total_x[i] += blended_force(library, weights, i, 0, c, s, efficiency[f])[0]
     return _surge_cycle(speed_mps, total_x, speed_grid, cycle_s, substeps, surge_mass_kg, x_u, x_uu)
 
 
