@@ -18,6 +18,7 @@ machine, ``NUMBA_NUM_THREADS`` for fewer threads. GNU OpenMP is not fork-safe: s
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -33,7 +34,7 @@ from fin_env.dynamics.kernel import (
     phase_basis_table,
     rk4_cycle,
 )
-from fin_env.dynamics.lanes import LANES, lane_cycles
+from fin_env.dynamics.lanes import LANE_SHAPES, LANES, lane_cycles
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, STATE_DIM, PlantModifiers, pack_params
 from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
 
@@ -210,6 +211,15 @@ class BatchPlant:
         self.library = KinematicsLibrary.from_config(vehicle.fin_model)
         self.composition = COMPOSITION_CODES[vehicle.fin_model.composition]
         self.tables = np.zeros((n_vehicles, self.n_fins, *self.library.tables.shape[1:]))
+        shape = (self.n_fins, self.tables.shape[2], self.tables.shape[4])
+        if n_vehicles > 1 and shape not in LANE_SHAPES:
+            warnings.warn(
+                f"BatchPlant: fin tables of {shape[0]} fins × {shape[1]} speed-grid points × {shape[2]} harmonic "
+                f"coefficients are not among the SIMD kernel's shapes {LANE_SHAPES} (lanes.LANE_SHAPES): the "
+                f"{n_vehicles} vehicles run the per-vehicle kernel, same results, several times slower",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         self.basis = np.zeros((self.n_sub, 3, self.tables.shape[4]))
         self._packed: dict[PlantModifiers | None, tuple[np.ndarray, bool]] = {}
         self.params = np.stack([pack_params(vehicle, m) for m in self._per_vehicle(modifiers)])

@@ -13,6 +13,7 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -444,7 +445,12 @@ def test_batch_of_a_design_outside_the_lane_shapes_runs_the_scalar_kernel(
     """A CSV set with 4 harmonics on five speeds is not a lane shape: the batch falls back to Plant's kernel exactly."""
     vehicle = csv_vehicle(tmp_path)
     modifiers = varied_modifiers(5)
-    batch = BatchPlant(vehicle, 5, modifiers)
+    with pytest.warns(
+        RuntimeWarning,
+        match="2 fins × 5 speed-grid points × 9 harmonic coefficients are not among the SIMD kernel's shapes",
+    ) as caught:
+        batch = BatchPlant(vehicle, 5, modifiers)
+    assert len(caught) == 1  # one warning per batch, not one per cycle
     assert (batch.n_fins, batch.tables.shape[2], batch.tables.shape[4]) not in LANE_SHAPES
     singles = [Plant(vehicle, m) for m in modifiers]
     for i, plant in enumerate(singles):
@@ -463,7 +469,9 @@ def test_lane_record_is_the_plant_record_in_the_lane_layout_bit_for_bit(
     vehicle = csv_vehicle(tmp_path) if design == "csv" else load_vehicle(design)
     n = LANES + NARROW_LANES - 3 if design != "csv" else 5
     modifiers = varied_modifiers(n)
-    per_vehicle, in_lanes = BatchPlant(vehicle, n, modifiers), BatchPlant(vehicle, n, modifiers)
+    with warnings.catch_warnings():  # the csv design's batches warn that they run the per-vehicle kernel
+        warnings.simplefilter("ignore" if design == "csv" else "error", RuntimeWarning)
+        per_vehicle, in_lanes = BatchPlant(vehicle, n, modifiers), BatchPlant(vehicle, n, modifiers)
     for i in range(n):
         per_vehicle.states[i] = in_lanes.states[i] = STARTS[i % len(STARTS)]
     sensor_params = np.zeros((n, N_PARAMS))
