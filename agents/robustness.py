@@ -40,6 +40,7 @@ from agents.robustness_cells import (
     run_episode,
     split_cell_job,
 )
+from agents.robustness_checkpoint import job_key, load_checkpoint, save_checkpoint
 from agents.robustness_grid import (
     BACKENDS,
     CSV_COLUMNS,
@@ -130,6 +131,8 @@ def run_grid(
     backend: str | CellMapper = "local",
     address: str | None = None,
     record_dir: str | Path | None = None,
+    checkpoint_dir: str | Path | None = None,
+    resume: bool = False,
 ) -> GridResult:
     """Run every cell of the grid for every policy.
 
@@ -145,6 +148,10 @@ def run_grid(
         record_dir: save every episode flown there, one ``.npz`` recording each (``fin-env replay`` checks one),
             under ``<task>/<degradation>_<severity>/<policy>_seed<seed>-0000.npz``; workers write them, so with Ray
             it must be storage every node shares.
+        checkpoint_dir: write every finished cell there as it arrives (``agents.robustness_checkpoint``).
+        resume: load the cells already checkpointed in ``checkpoint_dir`` for exactly this job (same grid cell,
+            policies and their files, seeds, code) instead of flying them again. The result is the same as a run
+            from scratch.
 
     Raises:
         ConfigError: ``jobs`` < 1, an unknown backend, Ray not installed, or a policy that cannot be loaded (checked
@@ -167,14 +174,41 @@ def run_grid(
         )
         for cell in build_cells(config)
     ]
+    if resume and checkpoint_dir is None:
+        raise ConfigError("resume: needs a checkpoint folder (checkpoint_dir)")
     start = time.perf_counter()
     results: list[CellResult] = []
-    total = len(job_list) * len(config.policies) * len(seeds)
-    bar = tqdm(total=total, desc="robustness episodes", unit="episode", disable=not progress, file=sys.stderr)
+    per_cell = len(config.policies) * len(seeds)
+    bar = tqdm(
+        total=len(job_list) * per_cell,
+        desc="robustness episodes",
+        unit="episode",
+        disable=not progress,
+        file=sys.stderr,
+    )
+    folder = None if checkpoint_dir is None else Path(checkpoint_dir)
+    keys = {} if folder is None else {job.cell.order: job_key(job) for job in job_list}
+    todo = list(job_list)
+    if folder is not None and resume:
+        todo = []
+        for job in job_list:
+            done = load_checkpoint(folder, keys[job.cell.order])
+            if done is None or len(done.rows) != per_cell:
+                todo.append(job)
+            else:
+                results.append(done)
+                bar.update(per_cell)
+    partial: dict[tuple[int, int, int], CellResult] = {}  # a cell's batches until all its episodes are in
     try:
-        for result in mapper(job_list):
+        for result in mapper(todo) if todo else iter(()):
             results.append(result)
             bar.update(len(result.rows))  # a cell, or a batch of its episodes
+            if folder is not None:
+                cell = partial.setdefault(result.cell.order, CellResult(result.cell, []))
+                cell.rows.extend(result.rows)
+                cell.traces.update(result.traces)
+                if len(cell.rows) == per_cell:
+                    save_checkpoint(folder, keys[result.cell.order], partial.pop(result.cell.order))
     finally:
         bar.close()
     rows = sorted((row for r in results for row in r.rows), key=lambda row: row["_order"])
@@ -183,7 +217,7 @@ def run_grid(
     traces: dict[tuple[str, str, Severity], dict[str, dict[str, np.ndarray]]] = {}
     for r in results:  # a cell split into batches: only the batch with the representative episode has traces
         traces.setdefault((r.cell.task, r.cell.degradation, r.cell.severity), {}).update(r.traces)
-    return GridResult(config, rows, traces, time.perf_counter() - start)
+    return GridResult(config, rows, traces, time.perf_counter() - start, len(job_list) - len(todo))
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -225,10 +259,13 @@ def run_robustness(
     backend: str | CellMapper = "local",
     address: str | None = None,
     record_dir: str | Path | None = None,
+    resume: bool = False,
 ) -> dict[str, Any]:
     """Run the grid and write every output into ``out``; returns what was written and a few counts.
 
     ``backend``, ``address`` and ``record_dir`` are ``run_grid``'s: the files in ``out`` do not depend on them.
+    Every finished cell is checkpointed in ``out/cells`` as it arrives; ``resume`` loads the cells a stopped run of
+    the same grid, policies and code left there (``run_grid``'s ``resume``).
 
     Returns:
         ``rows, cells, policies, tasks, episodes_per_cell, seeds, jobs, backend, wall_time_s``, the paths
@@ -239,7 +276,16 @@ def run_robustness(
     from fin_env.trajectory import atomic_write_text
 
     out = Path(out)
-    grid = run_grid(config, jobs=jobs, progress=progress, backend=backend, address=address, record_dir=record_dir)
+    grid = run_grid(
+        config,
+        jobs=jobs,
+        progress=progress,
+        backend=backend,
+        address=address,
+        record_dir=record_dir,
+        checkpoint_dir=out / "cells",
+        resume=resume,
+    )
     atomic_write_text(out / "episodes.csv", rows_to_csv(grid.rows))
     atomic_write_text(out / "trajectories.csv", traces_to_csv(grid))
     atomic_write_text(out / "config.yaml", yaml.safe_dump(config.model_dump(), sort_keys=False))
@@ -257,6 +303,7 @@ def run_robustness(
         "jobs": jobs,
         "backend": backend if isinstance(backend, str) else type(backend).__name__,
         "wall_time_s": round(grid.wall_time_s, 2),
+        "resumed_cells": grid.resumed_cells,
         "csv": str(out / "episodes.csv"),
         "summary_csv": str(written["summary_csv"]),
         "trajectories_csv": str(out / "trajectories.csv"),

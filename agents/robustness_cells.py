@@ -217,6 +217,7 @@ class GridResult:
     rows: list[dict[str, Any]]
     traces: dict[tuple[str, str, Severity], dict[str, dict[str, np.ndarray]]]  # (task, degradation, severity) → policy
     wall_time_s: float = 0.0
+    resumed_cells: int = 0  # cells loaded from checkpoints rather than flown
 
 
 def _format(value: Any) -> str:

@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import pickle
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,9 @@ from agents.robustness import (
     rows_to_csv,
     run_grid,
     run_robustness,
+    traces_to_csv,
 )
+from agents.robustness_cells import CellResult, _CellJob, _run_cell
 from agents.robustness_report import bootstrap_ci
 from fin_env.cli import main
 from fin_env.config import ConfigError
@@ -231,6 +234,43 @@ def test_same_seeds_give_byte_identical_csv_and_jobs_2_matches_jobs_1(
     assert Path(parallel["csv"]).read_bytes() == (out / "episodes.csv").read_bytes()
     assert Path(parallel["trajectories_csv"]).read_bytes() == (out / "trajectories.csv").read_bytes()
     assert Path(parallel["summary_csv"]).read_bytes() == (out / "summary.csv").read_bytes()
+
+
+def test_a_stopped_run_resumes_from_its_checkpoints_with_the_same_result(
+    small_run: tuple[Path, Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    """A run stopped after its first cell leaves that cell on disk; the resumed run flies only the other one and
+    writes the same CSV as the uninterrupted run. Another grid (one more episode) reuses nothing."""
+    config, out, _ = small_run
+    cfg = load_robustness_config(config)
+    flown: list[Any] = []
+
+    def stops_after_one(job_list: Sequence[_CellJob]) -> Iterator[CellResult]:
+        for job in job_list:
+            flown.append(job.cell.severity)
+            yield _run_cell(job)
+            raise KeyboardInterrupt  # stopped (Ctrl-C, a time limit) after its first cell
+
+    def counting(job_list: Sequence[_CellJob]) -> Iterator[CellResult]:
+        for job in job_list:
+            flown.append(job.cell.severity)
+            yield _run_cell(job)
+
+    folder = tmp_path / "cells"
+    with pytest.raises(KeyboardInterrupt):
+        run_grid(cfg, backend=stops_after_one, checkpoint_dir=folder)
+    assert len(list(folder.glob("*.pkl"))) == 1
+    resumed = run_grid(cfg, backend=counting, checkpoint_dir=folder, resume=True)
+    assert flown == [1.0, 0.2] and resumed.resumed_cells == 1
+    assert rows_to_csv(resumed.rows) == (out / "episodes.csv").read_text()
+    assert traces_to_csv(resumed) == (out / "trajectories.csv").read_text()
+    assert len(list(folder.glob("*.pkl"))) == 2
+    flown.clear()
+    longer = load_robustness_config(config, episodes=4)
+    assert run_grid(longer, backend=counting, checkpoint_dir=folder, resume=True).resumed_cells == 0
+    assert flown == [1.0, 0.2]
+    with pytest.raises(ConfigError, match="resume: needs a checkpoint folder"):
+        run_grid(cfg, resume=True)
 
 
 def test_membership_heading_rms_grows_as_left_fin_efficiency_drops() -> None:
