@@ -16,9 +16,94 @@ from fin_env._compile import jit
 from fin_env.config import CompassConfig
 from fin_env.sensing.noise import NoiseSource
 
-__all__ = ["Compass"]
+__all__ = [
+    "COMPASS_GAUSSIAN",
+    "COMPASS_HARDWARE",
+    "COMPASS_IDEAL",
+    "Compass",
+    "compass_reading",
+    "compass_yaw_rate",
+    "wrap",
+]
 
 COMPASS_HARDWARE, COMPASS_GAUSSIAN, COMPASS_IDEAL = 0, 1, 2
+
+
+@jit(inline=True)
+def wrap(angle: float) -> float:
+    """Wrap to [−π, π) as (angle + π) mod 2π − π, with Python's float modulo.
+
+    Within one turn of the range the modulo is a subtraction or addition of 2π that gives the same bits (fmod is
+    exact, and x − 2π is exact for x in [2π, 4π)); only other angles call it.
+    """
+    x = angle + math.pi
+    turn = 2.0 * math.pi
+    if 0.0 <= x < turn:
+        return x - math.pi
+    if turn <= x < 2.0 * turn:
+        return (x - turn) - math.pi
+    if -turn <= x < 0.0:
+        return (x + turn) - math.pi
+    return x % turn - math.pi
+
+
+@jit(inline=True)
+def compass_reading(
+    psi: float,
+    phi: float,
+    theta: float,
+    uniform: float,
+    normal: float,
+    accuracy: float,
+    accuracy_max: float,
+    tilt_threshold: float,
+    tilt_ramp: float,
+    resolution: float,
+    gm_a: float,
+    gm_gain: float,
+    mode: float,
+    gm_error: float,
+) -> tuple[float, float]:
+    """One compass update: the heading it reads (wrapped to [−π, π)) and the new Gauss-Markov error.
+
+    e_max = min(accuracy + max(0, tilt − threshold)/ramp · 1°, accuracy_max) with tilt = max(|φ|, |θ|); the hardware
+    reading is ψ + e_max·(2·uniform − 1) + the Gauss-Markov error (advanced by ``normal``), rounded to ``resolution``
+    (0: none); the Gaussian one ψ + e_max/√3·normal; the ideal one ψ.
+
+    Args:
+        psi: the true heading ψ at the update (rad).
+        phi: the true roll φ (rad).
+        theta: the true pitch θ (rad).
+        uniform: a U[0, 1) draw (hardware only).
+        normal: a standard normal draw (the Gauss-Markov innovation, or the Gaussian error).
+        accuracy: the error bound below the tilt threshold (rad).
+        accuracy_max: the largest error bound (rad).
+        tilt_threshold: the tilt beyond which the bound grows (rad).
+        tilt_ramp: the tilt per 1° of growth (rad).
+        resolution: the output resolution (rad).
+        gm_a: the Gauss-Markov decay per update.
+        gm_gain: the Gauss-Markov innovation gain (rad).
+        mode: ``COMPASS_HARDWARE``, ``COMPASS_GAUSSIAN`` or ``COMPASS_IDEAL`` (int or float).
+        gm_error: the Gauss-Markov error before this update (rad).
+    """
+    value = psi
+    if mode != COMPASS_IDEAL:
+        tilt = max(abs(phi), abs(theta))
+        e_max = min(accuracy + max(0.0, tilt - tilt_threshold) / tilt_ramp * (math.pi / 180.0), accuracy_max)
+        if mode == COMPASS_GAUSSIAN:
+            value += e_max / math.sqrt(3.0) * normal
+        else:
+            gm_error = gm_a * gm_error + gm_gain * normal
+            value += e_max * (2.0 * uniform - 1.0) + gm_error
+            if resolution > 0.0:
+                value = math.floor(value / resolution + 0.5) * resolution
+    return wrap(value), gm_error
+
+
+@jit(inline=True)
+def compass_yaw_rate(heading: float, previous: float, interval_s: float) -> float:
+    """The yaw rate derived from two compass headings ``interval_s`` apart: wrap(ψ − ψ_prev)/Δt (rad/s)."""
+    return wrap(heading - previous) / interval_s
 
 
 @jit
@@ -49,33 +134,33 @@ def _compass_block(
     n_upd = updates.shape[0]
     for i in range(n_upd):
         k = updates[i]
-        value = psi[k]
-        if mode != COMPASS_IDEAL:
-            tilt = max(abs(phi[k]), abs(theta[k]))
-            e_max = min(bound[0] + max(0.0, tilt - bound[2]) / bound[3] * (math.pi / 180.0), bound[1])
-            if mode == COMPASS_GAUSSIAN:
-                value += e_max / math.sqrt(3.0) * normal[i]
-            else:
-                state[2] = gm_a * state[2] + gm_gain * normal[i]
-                value += e_max * (2.0 * uniform[i] - 1.0) + state[2]
-                if resolution > 0.0:
-                    value = math.floor(value / resolution + 0.5) * resolution
-        heading[i + 1] = (value + math.pi) % (2.0 * math.pi) - math.pi
+        heading[i + 1], state[2] = compass_reading(
+            psi[k],
+            phi[k],
+            theta[k],
+            uniform[i],
+            normal[i],
+            bound[0],
+            bound[1],
+            bound[2],
+            bound[3],
+            resolution,
+            gm_a,
+            gm_gain,
+            mode,
+            state[2],
+        )
     first_block = state[1] == 0.0
     heading[0] = heading[1] if first_block else state[0]
     for j in range(hold.shape[0]):
         i = hold[j]
         out_heading[j] = heading[i]
-        if i == 0:
-            out_rate[j] = state[3]
-        else:
-            out_rate[j] = ((heading[i] - heading[i - 1] + math.pi) % (2.0 * math.pi) - math.pi) / update_dt
+        out_rate[j] = state[3] if i == 0 else compass_yaw_rate(heading[i], heading[i - 1], update_dt)
     n_intervals = n_upd - 1 if first_block else n_upd
-    total = (heading[n_upd] - heading[0] + math.pi) % (2.0 * math.pi) - math.pi
-    state[3] = ((heading[n_upd] - heading[n_upd - 1] + math.pi) % (2.0 * math.pi) - math.pi) / update_dt
+    state[3] = compass_yaw_rate(heading[n_upd], heading[n_upd - 1], update_dt)
     state[0] = heading[n_upd]
     state[1] = 1.0
-    return total / (n_intervals * update_dt) if n_intervals > 0 else 0.0
+    return compass_yaw_rate(heading[n_upd], heading[0], n_intervals * update_dt) if n_intervals > 0 else 0.0
 
 
 class Compass:

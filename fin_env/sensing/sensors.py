@@ -14,9 +14,12 @@ substep rate, the ADC parts at the sample instants (docs/model.md §3):
 
 The compass lives in ``fin_env.sensing.compass`` and is re-exported here.
 
-These classes are the readable reference of the sensor models; ``SensorSuite`` runs all four in one compiled kernel
-(``fin_env.sensing.suite``) that draws the same values in the same order from counter-based streams, and a test
-drives these classes with those streams (``fin_env.sensing.noise.CounterStream``) to check the kernel against them.
+Each equation has one home, a compiled scalar function here (``filter_noise_step``, ``accelerometer_sample``,
+``gyro_rate``, ``depth_sample``; the compass's in ``fin_env.sensing.compass``), called both by these classes and by
+the compiled suite (``fin_env.sensing.suite``), which runs all four sensors in one kernel and draws the same values
+in the same order from counter-based streams; a test drives these classes with those streams
+(``fin_env.sensing.noise.CounterStream``) to check the kernel's bookkeeping (sampling, draw order, state) against
+them, and ``tests/sensing/test_sensor_chain_reference.py`` checks the equations against an independent transcription.
 Every random draw comes from the source the model is given (a ``numpy.random.Generator`` or a ``CounterStream``),
 never from ``np.random``. Per-run constants (random biases) are drawn at ``reset``.
 With ``ideal`` the sample is the true value; with ``gaussian_only`` it is the true value plus white Gaussian noise
@@ -40,7 +43,15 @@ __all__ = [
     "Compass",
     "DepthSensor",
     "Gyro",
+    "accelerometer_noise_std",
+    "accelerometer_sample",
+    "depth_sample",
+    "filter_noise_step",
+    "gyro_max_count",
+    "gyro_noise_std",
+    "gyro_rate",
     "lowpass_coefficients",
+    "ou_gain",
     "wrap_angle",
 ]
 
@@ -61,6 +72,11 @@ def lowpass_coefficients(cutoff_hz: float, dt_s: float) -> tuple[float, float, f
     return a, (1.0 - a) - b1, b1
 
 
+def ou_gain(a: float) -> float:
+    """The innovation gain √(1 − a²) of the Ornstein-Uhlenbeck noise behind a filter of pole ``a``."""
+    return math.sqrt(max(0.0, 1.0 - a * a))
+
+
 def _stationary_std(density: np.ndarray, cutoff_hz: float) -> np.ndarray:
     """σ of white noise of one-sided density ``density`` after a single-pole filter at ``cutoff_hz``."""
     return np.asarray(density, dtype=float) * math.sqrt(0.5 * math.pi * cutoff_hz)
@@ -70,6 +86,86 @@ def _sample_slice(n_in: int, stride: int, offset: int) -> slice:
     return slice(offset, n_in, stride)
 
 
+def accelerometer_noise_std(config: AccelerometerConfig) -> np.ndarray:
+    """Stationary σ per axis (m/s²) of the accelerometer's noise after its RC filter."""
+    density = np.asarray(config.noise_density_ug_per_rthz) * 1e-6 * STANDARD_GRAVITY
+    return _stationary_std(density, config.cutoff_hz)
+
+
+def gyro_noise_std(config: GyroConfig) -> np.ndarray:
+    """Stationary σ of p and q (rad/s) of the gyro's noise after its internal filter."""
+    return _stationary_std(np.full(2, config.noise_density_dps_per_rthz * DEG), config.cutoff_hz)
+
+
+def gyro_max_count(config: GyroConfig) -> float:
+    """The largest count of the square-law ADC: ⌊√(range/k)⌋."""
+    return float(math.floor(math.sqrt(config.range_dps / config.square_law_constant_dps)))
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# the sensor equations: one compiled scalar function each, called by the reference classes below and by the compiled
+# suite (fin_env.sensing.suite), so that a change of a model is a change of one function
+
+
+@jit(inline=True)
+def filter_noise_step(
+    a: float, b0: float, b1: float, g: float, std: float, y: float, u_prev: float, u: float, n: float, xi: float
+) -> tuple[float, float]:
+    """One substep of an analog chain: the single-pole low-pass and its Ornstein-Uhlenbeck noise.
+
+    Args:
+        a: the filter's pole e^(−dt/τ) (``lowpass_coefficients``).
+        b0: its weight of the previous input.
+        b1: its weight of this input.
+        g: the noise's innovation gain √(1 − a²) (``ou_gain``).
+        std: the noise's stationary σ.
+        y: the filter output of the previous substep.
+        u_prev: the previous substep's input.
+        u: this substep's input.
+        n: the noise of the previous substep.
+        xi: this substep's standard normal draw.
+
+    Returns:
+        The filter output y_k = a·y + b₀·u_prev + b₁·u and the noise n_k = a·n + g·σ·ξ; the analog value is their sum.
+    """
+    return a * y + b0 * u_prev + b1 * u, a * n + g * std * xi
+
+
+@jit(inline=True)
+def accelerometer_sample(analog: float, bias: float, lsb: float, limit: float) -> float:
+    """The ADXL330 ADC: saturate analog + bias at ±limit, quantise (round half up) to ``lsb`` and convert back."""
+    x = min(limit, max(-limit, analog + bias))
+    return lsb * math.floor(x / lsb + 0.5)
+
+
+@jit(inline=True)
+def gyro_rate(
+    analog: float,
+    rate_bias: float,
+    zero_count_error: float,
+    count_noise: float,
+    k_law: float,
+    limit: float,
+    n_max: float,
+) -> float:
+    """Square-law gyro ADC: n = round(sign(ω)√(|ω|/k) + δn₀ + noise), clipped to ±n_max, ω̂ = k·n·|n| (rad/s).
+
+    ω is analog + rate bias, saturated at ±limit.
+    """
+    w = min(limit, max(-limit, analog + rate_bias))
+    n_true = math.copysign(math.sqrt(abs(w) / k_law), w)
+    counts = math.floor(n_true + zero_count_error + count_noise + 0.5)
+    n = min(n_max, max(-n_max, counts))
+    return k_law * n * abs(n)
+
+
+@jit(inline=True)
+def depth_sample(depth: float, noise: float, bias: float, lsb: float, zero: float, max_count: float) -> float:
+    """Pressure-sensor ADC: counts = clip(round(zero + (d + noise + bias)/lsb), 0, max); depth = lsb·(counts − zero)."""
+    counts = math.floor(zero + (depth + noise + bias) / lsb + 0.5)
+    return lsb * (min(max_count, max(0.0, counts)) - zero)
+
+
 @jit
 def _filter_with_noise(
     u: np.ndarray,
@@ -77,6 +173,7 @@ def _filter_with_noise(
     a: float,
     b0: float,
     b1: float,
+    g: float,
     noise_std: np.ndarray,
     y_state: np.ndarray,
     u_state: np.ndarray,
@@ -84,13 +181,11 @@ def _filter_with_noise(
     out: np.ndarray,
 ) -> None:
     """Low-pass ``u`` (n, m) and add filtered white noise, advancing the carried states; ``out`` (n, m)."""
-    g = math.sqrt(max(0.0, 1.0 - a * a))
     for k in range(u.shape[0]):
         for c in range(u.shape[1]):
-            y = a * y_state[c] + b0 * u_state[c] + b1 * u[k, c]
+            y, nz = filter_noise_step(a, b0, b1, g, noise_std[c], y_state[c], u_state[c], u[k, c], n_state[c], xi[k, c])
             y_state[c] = y
             u_state[c] = u[k, c]
-            nz = a * n_state[c] + g * noise_std[c] * xi[k, c]
             n_state[c] = nz
             out[k, c] = y + nz
 
@@ -99,12 +194,11 @@ def _filter_with_noise(
 def _accelerometer_adc(
     analog: np.ndarray, bias: np.ndarray, lsb: float, limit: float, stride: int, offset: int, out: np.ndarray
 ) -> None:
-    """Saturate, quantise (round half up) and convert back the samples of ``analog`` (n, 3) into ``out``."""
+    """The samples of ``analog`` (n, 3) through the ADC (``accelerometer_sample``) into ``out``."""
     j = 0
     for k in range(offset, analog.shape[0], stride):
         for c in range(analog.shape[1]):
-            x = min(limit, max(-limit, analog[k, c] + bias[c]))
-            out[j, c] = lsb * math.floor(x / lsb + 0.5)
+            out[j, c] = accelerometer_sample(analog[k, c], bias[c], lsb, limit)
         j += 1
 
 
@@ -121,15 +215,13 @@ def _gyro_adc(
     offset: int,
     out: np.ndarray,
 ) -> None:
-    """Square-law gyro ADC: n = round(sign(ω)√(|ω|/k) + δn₀ + noise), clipped to ±n_max, ω̂ = k·n·|n|."""
+    """The samples of ``analog`` (n, 2) through the square-law ADC (``gyro_rate``) into ``out``."""
     j = 0
     for k in range(offset, analog.shape[0], stride):
         for c in range(analog.shape[1]):
-            w = min(limit, max(-limit, analog[k, c] + rate_bias[c]))
-            n_true = math.copysign(math.sqrt(abs(w) / k_law), w)
-            n = math.floor(n_true + zero_count_error[c] + count_noise[j, c] + 0.5)
-            n = min(n_max, max(-n_max, n))
-            out[j, c] = k_law * n * abs(n)
+            out[j, c] = gyro_rate(
+                analog[k, c], rate_bias[c], zero_count_error[c], count_noise[j, c], k_law, limit, n_max
+            )
         j += 1
 
 
@@ -140,7 +232,7 @@ class _FilteredSensor:
         self,
         n_channels: int,
         cutoff_hz: float,
-        density: np.ndarray,
+        noise_std: np.ndarray,
         rng: NoiseSource,
         dt_s: float,
         stride: int,
@@ -155,7 +247,8 @@ class _FilteredSensor:
         self.n_channels = n_channels
         self.cutoff_hz = cutoff_hz
         self.a, self.b0, self.b1 = lowpass_coefficients(cutoff_hz, dt_s)
-        self.noise_std = _stationary_std(density, cutoff_hz)
+        self.g = ou_gain(self.a)
+        self.noise_std = noise_std  # stationary σ per channel after the filter
         self._y = np.zeros(n_channels)
         self._u = np.zeros(n_channels)
         self._n = np.zeros(n_channels)
@@ -191,7 +284,9 @@ class _FilteredSensor:
             self._n[:] = self.noise_std * self.rng.standard_normal(self.n_channels)
             self._primed = True
         xi = self.rng.standard_normal(truth.shape)
-        _filter_with_noise(truth, xi, self.a, self.b0, self.b1, self.noise_std, self._y, self._u, self._n, analog)
+        _filter_with_noise(
+            truth, xi, self.a, self.b0, self.b1, self.g, self.noise_std, self._y, self._u, self._n, analog
+        )
 
     def _simple_path(self, truth: np.ndarray, out: np.ndarray, noisy: bool) -> None:
         out[:] = truth[_sample_slice(truth.shape[0], self.stride, self.offset)]
@@ -213,8 +308,7 @@ class Accelerometer(_FilteredSensor):
     def __init__(
         self, config: AccelerometerConfig, rng: NoiseSource, dt_s: float, stride: int = 1, offset: int = 0
     ) -> None:
-        density = np.asarray(config.noise_density_ug_per_rthz) * 1e-6 * STANDARD_GRAVITY
-        super().__init__(3, config.cutoff_hz, density, rng, dt_s, stride, offset)
+        super().__init__(3, config.cutoff_hz, accelerometer_noise_std(config), rng, dt_s, stride, offset)
         self.config = config
         self.limit_m_s2 = config.range_g * STANDARD_GRAVITY
         self.bias_m_s2 = np.zeros(3)
@@ -247,12 +341,11 @@ class Gyro(_FilteredSensor):
     """
 
     def __init__(self, config: GyroConfig, rng: NoiseSource, dt_s: float, stride: int = 1, offset: int = 0) -> None:
-        density = np.full(2, config.noise_density_dps_per_rthz * DEG)
-        super().__init__(2, config.cutoff_hz, density, rng, dt_s, stride, offset)
+        super().__init__(2, config.cutoff_hz, gyro_noise_std(config), rng, dt_s, stride, offset)
         self.config = config
         self.k_rad_s = config.square_law_constant_dps * DEG
         self.limit_rad_s = config.range_dps * DEG
-        self.n_max = float(math.floor(math.sqrt(config.range_dps / config.square_law_constant_dps)))
+        self.n_max = gyro_max_count(config)
         self.rate_bias_rad_s = np.asarray(config.rate_bias_dps, dtype=float) * DEG
         self.zero_count_error = np.zeros(2)
         self._count_noise: np.ndarray = np.zeros((0, 2))
@@ -309,11 +402,10 @@ def _depth_adc(
     offset: int,
     out: np.ndarray,
 ) -> None:
-    """Quantise: counts = clip(round(zero + (d + noise + bias)/lsb), 0, max); depth = lsb·(counts − zero)."""
+    """The samples of ``depth`` (n,) plus ``noise`` (n_samples,) through the ADC (``depth_sample``) into ``out``."""
     j = 0
     for k in range(offset, depth.shape[0], stride):
-        counts = math.floor(zero + (depth[k] + noise[j] + bias) / lsb + 0.5)
-        out[j] = lsb * (min(max_count, max(0.0, counts)) - zero)
+        out[j] = depth_sample(depth[k], noise[j], bias, lsb, zero, max_count)
         j += 1
 
 

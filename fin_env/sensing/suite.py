@@ -2,8 +2,9 @@
 
 ``SensorSuite.measure_cycle`` reads ``Plant.record_x`` / ``record_xdot`` (the state and its derivative at the start
 of each RK4 substep) and, in one compiled call, computes the true sensed quantities at every substep, runs the four
-sensor models (the readable reference of each is its class in ``fin_env.sensing.sensors`` / ``compass``) and the
-cycle aggregates (``fin_env.sensing.layout``). The analog filters run at the substep rate (100 Hz by default, exact
+sensor models (each equation is a compiled function in ``fin_env.sensing.sensors`` / ``compass``, shared with the
+readable reference classes there; this module holds the sampling, the draw order and the state) and the cycle
+aggregates (``fin_env.sensing.layout``). The analog filters run at the substep rate (100 Hz by default, exact
 discretisation); samples are taken at ``sample_rate_hz`` (50 Hz: every second substep). Sample j of a cycle is taken
 at substep j·stride + stride//2, the middle of its sampling interval, so the average of a cycle's samples is centred
 on mid-cycle; the attitude EKF relies on that (``EKFConfig.alignment``).
@@ -53,7 +54,7 @@ from fin_env.config import (
 from fin_env.dynamics.lanes import LANES, NARROW_LANES
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT
 from fin_env.dynamics.rigid_body import euler_from_quaternion, specific_force_body
-from fin_env.sensing.compass import Compass
+from fin_env.sensing.compass import Compass, compass_reading, compass_yaw_rate
 from fin_env.sensing.layout import (
     A_ACCEL_MEAN,
     A_DEPTH_LAST,
@@ -72,7 +73,19 @@ from fin_env.sensing.noise import (
     standard_normal,
     uniform,
 )
-from fin_env.sensing.sensors import DEG, STANDARD_GRAVITY, _stationary_std, lowpass_coefficients
+from fin_env.sensing.sensors import (
+    DEG,
+    STANDARD_GRAVITY,
+    accelerometer_noise_std,
+    accelerometer_sample,
+    depth_sample,
+    filter_noise_step,
+    gyro_max_count,
+    gyro_noise_std,
+    gyro_rate,
+    lowpass_coefficients,
+    ou_gain,
+)
 
 __all__ = [
     "K_ACCEL",
@@ -215,24 +228,6 @@ def substep_truth(record_x: np.ndarray, record_xdot: np.ndarray, gravity: float,
 
 
 @jit
-def _wrap(angle: float) -> float:
-    """Wrap to [−π, π) as (angle + π) mod 2π − π, with Python's float modulo.
-
-    Within one turn of the range the modulo is a subtraction or addition of 2π that gives the same bits (fmod is
-    exact, and x − 2π is exact for x in [2π, 4π)); only other angles call it.
-    """
-    x = angle + math.pi
-    turn = 2.0 * math.pi
-    if 0.0 <= x < turn:
-        return x - math.pi
-    if turn <= x < 2.0 * turn:
-        return (x - turn) - math.pi
-    if -turn <= x < 0.0:
-        return (x + turn) - math.pi
-    return x % turn - math.pi
-
-
-@jit
 def _filter_block(
     truth: np.ndarray,
     col: int,
@@ -257,10 +252,20 @@ def _filter_block(
     for k in range(n_sub):
         for c in range(n_ch):
             x = truth[k, col + c]
-            y = a * state[s_y + c] + b0 * state[s_y + n_ch + c] + b1 * x
+            y, nz = filter_noise_step(
+                a,
+                b0,
+                b1,
+                g,
+                params[p_std + c],
+                state[s_y + c],
+                state[s_y + n_ch + c],
+                x,
+                state[s_y + 2 * n_ch + c],
+                analog[k * n_ch + c],
+            )
             state[s_y + c] = y
             state[s_y + n_ch + c] = x
-            nz = a * state[s_y + 2 * n_ch + c] + g * params[p_std + c] * analog[k * n_ch + c]
             state[s_y + 2 * n_ch + c] = nz
             analog[k * n_ch + c] = y + nz
 
@@ -367,8 +372,8 @@ def _sense_truth(
         _filter_block(truth, T_FX, 3, params, P_ACC_A, P_ACC_STD, state, S_ACC_Y, key, ctr, analog)
         for j in range(n):
             for c in range(3):
-                x = min(limit, max(-limit, analog[3 * (j * stride + offset) + c] + state[S_ACC_BIAS + c]))
-                buf[out + 3 * j + c] = lsb * math.floor(x / lsb + 0.5)
+                x = analog[3 * (j * stride + offset) + c]
+                buf[out + 3 * j + c] = accelerometer_sample(x, state[S_ACC_BIAS + c], lsb, limit)
         ctr += 3.0 * n_sub
     else:
         for j in range(n):
@@ -397,16 +402,18 @@ def _sense_truth(
         _filter_block(truth, T_P, 2, params, P_GYR_A, P_GYR_STD, state, S_GYR_Y, key, ctr, analog)
         for j in range(n):
             for c in range(2):
-                rate_bias = params[P_GYR_RATE_BIAS + c]
-                zce = state[S_GYR_ZCE + c]
-                w = min(limit, max(-limit, analog[2 * (j * stride + offset) + c] + rate_bias))
-                n_true = math.copysign(math.sqrt(abs(w) / k_law), w)
                 count_noise = 0.0
                 if count_std > 0.0:
                     count_noise = count_std * standard_normal(key, ctr_count + (2 * j + c))
-                cnt = math.floor(n_true + zce + count_noise + 0.5)
-                cnt = min(n_max, max(-n_max, cnt))
-                buf[out + 2 * j + c] = k_law * cnt * abs(cnt)
+                buf[out + 2 * j + c] = gyro_rate(
+                    analog[2 * (j * stride + offset) + c],
+                    params[P_GYR_RATE_BIAS + c],
+                    state[S_GYR_ZCE + c],
+                    count_noise,
+                    k_law,
+                    limit,
+                    n_max,
+                )
         ctr = ctr_count + (2.0 * n if count_std > 0.0 else 0.0)
     else:
         for j in range(n):
@@ -431,8 +438,7 @@ def _sense_truth(
         d = truth[j * stride + offset, T_Z]
         noise = std * standard_normal(key, ctr + j) if noisy else 0.0
         if mode == MODE_HARDWARE:
-            counts = math.floor(zero + (d + noise + bias) / lsb + 0.5)
-            d = lsb * (min(max_count, max(0.0, counts)) - zero)
+            d = depth_sample(d, noise, bias, lsb, zero, max_count)
         elif mode == MODE_GAUSSIAN and noisy:
             d = d + noise
         buf[out + j] = d
@@ -455,26 +461,22 @@ def _sense_truth(
         k = up_offset + i * up_stride
         if not full:
             _euler_at(record_x, k, truth)
-        value = truth[k, T_PSI]
-        if mode != MODE_IDEAL:
-            tilt = max(abs(truth[k, T_PHI]), abs(truth[k, T_THETA]))
-            b0, b1, b2, b3 = (
-                params[P_CMP_BOUND],
-                params[P_CMP_BOUND + 1],
-                params[P_CMP_BOUND + 2],
-                params[P_CMP_BOUND + 3],
-            )
-            e_max = min(b0 + max(0.0, tilt - b2) / b3 * (math.pi / 180.0), b1)
-            nrm = standard_normal(key, ctr_normal + i) if draw_normal else 0.0
-            if mode == MODE_GAUSSIAN:
-                value += e_max / math.sqrt(3.0) * nrm
-            else:
-                state[S_CMP + 2] = gm_a * state[S_CMP + 2] + gm_gain * nrm
-                value += e_max * (2.0 * uniform(key, ctr + i) - 1.0) + state[S_CMP + 2]
-                resolution = params[P_CMP_RESOLUTION]
-                if resolution > 0.0:
-                    value = math.floor(value / resolution + 0.5) * resolution
-        scratch[h0 + i + 1] = _wrap(value)
+        scratch[h0 + i + 1], state[S_CMP + 2] = compass_reading(
+            truth[k, T_PSI],
+            truth[k, T_PHI],
+            truth[k, T_THETA],
+            uniform(key, ctr + i) if draw_uniform else 0.0,
+            standard_normal(key, ctr_normal + i) if draw_normal else 0.0,
+            params[P_CMP_BOUND],
+            params[P_CMP_BOUND + 1],
+            params[P_CMP_BOUND + 2],
+            params[P_CMP_BOUND + 3],
+            params[P_CMP_RESOLUTION],
+            gm_a,
+            gm_gain,
+            mode,
+            state[S_CMP + 2],
+        )
     state[S_CTR_CMP] = ctr_normal + n_upd if draw_normal else ctr_normal
     first_block = state[S_CMP + 1] == 0.0
     scratch[h0] = scratch[h0 + 1] if first_block else state[S_CMP]
@@ -490,17 +492,17 @@ def _sense_truth(
             last = i
             sin_h = math.sin(scratch[h0 + i])
             cos_h = math.cos(scratch[h0 + i])
-            rate = state[S_CMP + 3] if i == 0 else _wrap(scratch[h0 + i] - scratch[h0 + i - 1]) / update_dt
+            rate = state[S_CMP + 3] if i == 0 else compass_yaw_rate(scratch[h0 + i], scratch[h0 + i - 1], update_dt)
         buf[out_h + j] = scratch[h0 + i]
         buf[out_r + j] = rate
         sin_sum += sin_h
         cos_sum += cos_h
     n_intervals = n_upd - 1 if first_block else n_upd
-    total = _wrap(scratch[h0 + n_upd] - scratch[h0])
-    state[S_CMP + 3] = _wrap(scratch[h0 + n_upd] - scratch[h0 + n_upd - 1]) / update_dt
+    block_s = n_intervals * update_dt
+    state[S_CMP + 3] = compass_yaw_rate(scratch[h0 + n_upd], scratch[h0 + n_upd - 1], update_dt)
     state[S_CMP] = scratch[h0 + n_upd]
     state[S_CMP + 1] = 1.0
-    agg[A_YAW_RATE_CYCLE] = total / (n_intervals * update_dt) if n_intervals > 0 else 0.0
+    agg[A_YAW_RATE_CYCLE] = compass_yaw_rate(scratch[h0 + n_upd], scratch[h0], block_s) if n_intervals > 0 else 0.0
     agg[A_HEADING_MEAN] = math.atan2(sin_sum, cos_sum)
     agg[A_HEADING_LAST] = buf[out_h + n - 1]
 
@@ -805,9 +807,8 @@ def pack_sensor_params(config: SensorsConfig, vehicle: VehicleConfig) -> np.ndar
     acc = config.accelerometer
     p[P_ACC_MODE] = _mode(acc)
     a, b0, b1 = lowpass_coefficients(acc.cutoff_hz, dt)
-    p[P_ACC_A : P_ACC_G + 1] = a, b0, b1, math.sqrt(max(0.0, 1.0 - a * a))
-    density = np.asarray(acc.noise_density_ug_per_rthz) * 1e-6 * STANDARD_GRAVITY
-    p[P_ACC_STD : P_ACC_STD + 3] = _stationary_std(density, acc.cutoff_hz)
+    p[P_ACC_A : P_ACC_G + 1] = a, b0, b1, ou_gain(a)
+    p[P_ACC_STD : P_ACC_STD + 3] = accelerometer_noise_std(acc)
     p[P_ACC_LSB] = acc.lsb_m_s2
     p[P_ACC_LIMIT] = acc.range_g * STANDARD_GRAVITY
     p[P_ACC_BIAS : P_ACC_BIAS + 3] = acc.bias_m_s2
@@ -816,12 +817,12 @@ def pack_sensor_params(config: SensorsConfig, vehicle: VehicleConfig) -> np.ndar
     gyr = config.gyro
     p[P_GYR_MODE] = _mode(gyr)
     a, b0, b1 = lowpass_coefficients(gyr.cutoff_hz, dt)
-    p[P_GYR_A : P_GYR_G + 1] = a, b0, b1, math.sqrt(max(0.0, 1.0 - a * a))
-    p[P_GYR_STD : P_GYR_STD + 2] = _stationary_std(np.full(2, gyr.noise_density_dps_per_rthz * DEG), gyr.cutoff_hz)
+    p[P_GYR_A : P_GYR_G + 1] = a, b0, b1, ou_gain(a)
+    p[P_GYR_STD : P_GYR_STD + 2] = gyro_noise_std(gyr)
     p[P_GYR_RATE_BIAS : P_GYR_RATE_BIAS + 2] = np.asarray(gyr.rate_bias_dps, dtype=float) * DEG
     p[P_GYR_K] = gyr.square_law_constant_dps * DEG
     p[P_GYR_LIMIT] = gyr.range_dps * DEG
-    p[P_GYR_N_MAX] = float(math.floor(math.sqrt(gyr.range_dps / gyr.square_law_constant_dps)))
+    p[P_GYR_N_MAX] = gyro_max_count(gyr)
     p[P_GYR_COUNT_STD] = gyr.count_noise_std
     p[P_GYR_ZCE : P_GYR_ZCE + 2] = gyr.zero_count_error
     p[P_GYR_ZCE_STD] = gyr.zero_count_error_std
