@@ -17,11 +17,14 @@ mask})`` for a partial reset. Step infos are dicts of arrays with ``_key`` masks
 ``INFO_COLUMNS`` and the single env's other step keys, ``fin_env.envs.vector_info``; ``termination_reason`` where
 a vehicle failed or succeeded); ``reset`` returns an empty info, and
 ``degradation(i)`` gives sub-env i's degradation of the episode as a single env's ``info["degradation"]``.
+
+This module holds the env (reset, step, infos); its compiled kernels live beside it: the actuator path in
+``vector_commands``, the per-stage kernels and the outcome of a step in ``vector_outcomes``, the fused step in
+``vector_fused``, and the per-vehicle INS for configurations the batched kernels do not cover in ``vector_ins``.
 """
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from typing import Any
 
@@ -31,33 +34,21 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from fin_env._compile import borrow, jit, max_threads, prange, retain, row_view, thread_id, threads_for
+from fin_env._compile import threads_for
 from fin_env.config import ConfigError
 from fin_env.degradation import ActiveDegradation, nominal_degradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
-from fin_env.dynamics.lanes import LANES, lane_block, lane_record_rows, lane_record_shape, n_lane_blocks
 from fin_env.envs.base import FinUUVEnv, split_command
-from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
-    CMD_HEADING,
-    CMD_SPEED,
     N_CMD,
     N_NAV,
-    NAV_HEADING,
-    NAV_PITCH,
-    NAV_ROLL,
-    NAV_SPEED,
     fill_observation_batch,
-    fill_observation_into,
     fill_observation_rows,
-    integrate_errors,
-    mean_specific_force,
-    physical_failure,
-    truth_row,
-    wrap,
 )
-from fin_env.envs.spaces import Obs, check_action_finite, clip_action
-from fin_env.envs.task_kernels import task_step_batch, task_step_row
+from fin_env.envs.spaces import Obs, check_action_finite
+from fin_env.envs.task_kernels import task_step_batch
+from fin_env.envs.vector_commands import command_row, commands_batch
+from fin_env.envs.vector_fused import cycle_batch, lane_scratch, post_plant_batch
 from fin_env.envs.vector_info import (
     NAV_INFO_COLUMNS,
     DegradationInfo,
@@ -65,590 +56,18 @@ from fin_env.envs.vector_info import (
     position_columns,
     termination_reasons,
 )
-from fin_env.seeding import ChildGenerators
-from fin_env.sensing.attitude_batch import attitude_row
-from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, BatchInertialNavigation, navigation_row, supports
-from fin_env.sensing.navigation import fin_model_speed_row
-from fin_env.sensing.suite import N_TRUTH, lane_substep_truth, sense_row, sense_scratch, sense_truth_row
-
-__all__ = ["FinUUVVectorEnv", "command_row", "make_climb", "make_straight", "make_turn"]
-
-
-@jit
-def _command_row(
-    v: int,
-    actions: np.ndarray,
-    applied: np.ndarray,
-    command: np.ndarray,
-    stuck: np.ndarray,
-    stuck_action: np.ndarray,
-    bias_limit_rad: float,
-    bias_offset_rad: np.ndarray,
-    thrust: np.ndarray,
-    lift: np.ndarray,
-    bias_rad: np.ndarray,
-) -> int:
-    """Row v: clip the action into ``applied``, apply stuck fins into ``command``, split that into fin commands.
-
-    Returns the index of the action's first non-finite entry, or −1.
-    """
-    bad = clip_action(row_view(actions, v), row_view(applied, v))
-    for i in range(applied.shape[1]):
-        command[v, i] = applied[v, i]
-    for f in range(thrust.shape[1]):
-        if stuck[v, f]:
-            for k in range(3):
-                command[v, 3 * f + k] = stuck_action[v, f, k]
-    split_command(
-        row_view(command, v),
-        bias_limit_rad,
-        row_view(bias_offset_rad, v),
-        row_view(thrust, v),
-        row_view(lift, v),
-        row_view(bias_rad, v),
-    )
-    return bad
-
-
-command_row = _command_row  # the actuator path of one row, public for planners that model the actuators (baselines)
-
-
-@jit
-def _commands_batch(actions: np.ndarray, bad: np.ndarray, commands: tuple[Any, ...]) -> int:
-    """``_command_row`` of every vehicle (``commands`` as for ``_cycle_batch``; only its fin-command arrays are used).
-
-    ``bad[v]`` is the first non-finite index of row v's action, or −1. Returns the first row with one, or −1.
-    """
-    first_bad = -1
-    for v in range(actions.shape[0]):
-        bad[v] = _command_row(v, actions, *commands[1:10])
-        if bad[v] >= 0 and first_bad < 0:
-            first_bad = v
-    return first_bad
-
-
-@jit
-def _command_rows(v_start: int, v_stop: int, actions: np.ndarray, commands: tuple[Any, ...]) -> None:
-    """The fused kernel's start of the step for vehicles ``v_start`` … ``v_stop − 1``.
-
-    Counts the step, advances the clock and turns each action into its fin commands (``commands`` as for
-    ``_cycle_batch``). With ``commands[0]`` (``with_commands``) each row's action becomes its fin commands
-    (``_command_row``); without (a delayed command, split beforehand) only the issued bias is written.
-    """
-    with_commands, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad = commands[:7]
-    thrust, lift, bias_rad, issued_bias, steps, time_s, cycle_s = commands[7:]
-    for v in range(v_start, v_stop):  # the tuple unpacked once, not per row (see _outcome_rows)
-        steps[v] += 1
-        time_s[v] += cycle_s  # the clock first: dead reckoning reads the cycle-end time
-        if with_commands:
-            _command_row(
-                v,
-                actions,
-                applied,
-                command,
-                stuck,
-                stuck_action,
-                bias_limit_rad,
-                bias_offset_rad,
-                thrust,
-                lift,
-                bias_rad,
-            )
-        for f in range(issued_bias.shape[1]):
-            issued_bias[v, f] = command[v, 3 * f + 2] * bias_limit_rad
-
-
-@jit
-def _first_non_finite_row(actions: np.ndarray) -> int:
-    """The first row of ``actions`` with a NaN or infinite entry, or −1."""
-    for v in range(actions.shape[0]):
-        for i in range(actions.shape[1]):
-            if not np.isfinite(actions[v, i]):
-                return v
-    return -1
-
-
-@jit
-def _truth_rows_at_rest(
-    rows: np.ndarray,
-    states: np.ndarray,
-    cycle_s: float,
-    gravity: float,
-    truth_obs: bool,
-    truth: np.ndarray,
-    est: np.ndarray,
-) -> None:
-    """The true navigation rows of freshly reset vehicles (a record of one substep at the state, at rest).
-
-    With ``truth_obs`` (no INS) the specific force is added and the row is also the estimate.
-    """
-    held = np.empty((1, states.shape[1]))
-    zeros = np.zeros((1, states.shape[1]))
-    for v in rows:
-        held[0, :] = states[v]
-        truth_row(states[v], held, cycle_s, truth[v])
-        if truth_obs:
-            mean_specific_force(held, zeros, gravity, truth[v])
-            est[v, :] = truth[v]
-
-
-@jit(parallel=True)
-def _after_plant_batch(
-    states: np.ndarray,
-    record_x: np.ndarray,
-    record_xdot: np.ndarray,
-    cycle_s: float,
-    gravity: float,
-    with_accel: bool,
-    max_attitude_rad: float,
-    max_depth_m: float,
-    truth: np.ndarray,
-    failure: np.ndarray,
-) -> None:
-    """True navigation rows (specific force only when the observation is the truth) and failure codes."""
-    for v in prange(states.shape[0]):
-        truth_row(states[v], record_x[v], cycle_s, truth[v])
-        if with_accel:
-            mean_specific_force(record_x[v], record_xdot[v], gravity, truth[v])
-        failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
-
-
-@jit
-def _integrate_errors_batch(
-    est: np.ndarray, cmd: np.ndarray, decay: float, cycle_s: float, active: np.ndarray, integrals: np.ndarray
-) -> None:
-    for v in range(est.shape[0]):
-        if active[v]:
-            integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
-
-
-@jit
-def _post_plant_rows(
-    v_start: int,
-    v_stop: int,
-    outcomes: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    states: np.ndarray,
-    record_x: np.ndarray,
-    record_xdot: np.ndarray,
-    lane_record: np.ndarray,
-    substep_truth: np.ndarray,
-    cycle_s: float,
-    max_attitude_rad: float,
-    max_depth_m: float,
-    skip: np.ndarray,
-    time_s: np.ndarray,
-    thrust: np.ndarray,
-    lift: np.ndarray,
-    issued_bias: np.ndarray,
-    sensor_params: np.ndarray,
-    sensor_state: np.ndarray,
-    keys: np.ndarray,
-    aggregates: np.ndarray,
-    noise_params: np.ndarray,
-    n_samples: int,
-    alignment: int,
-    x: np.ndarray,
-    p: np.ndarray,
-    prev_half: np.ndarray,
-    cycles: np.ndarray,
-    attitude: np.ndarray,
-    covariance: np.ndarray,
-    library: np.ndarray,
-    composition: int,
-    speed_grid: np.ndarray,
-    surge_mass_kg: float,
-    x_u: float,
-    x_uu: float,
-    ones: np.ndarray,
-    speed: np.ndarray,
-    raw_attitude: bool,
-    dr: np.ndarray,
-    fix_noise: np.ndarray,
-    fix_count: np.ndarray,
-    depth_prev: np.ndarray,
-    position: np.ndarray,
-    variance: np.ndarray,
-    next_fix_s: np.ndarray,
-    task: int,
-    applied: np.ndarray,
-    weights: np.ndarray,
-    decay: float,
-    cmd: np.ndarray,
-    truth: np.ndarray,
-    failure: np.ndarray,
-    est: np.ndarray,
-    streak: np.ndarray,
-    terms: np.ndarray,
-    integrals: np.ndarray,
-    obs: np.ndarray,
-    steps: np.ndarray,
-    success_window: int,
-    terminate_on_success: bool,
-    max_episode_steps: int,
-    rate_weight: float,
-    prev_action: np.ndarray,
-) -> tuple[int, int]:
-    """Everything after the plant for vehicles ``v_start`` … ``v_stop − 1`` (the rest: the step's arrays).
-
-    ``record_x`` and ``record_xdot`` are these rows' substep records (row 0 is vehicle ``v_start``): slices of the
-    plant's, or in the fused kernel the views ``lanes.lane_record_rows`` of the block's ``lane_record``, from which
-    the sensors' substep truth is computed for the whole block at once (``suite.lane_substep_truth``) into
-    ``substep_truth`` (``LANES``, n_sub, ``N_TRUTH``); an empty ``lane_record`` (shape (0, 0, 0)): each vehicle's
-    sensors compute theirs from its record.
-
-    Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
-    attitude EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and
-    the error integrals; then its reward, flags and info columns (``_outcome_rows`` into ``outcomes`` = this step's
-    rewards, terminated, truncated, success and ``INFO_COLUMNS`` arrays), ``applied`` as its previous action, and
-    its observation. The row kernels of the staged path (and of the single env), in the same order. One call per
-    block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
-
-    Returns:
-        (vehicles that failed, vehicles whose episode ended) among the rows.
-    """
-    scoring = (
-        truth,
-        est,
-        cmd,
-        terms,
-        failure,
-        streak,
-        steps,
-        skip,
-        success_window,
-        terminate_on_success,
-        max_episode_steps,
-        cycle_s,
-        applied,
-        prev_action,
-        rate_weight,
-    )
-    # scratch, passed to the per-vehicle calls as borrowed views (``_compile.borrow``; released by ``retain`` below)
-    truth_own, buf_own, scratch_own = sense_scratch(record_x.shape[1], n_samples)
-    obs_own, weights_own, total_own = np.empty(obs.shape[1]), np.empty(library.shape[0]), np.empty(library.shape[1])
-    truth_buf, buf, scratch = borrow(truth_own), borrow(buf_own), borrow(scratch_own)
-    obs_buf, weights_buf, total_x = borrow(obs_own), borrow(weights_own), borrow(total_own)
-    from_lanes = lane_record.shape[0] > 0
-    if from_lanes:
-        lane_substep_truth(lane_record, v_start, v_stop - v_start, sensor_params, substep_truth)
-    _, terminated, truncated, _, _ = outcomes
-    n_failed = 0
-    n_done = 0
-    for v in range(v_start, v_stop):
-        # the rows as views that are not reference-counted (``_compile.row_view``; see lanes._lane_derivative)
-        state_v, truth_v, agg_v = row_view(states, v), row_view(truth, v), row_view(aggregates, v)
-        attitude_v, est_v, cmd_v = row_view(attitude, v), row_view(est, v), row_view(cmd, v)
-        applied_v, integrals_v = row_view(applied, v), row_view(integrals, v)
-        rec_v = row_view(record_x, v - v_start)
-        truth_row(state_v, rec_v, cycle_s, truth_v)
-        failure[v] = physical_failure(state_v, truth_v, max_attitude_rad, max_depth_m)
-        if failure[v] == 0 and not skip[v]:
-            if from_lanes:
-                sense_truth_row(
-                    rec_v,
-                    row_view(substep_truth, v - v_start),
-                    row_view(sensor_params, v),
-                    row_view(sensor_state, v),
-                    row_view(keys, v),
-                    buf,
-                    scratch,
-                    agg_v,
-                )
-            else:
-                sense_row(
-                    rec_v,
-                    row_view(record_xdot, v - v_start),
-                    row_view(sensor_params, v),
-                    row_view(sensor_state, v),
-                    row_view(keys, v),
-                    truth_buf,
-                    buf,
-                    scratch,
-                    agg_v,
-                )
-            attitude_row(
-                agg_v,
-                row_view(noise_params, v),
-                n_samples,
-                cycle_s,
-                alignment,
-                cycles[v] == 0,
-                row_view(x, v),
-                row_view(p, v),
-                row_view(prev_half, v),
-                attitude_v,
-                row_view(covariance, v),
-            )
-            cycles[v] += 1
-            end, mean = fin_model_speed_row(
-                library,
-                row_view(thrust, v),
-                row_view(lift, v),
-                row_view(issued_bias, v),
-                row_view(ones, v),
-                composition,
-                speed_grid,
-                cycle_s,
-                FIN_MODEL_SUBSTEPS,
-                surge_mass_kg,
-                x_u,
-                x_uu,
-                speed[v],
-                weights_buf,
-                total_x,
-            )
-            speed[v] = end
-            navigation_row(
-                agg_v,
-                attitude_v,
-                raw_attitude,
-                mean,
-                cycle_s,
-                False,
-                dr,
-                time_s[v],
-                state_v,
-                fix_noise,
-                fix_count,
-                depth_prev,
-                position,
-                variance,
-                next_fix_s,
-                v,
-                est_v,
-            )
-            streak[v] = task_step_row(task, truth_v, cmd_v, applied_v, weights, streak[v], row_view(terms, v))
-            integrate_errors(est_v, cmd_v, decay, cycle_s, integrals_v)
-        else:
-            for k in range(terms.shape[1]):
-                terms[v, k] = 0.0
-    _outcome_rows(v_start, v_stop, scoring, outcomes)
-    for v in range(v_start, v_stop):
-        applied_v, est_v = row_view(applied, v), row_view(est, v)
-        cmd_v, integrals_v = row_view(cmd, v), row_view(integrals, v)
-        for i in range(applied.shape[1]):
-            prev_action[v, i] = applied[v, i]
-        fill_observation_into(est_v, cmd_v, integrals_v, applied_v, obs_buf, row_view(obs, v))
-        n_failed += failure[v] != 0
-        n_done += terminated[v] or truncated[v]
-    retain(truth_own, buf_own, scratch_own, obs_own, weights_own, total_own)
-    return n_failed, n_done
-
-
-@jit(parallel=True)
-def _post_plant_batch(outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> tuple[int, int]:
-    """``_post_plant_rows`` over every vehicle, in chunks, in one parallel loop (one thread wake-up).
-
-    ``outcomes`` and ``post`` are ``_post_plant_rows``'s arguments after the vehicle range (``post`` is
-    ``FinUUVVectorEnv._post_plant_arguments``). The truth observation and the per-vehicle INS take the staged path.
-    """
-    n_veh = post[0].shape[0]
-    n_failed = 0
-    n_done = 0
-    for chunk in prange((n_veh + _CHUNK - 1) // _CHUNK):
-        v0, v1 = chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)
-        per_vehicle = np.empty((0, 0, 0))  # no lane record: the sensors take their truth from the plant's record
-        failed, done = _post_plant_rows(
-            v0, v1, outcomes, post[0], post[1][v0:v1], post[2][v0:v1], per_vehicle, per_vehicle, *post[3:]
-        )
-        n_failed += failed
-        n_done += done
-    return n_failed, n_done
-
-
-@jit(parallel=True)
-def _cycle_batch(
-    actions: np.ndarray,
-    commands: tuple[Any, ...],
-    plant: tuple[Any, ...],
-    outcomes: tuple[Any, ...],
-    post: tuple[Any, ...],
-    scratch: tuple[np.ndarray, np.ndarray],
-) -> tuple[int, int]:
-    """Each block's commands, plant cycle and ``_post_plant_rows`` in one parallel loop, the record in cache.
-
-    ``commands`` = (with_commands, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad, thrust,
-    lift, bias_rad, issued_bias, steps, time_s, cycle_s): each row's step count and clock (the plant's ``time_s``)
-    advance and its action becomes its fin commands (``_command_rows``); ``plant`` is ``lanes.lane_cycles``'s
-    arguments (``BatchPlant.lane_arguments``, whose command arrays are ``commands``' thrust, lift and bias),
-    ``outcomes`` and ``post`` as for ``_post_plant_batch``. Each block of ``lanes.LANES`` vehicles is commanded,
-    integrated (``lanes.lane_block``) and then sensed, filtered and scored while its substep record is still in
-    cache. The record stays in the block's lane layout (``lanes.new_lane_record``): the plant's ``record_x`` and
-    ``record_xdot`` are not written by this kernel. ``scratch`` (``lane_scratch``) holds each thread's lane record
-    and substep truth.
-
-    Returns:
-        (vehicles that failed, vehicles whose episode ended); or (−1, row) and nothing changed when that row of
-        ``actions`` has a NaN or infinite entry.
-    """
-    bad = _first_non_finite_row(actions)
-    if bad >= 0:
-        return -1, bad
-    n_veh = post[0].shape[0]
-    n_failed = 0
-    n_done = 0
-    for b in prange(n_lane_blocks(n_veh)):
-        _command_rows(b * LANES, min(n_veh, (b + 1) * LANES), actions, commands)
-        t = thread_id()
-        lane_record = scratch[0][t]
-        v0, n_valid = lane_block(b, plant, lane_record)
-        record_x, record_xdot = lane_record_rows(lane_record)
-        failed, done = _post_plant_rows(
-            v0, v0 + n_valid, outcomes, post[0], record_x, record_xdot, lane_record, scratch[1][t], *post[3:]
-        )
-        n_failed += failed
-        n_done += done
-    return n_failed, n_done
-
-
-def _lane_scratch(n_sub: int) -> tuple[np.ndarray, np.ndarray]:
-    """``_cycle_batch``'s work arrays, one per thread of numba's pool: a lane record and a substep truth.
-
-    The lane record as ``lanes.new_lane_record``, the substep truth (``LANES``, n_sub, ``N_TRUTH``). Allocated once
-    per env: allocating these 180 KiB per block and step made glibc return and re-fault the memory (the kernel at 8
-    envs 107 against 97 µs a step with ``MALLOC_TRIM_THRESHOLD_`` raised, one process).
-    """
-    n = max_threads()
-    return np.empty((n, *lane_record_shape(n_sub))), np.empty((n, LANES, n_sub, N_TRUTH))
-
-
-_CHUNK = 16  # vehicles per parallel task (one scratch allocation each)
-
-INFO_COLUMNS = (
-    "time_s",
-    "heading_error_deg",
-    "speed_error_mps",
-    "true_roll_deg",
-    "true_pitch_deg",
-    "attitude_error_deg",
+from fin_env.envs.vector_ins import LoopINS
+from fin_env.envs.vector_outcomes import (
+    INFO_COLUMNS,
+    after_plant_batch,
+    integrate_errors_batch,
+    outcomes_batch,
+    truth_rows_at_rest,
 )
+from fin_env.seeding import ChildGenerators
+from fin_env.sensing.ins_batch import BatchInertialNavigation, supports
 
-
-@jit
-def _outcome_rows(v_start: int, v_stop: int, scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
-    """Each vehicle's reward, flags and ``INFO_COLUMNS`` after a step (a single env's ``step`` return).
-
-    Vehicles ``v_start`` … ``v_stop − 1``.
-
-    ``scoring`` = (truth, est, cmd, terms, failure, streak, steps, skip, success_window, terminate_on_success,
-    max_episode_steps, cycle_s, applied, prev_action, rate_weight): the step's rows, counters and settings.
-    ``outcomes`` = (rewards, terminated, truncated, success, info) receive the rows. The last reward term is the
-    shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle, as the task's terms are),
-    from ``applied`` and the previous action ``prev_action``. The tuples are unpacked once per call: unpacking
-    references each array (two atomic reference-count updates each, see ``lanes._lane_derivative``).
-    """
-    (
-        truth,
-        est,
-        cmd,
-        terms,
-        failure,
-        streak,
-        steps,
-        skip,
-        success_window,
-        terminate_on_success,
-        max_episode_steps,
-        cycle_s,
-        applied,
-        prev_action,
-        rate_weight,
-    ) = scoring
-    rewards, terminated, truncated, success, info = outcomes
-    deg = 180.0 / math.pi
-    last = terms.shape[1] - 1
-    for v in range(v_start, v_stop):
-        failed = failure[v] > 0
-        if failed or skip[v]:
-            terms[v, last] = 0.0
-        else:
-            terms[v, last] = -rate_weight * action_rate(row_view(applied, v), row_view(prev_action, v))
-        success[v] = streak[v] >= success_window and not failed and not skip[v]
-        terminated[v] = failed or (success[v] and terminate_on_success)
-        truncated[v] = steps[v] >= max_episode_steps
-        total = 0.0
-        for k in range(terms.shape[1]):
-            total += terms[v, k]
-        rewards[v] = total - (10.0 if failed else 0.0)
-        info[v, 0] = steps[v] * cycle_s
-        info[v, 1] = deg * wrap(cmd[v, CMD_HEADING] - truth[v, NAV_HEADING])
-        info[v, 2] = cmd[v, CMD_SPEED] - truth[v, NAV_SPEED]
-        info[v, 3] = deg * truth[v, NAV_ROLL]
-        info[v, 4] = deg * truth[v, NAV_PITCH]
-        info[v, 5] = deg * math.hypot(est[v, NAV_ROLL] - truth[v, NAV_ROLL], est[v, NAV_PITCH] - truth[v, NAV_PITCH])
-
-
-@jit
-def _outcomes_batch(scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
-    """``_outcome_rows`` of every vehicle (the staged path; the batched INS kernels do it per block)."""
-    _outcome_rows(0, outcomes[0].shape[0], scoring, outcomes)
-
-
-class _RowPlant:
-    """The view of row ``v`` of a ``BatchPlant`` that ``InertialNavigation`` reads (state, record, time)."""
-
-    def __init__(self, plant: BatchPlant) -> None:
-        self._plant = plant
-        self.n_sub = plant.n_sub
-        self.cycle_s = plant.cycle_s
-        self.row = 0
-
-    @property
-    def state(self) -> np.ndarray:
-        return self._plant.states[self.row]
-
-    @property
-    def record_x(self) -> np.ndarray:
-        return self._plant.record_x[self.row]
-
-    @property
-    def record_xdot(self) -> np.ndarray:
-        return self._plant.record_xdot[self.row]
-
-    @property
-    def time_s(self) -> float:
-        return float(self._plant.time_s[self.row])
-
-    @property
-    def position_ned_m(self) -> np.ndarray:
-        return self._plant.states[self.row, 0:3].copy()
-
-
-class _LoopINS:
-    """The onboard INS of every vehicle as N ``InertialNavigation`` objects (the path for any INS configuration)."""
-
-    def __init__(self, template: FinUUVEnv, plant: BatchPlant) -> None:
-        from fin_env.sensing.ins import InertialNavigation
-
-        self._view = _RowPlant(plant)
-        raw = template.obs_mode == "raw_sensors"
-        self._ins = [
-            InertialNavigation(template.vehicle, template._ins.config, raw_attitude=raw)
-            for _ in range(plant.n_vehicles)
-        ]
-
-    def reset_rows(
-        self, rows: np.ndarray, sensor_rngs: Any, fix_rngs: Any, noise_scales: Any, states: np.ndarray, est: np.ndarray
-    ) -> None:
-        for v, sensor_rng, fix_rng, scale in zip(rows.tolist(), sensor_rngs, fix_rngs, noise_scales, strict=True):
-            self._view.row = v
-            self._ins[v].reset_row(self._view, sensor_rng, fix_rng, scale, est[v])
-
-    def update(
-        self,
-        active: np.ndarray,
-        record_x: np.ndarray,
-        record_xdot: np.ndarray,
-        thrust: np.ndarray,
-        lift: np.ndarray,
-        issued_bias_rad: np.ndarray,
-        t_end_s: np.ndarray,
-        states: np.ndarray,
-        est: np.ndarray,
-    ) -> None:
-        for v in np.flatnonzero(active):
-            self._view.row = int(v)
-            self._ins[v].update_row(self._view, thrust[v], lift[v], issued_bias_rad[v], est[v])  # type: ignore[arg-type]
+__all__ = ["INFO_COLUMNS", "FinUUVVectorEnv", "command_row", "make_climb", "make_straight", "make_turn"]
 
 
 class FinUUVVectorEnv(VectorEnv):
@@ -711,7 +130,7 @@ class FinUUVVectorEnv(VectorEnv):
         self.plant = BatchPlant(t.vehicle, n)
         self.cycle_s = self.plant.cycle_s
         self._gravity = t.vehicle.water.gravity_m_s2
-        self._ins: _LoopINS | BatchInertialNavigation | None = None
+        self._ins: LoopINS | BatchInertialNavigation | None = None
         if t.obs_mode != "truth":
             config = t._ins.config
             raw = t.obs_mode == "raw_sensors"
@@ -719,11 +138,11 @@ class FinUUVVectorEnv(VectorEnv):
             self._ins = (
                 BatchInertialNavigation(t.vehicle, config, n, raw, max_cycles=self.max_episode_steps)
                 if batched
-                else _LoopINS(t, self.plant)
+                else LoopINS(t, self.plant)
             )
         self._term_names = t._term_names
         self._weights = t._weights.copy()
-        assert self._term_names[-1] == "action_rate"  # the shared term _outcomes_batch computes
+        assert self._term_names[-1] == "action_rate"  # the shared term outcomes_batch computes
         self._rate_weight = float(t.reward_weights["action_rate"])
         self._error_decay = t._error_decay
         self._truth = np.zeros((n, N_NAV))
@@ -755,8 +174,8 @@ class FinUUVVectorEnv(VectorEnv):
         self._issued_bias = np.zeros((n, nf))
         self._post_args: tuple[Any, ...] | None = None
         self._post_args_samples = -1
-        self._lane_scratch = _lane_scratch(self.plant.n_sub)  # _cycle_batch's per-thread work arrays
-        self._commands = (  # _cycle_batch's command arguments (the actions' fin commands and issued bias)
+        self._lane_scratch = lane_scratch(self.plant.n_sub)  # cycle_batch's per-thread work arrays
+        self._commands = (  # cycle_batch's command arguments (the actions' fin commands and issued bias)
             True,
             self._applied,
             self._command,
@@ -857,7 +276,7 @@ class FinUUVVectorEnv(VectorEnv):
             self._bias_offset[rows] = [d.bias_offset_rad for d in degradations]
             self.plant.set_modifiers([d.modifiers for d in degradations], indices=rows)
         self.plant.reset(np.array(positions, float), np.array(eulers, float), np.array(nus, float), indices=rows)
-        _truth_rows_at_rest(
+        truth_rows_at_rest(
             rows, self.plant.states, self.cycle_s, self._gravity, self._ins is None, self._truth, self._est
         )
         if self._ins is not None:
@@ -916,7 +335,7 @@ class FinUUVVectorEnv(VectorEnv):
         fused = isinstance(self._ins, BatchInertialNavigation) and self.num_envs > 1
         command = self._command
         if not fused or self._has_delay:
-            first_bad = _commands_batch(a, self._bad, self._commands)
+            first_bad = commands_batch(a, self._bad, self._commands)
             if first_bad >= 0:
                 check_action_finite(a[first_bad], int(self._bad[first_bad]))
             if self._has_delay:
@@ -938,7 +357,7 @@ class FinUUVVectorEnv(VectorEnv):
                 commands = (False, *commands[1:2], command, *commands[3:])
             plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
             post = self._post_plant_arguments()
-            n_failed, n_done = _cycle_batch(a, commands, plant_args, outcomes, post, self._lane_scratch)
+            n_failed, n_done = cycle_batch(a, commands, plant_args, outcomes, post, self._lane_scratch)
             if n_failed < 0:  # a non-finite action, found before anything moved
                 self._raise_non_finite(a, n_done)
             return outcomes, n_failed, n_done
@@ -946,7 +365,7 @@ class FinUUVVectorEnv(VectorEnv):
         np.multiply(command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
         self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
         if isinstance(self._ins, BatchInertialNavigation):
-            n_failed, n_done = _post_plant_batch(outcomes, self._post_plant_arguments())
+            n_failed, n_done = post_plant_batch(outcomes, self._post_plant_arguments())
             return outcomes, n_failed, n_done
         self._post_plant_staged(skip)
         n_failed, n_done = self._outcomes_staged(skip, outcomes)
@@ -967,7 +386,7 @@ class FinUUVVectorEnv(VectorEnv):
         return rows, final_obs
 
     def _outcomes_staged(self, skip: np.ndarray, outcomes: tuple[np.ndarray, ...]) -> tuple[int, int]:
-        """The staged path's ``_outcome_rows`` of every vehicle; returns the numbers that failed and that are done."""
+        """The staged path's ``outcome_rows`` of every vehicle; returns the numbers that failed and that are done."""
         scoring = (
             self._truth,
             self._est,
@@ -985,12 +404,12 @@ class FinUUVVectorEnv(VectorEnv):
             self._prev_action,
             self._rate_weight,
         )
-        _outcomes_batch(scoring, outcomes)
+        outcomes_batch(scoring, outcomes)
         _, terminated, truncated, _, _ = outcomes
         return int(np.count_nonzero(self._failure)), int(np.count_nonzero(terminated | truncated))
 
     def _post_plant_arguments(self) -> tuple[Any, ...]:
-        """``_post_plant_rows``'s arguments after the vehicle range (``post`` of the batch kernels), for this step.
+        """``post_plant_rows``'s arguments after the vehicle range (``post`` of the batch kernels), for this step.
 
         Every array is one the env owns and updates in place (the issued bias of the step is written into its
         buffer, the rows to skip are ``self._skip``), so the tuple is built once and again only when the sensors'
@@ -1066,8 +485,8 @@ class FinUUVVectorEnv(VectorEnv):
         )
 
     def _post_plant_staged(self, skip: np.ndarray) -> None:
-        """The same stages as ``_post_plant_batch``, one batched call each (truth observation, per-vehicle INS)."""
-        _after_plant_batch(
+        """The same stages as ``post_plant_batch``, one batched call each (truth observation, per-vehicle INS)."""
+        after_plant_batch(
             self.plant.states,
             self.plant.record_x,
             self.plant.record_xdot,
@@ -1097,7 +516,7 @@ class FinUUVVectorEnv(VectorEnv):
         task_step_batch(
             self._task_code, self._truth, self._cmd, self._applied, self._weights, active, self._streak, self._terms
         )
-        _integrate_errors_batch(self._est, self._cmd, self._error_decay, self.cycle_s, active, self._integrals)
+        integrate_errors_batch(self._est, self._cmd, self._error_decay, self.cycle_s, active, self._integrals)
 
     def _delayed_commands(self) -> np.ndarray:
         command = self._command.copy()

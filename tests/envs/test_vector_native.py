@@ -107,7 +107,7 @@ def test_vector_env_reproduces_actuator_delay_and_the_per_vehicle_ins_fallback()
     _assert_reproduces(_rollout_pair("FinUUV-Straight-v0", n=3, steps=12, degradation=delayed))
     sensor_rate = {"ekf": {"mode": "sensor_rate"}}
     venv = gym.make_vec("FinUUV-Straight-v0", num_envs=2, sensors=sensor_rate)
-    assert type(venv.unwrapped._ins).__name__ == "_LoopINS"
+    assert type(venv.unwrapped._ins).__name__ == "LoopINS"
     venv.close()
     _assert_reproduces(_rollout_pair("FinUUV-Straight-v0", n=2, steps=6, sensors=sensor_rate))
 

@@ -1,0 +1,325 @@
+"""The native vector env's fused step: per block of vehicles, commands, plant, INS and scoring in one parallel loop.
+
+``post_plant_rows`` is everything after the plant for a range of vehicles (sensors, attitude EKF, fin-model speed,
+dead reckoning, the task's reward terms, the error integrals, the outcome and the observation), with the row kernels
+of the staged path in the same order. ``post_plant_batch`` runs it in chunks after a batched plant cycle;
+``cycle_batch`` runs each ``lanes.LANES`` block's commands, plant cycle and ``post_plant_rows`` while its substep
+record is still in cache, with per-thread work arrays from ``lane_scratch``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fin_env._compile import borrow, jit, max_threads, prange, retain, row_view, thread_id
+from fin_env.dynamics.lanes import LANES, lane_block, lane_record_rows, lane_record_shape, n_lane_blocks
+from fin_env.envs.rows import (
+    fill_observation_into,
+    integrate_errors,
+    physical_failure,
+    truth_row,
+)
+from fin_env.envs.task_kernels import task_step_row
+from fin_env.envs.vector_commands import command_rows, first_non_finite_row
+from fin_env.envs.vector_outcomes import outcome_rows
+from fin_env.sensing.attitude_batch import attitude_row
+from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, navigation_row
+from fin_env.sensing.navigation import fin_model_speed_row
+from fin_env.sensing.suite import N_TRUTH, lane_substep_truth, sense_row, sense_scratch, sense_truth_row
+
+__all__ = ["cycle_batch", "lane_scratch", "post_plant_batch", "post_plant_rows"]
+
+
+@jit
+def post_plant_rows(
+    v_start: int,
+    v_stop: int,
+    outcomes: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    states: np.ndarray,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+    lane_record: np.ndarray,
+    substep_truth: np.ndarray,
+    cycle_s: float,
+    max_attitude_rad: float,
+    max_depth_m: float,
+    skip: np.ndarray,
+    time_s: np.ndarray,
+    thrust: np.ndarray,
+    lift: np.ndarray,
+    issued_bias: np.ndarray,
+    sensor_params: np.ndarray,
+    sensor_state: np.ndarray,
+    keys: np.ndarray,
+    aggregates: np.ndarray,
+    noise_params: np.ndarray,
+    n_samples: int,
+    alignment: int,
+    x: np.ndarray,
+    p: np.ndarray,
+    prev_half: np.ndarray,
+    cycles: np.ndarray,
+    attitude: np.ndarray,
+    covariance: np.ndarray,
+    library: np.ndarray,
+    composition: int,
+    speed_grid: np.ndarray,
+    surge_mass_kg: float,
+    x_u: float,
+    x_uu: float,
+    ones: np.ndarray,
+    speed: np.ndarray,
+    raw_attitude: bool,
+    dr: np.ndarray,
+    fix_noise: np.ndarray,
+    fix_count: np.ndarray,
+    depth_prev: np.ndarray,
+    position: np.ndarray,
+    variance: np.ndarray,
+    next_fix_s: np.ndarray,
+    task: int,
+    applied: np.ndarray,
+    weights: np.ndarray,
+    decay: float,
+    cmd: np.ndarray,
+    truth: np.ndarray,
+    failure: np.ndarray,
+    est: np.ndarray,
+    streak: np.ndarray,
+    terms: np.ndarray,
+    integrals: np.ndarray,
+    obs: np.ndarray,
+    steps: np.ndarray,
+    success_window: int,
+    terminate_on_success: bool,
+    max_episode_steps: int,
+    rate_weight: float,
+    prev_action: np.ndarray,
+) -> tuple[int, int]:
+    """Everything after the plant for vehicles ``v_start`` … ``v_stop − 1`` (the rest: the step's arrays).
+
+    ``record_x`` and ``record_xdot`` are these rows' substep records (row 0 is vehicle ``v_start``): slices of the
+    plant's, or in the fused kernel the views ``lanes.lane_record_rows`` of the block's ``lane_record``, from which
+    the sensors' substep truth is computed for the whole block at once (``suite.lane_substep_truth``) into
+    ``substep_truth`` (``LANES``, n_sub, ``N_TRUTH``); an empty ``lane_record`` (shape (0, 0, 0)): each vehicle's
+    sensors compute theirs from its record.
+
+    Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
+    attitude EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and
+    the error integrals; then its reward, flags and info columns (``outcome_rows`` into ``outcomes`` = this step's
+    rewards, terminated, truncated, success and ``INFO_COLUMNS`` arrays), ``applied`` as its previous action, and
+    its observation. The row kernels of the staged path (and of the single env), in the same order. One call per
+    block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
+
+    Returns:
+        (vehicles that failed, vehicles whose episode ended) among the rows.
+    """
+    scoring = (
+        truth,
+        est,
+        cmd,
+        terms,
+        failure,
+        streak,
+        steps,
+        skip,
+        success_window,
+        terminate_on_success,
+        max_episode_steps,
+        cycle_s,
+        applied,
+        prev_action,
+        rate_weight,
+    )
+    # scratch, passed to the per-vehicle calls as borrowed views (``_compile.borrow``; released by ``retain`` below)
+    truth_own, buf_own, scratch_own = sense_scratch(record_x.shape[1], n_samples)
+    obs_own, weights_own, total_own = np.empty(obs.shape[1]), np.empty(library.shape[0]), np.empty(library.shape[1])
+    truth_buf, buf, scratch = borrow(truth_own), borrow(buf_own), borrow(scratch_own)
+    obs_buf, weights_buf, total_x = borrow(obs_own), borrow(weights_own), borrow(total_own)
+    from_lanes = lane_record.shape[0] > 0
+    if from_lanes:
+        lane_substep_truth(lane_record, v_start, v_stop - v_start, sensor_params, substep_truth)
+    _, terminated, truncated, _, _ = outcomes
+    n_failed = 0
+    n_done = 0
+    for v in range(v_start, v_stop):
+        # the rows as views that are not reference-counted (``_compile.row_view``; see lanes._lane_derivative)
+        state_v, truth_v, agg_v = row_view(states, v), row_view(truth, v), row_view(aggregates, v)
+        attitude_v, est_v, cmd_v = row_view(attitude, v), row_view(est, v), row_view(cmd, v)
+        applied_v, integrals_v = row_view(applied, v), row_view(integrals, v)
+        rec_v = row_view(record_x, v - v_start)
+        truth_row(state_v, rec_v, cycle_s, truth_v)
+        failure[v] = physical_failure(state_v, truth_v, max_attitude_rad, max_depth_m)
+        if failure[v] == 0 and not skip[v]:
+            if from_lanes:
+                sense_truth_row(
+                    rec_v,
+                    row_view(substep_truth, v - v_start),
+                    row_view(sensor_params, v),
+                    row_view(sensor_state, v),
+                    row_view(keys, v),
+                    buf,
+                    scratch,
+                    agg_v,
+                )
+            else:
+                sense_row(
+                    rec_v,
+                    row_view(record_xdot, v - v_start),
+                    row_view(sensor_params, v),
+                    row_view(sensor_state, v),
+                    row_view(keys, v),
+                    truth_buf,
+                    buf,
+                    scratch,
+                    agg_v,
+                )
+            attitude_row(
+                agg_v,
+                row_view(noise_params, v),
+                n_samples,
+                cycle_s,
+                alignment,
+                cycles[v] == 0,
+                row_view(x, v),
+                row_view(p, v),
+                row_view(prev_half, v),
+                attitude_v,
+                row_view(covariance, v),
+            )
+            cycles[v] += 1
+            end, mean = fin_model_speed_row(
+                library,
+                row_view(thrust, v),
+                row_view(lift, v),
+                row_view(issued_bias, v),
+                row_view(ones, v),
+                composition,
+                speed_grid,
+                cycle_s,
+                FIN_MODEL_SUBSTEPS,
+                surge_mass_kg,
+                x_u,
+                x_uu,
+                speed[v],
+                weights_buf,
+                total_x,
+            )
+            speed[v] = end
+            navigation_row(
+                agg_v,
+                attitude_v,
+                raw_attitude,
+                mean,
+                cycle_s,
+                False,
+                dr,
+                time_s[v],
+                state_v,
+                fix_noise,
+                fix_count,
+                depth_prev,
+                position,
+                variance,
+                next_fix_s,
+                v,
+                est_v,
+            )
+            streak[v] = task_step_row(task, truth_v, cmd_v, applied_v, weights, streak[v], row_view(terms, v))
+            integrate_errors(est_v, cmd_v, decay, cycle_s, integrals_v)
+        else:
+            for k in range(terms.shape[1]):
+                terms[v, k] = 0.0
+    outcome_rows(v_start, v_stop, scoring, outcomes)
+    for v in range(v_start, v_stop):
+        applied_v, est_v = row_view(applied, v), row_view(est, v)
+        cmd_v, integrals_v = row_view(cmd, v), row_view(integrals, v)
+        for i in range(applied.shape[1]):
+            prev_action[v, i] = applied[v, i]
+        fill_observation_into(est_v, cmd_v, integrals_v, applied_v, obs_buf, row_view(obs, v))
+        n_failed += failure[v] != 0
+        n_done += terminated[v] or truncated[v]
+    retain(truth_own, buf_own, scratch_own, obs_own, weights_own, total_own)
+    return n_failed, n_done
+
+
+@jit(parallel=True)
+def post_plant_batch(outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> tuple[int, int]:
+    """``post_plant_rows`` over every vehicle, in chunks, in one parallel loop (one thread wake-up).
+
+    ``outcomes`` and ``post`` are ``post_plant_rows``'s arguments after the vehicle range (``post`` is
+    ``FinUUVVectorEnv._post_plant_arguments``). The truth observation and the per-vehicle INS take the staged path.
+    """
+    n_veh = post[0].shape[0]
+    n_failed = 0
+    n_done = 0
+    for chunk in prange((n_veh + _CHUNK - 1) // _CHUNK):
+        v0, v1 = chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)
+        per_vehicle = np.empty((0, 0, 0))  # no lane record: the sensors take their truth from the plant's record
+        failed, done = post_plant_rows(
+            v0, v1, outcomes, post[0], post[1][v0:v1], post[2][v0:v1], per_vehicle, per_vehicle, *post[3:]
+        )
+        n_failed += failed
+        n_done += done
+    return n_failed, n_done
+
+
+@jit(parallel=True)
+def cycle_batch(
+    actions: np.ndarray,
+    commands: tuple[Any, ...],
+    plant: tuple[Any, ...],
+    outcomes: tuple[Any, ...],
+    post: tuple[Any, ...],
+    scratch: tuple[np.ndarray, np.ndarray],
+) -> tuple[int, int]:
+    """Each block's commands, plant cycle and ``post_plant_rows`` in one parallel loop, the record in cache.
+
+    ``commands`` = (with_commands, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad, thrust,
+    lift, bias_rad, issued_bias, steps, time_s, cycle_s): each row's step count and clock (the plant's ``time_s``)
+    advance and its action becomes its fin commands (``command_rows``); ``plant`` is ``lanes.lane_cycles``'s
+    arguments (``BatchPlant.lane_arguments``, whose command arrays are ``commands``' thrust, lift and bias),
+    ``outcomes`` and ``post`` as for ``post_plant_batch``. Each block of ``lanes.LANES`` vehicles is commanded,
+    integrated (``lanes.lane_block``) and then sensed, filtered and scored while its substep record is still in
+    cache. The record stays in the block's lane layout (``lanes.new_lane_record``): the plant's ``record_x`` and
+    ``record_xdot`` are not written by this kernel. ``scratch`` (``lane_scratch``) holds each thread's lane record
+    and substep truth.
+
+    Returns:
+        (vehicles that failed, vehicles whose episode ended); or (−1, row) and nothing changed when that row of
+        ``actions`` has a NaN or infinite entry.
+    """
+    bad = first_non_finite_row(actions)
+    if bad >= 0:
+        return -1, bad
+    n_veh = post[0].shape[0]
+    n_failed = 0
+    n_done = 0
+    for b in prange(n_lane_blocks(n_veh)):
+        command_rows(b * LANES, min(n_veh, (b + 1) * LANES), actions, commands)
+        t = thread_id()
+        lane_record = scratch[0][t]
+        v0, n_valid = lane_block(b, plant, lane_record)
+        record_x, record_xdot = lane_record_rows(lane_record)
+        failed, done = post_plant_rows(
+            v0, v0 + n_valid, outcomes, post[0], record_x, record_xdot, lane_record, scratch[1][t], *post[3:]
+        )
+        n_failed += failed
+        n_done += done
+    return n_failed, n_done
+
+
+def lane_scratch(n_sub: int) -> tuple[np.ndarray, np.ndarray]:
+    """``cycle_batch``'s work arrays, one per thread of numba's pool: a lane record and a substep truth.
+
+    The lane record as ``lanes.new_lane_record``, the substep truth (``LANES``, n_sub, ``N_TRUTH``). Allocated once
+    per env: allocating these 180 KiB per block and step made glibc return and re-fault the memory (the kernel at 8
+    envs 107 against 97 µs a step with ``MALLOC_TRIM_THRESHOLD_`` raised, one process).
+    """
+    n = max_threads()
+    return np.empty((n, *lane_record_shape(n_sub))), np.empty((n, LANES, n_sub, N_TRUTH))
+
+
+_CHUNK = 16  # vehicles per parallel task (one scratch allocation each)

@@ -1,0 +1,164 @@
+"""The native vector env's batched stages around the INS, and the outcome of a step.
+
+The true navigation rows of freshly reset vehicles (``truth_rows_at_rest``), the true rows and failure codes after
+the plant (``after_plant_batch``), the error integrals (``integrate_errors_batch``), and each vehicle's reward,
+flags and ``INFO_COLUMNS`` (``outcome_rows``, a single env's ``step`` return). The staged path calls them one batched
+call per stage; the fused kernels (``vector_fused``) call the row functions per block.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from fin_env._compile import jit, prange, row_view
+from fin_env.envs.rewards import action_rate
+from fin_env.envs.rows import (
+    CMD_HEADING,
+    CMD_SPEED,
+    NAV_HEADING,
+    NAV_PITCH,
+    NAV_ROLL,
+    NAV_SPEED,
+    integrate_errors,
+    mean_specific_force,
+    physical_failure,
+    truth_row,
+    wrap,
+)
+
+__all__ = [
+    "INFO_COLUMNS",
+    "after_plant_batch",
+    "integrate_errors_batch",
+    "outcome_rows",
+    "outcomes_batch",
+    "truth_rows_at_rest",
+]
+
+
+@jit
+def truth_rows_at_rest(
+    rows: np.ndarray,
+    states: np.ndarray,
+    cycle_s: float,
+    gravity: float,
+    truth_obs: bool,
+    truth: np.ndarray,
+    est: np.ndarray,
+) -> None:
+    """The true navigation rows of freshly reset vehicles (a record of one substep at the state, at rest).
+
+    With ``truth_obs`` (no INS) the specific force is added and the row is also the estimate.
+    """
+    held = np.empty((1, states.shape[1]))
+    zeros = np.zeros((1, states.shape[1]))
+    for v in rows:
+        held[0, :] = states[v]
+        truth_row(states[v], held, cycle_s, truth[v])
+        if truth_obs:
+            mean_specific_force(held, zeros, gravity, truth[v])
+            est[v, :] = truth[v]
+
+
+@jit(parallel=True)
+def after_plant_batch(
+    states: np.ndarray,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+    cycle_s: float,
+    gravity: float,
+    with_accel: bool,
+    max_attitude_rad: float,
+    max_depth_m: float,
+    truth: np.ndarray,
+    failure: np.ndarray,
+) -> None:
+    """True navigation rows (specific force only when the observation is the truth) and failure codes."""
+    for v in prange(states.shape[0]):
+        truth_row(states[v], record_x[v], cycle_s, truth[v])
+        if with_accel:
+            mean_specific_force(record_x[v], record_xdot[v], gravity, truth[v])
+        failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
+
+
+@jit
+def integrate_errors_batch(
+    est: np.ndarray, cmd: np.ndarray, decay: float, cycle_s: float, active: np.ndarray, integrals: np.ndarray
+) -> None:
+    """The error integrals of the ``active`` vehicles (``rows.integrate_errors`` per row)."""
+    for v in range(est.shape[0]):
+        if active[v]:
+            integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
+
+
+INFO_COLUMNS = (
+    "time_s",
+    "heading_error_deg",
+    "speed_error_mps",
+    "true_roll_deg",
+    "true_pitch_deg",
+    "attitude_error_deg",
+)
+
+
+@jit
+def outcome_rows(v_start: int, v_stop: int, scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
+    """Each vehicle's reward, flags and ``INFO_COLUMNS`` after a step (a single env's ``step`` return).
+
+    Vehicles ``v_start`` … ``v_stop − 1``.
+
+    ``scoring`` = (truth, est, cmd, terms, failure, streak, steps, skip, success_window, terminate_on_success,
+    max_episode_steps, cycle_s, applied, prev_action, rate_weight): the step's rows, counters and settings.
+    ``outcomes`` = (rewards, terminated, truncated, success, info) receive the rows. The last reward term is the
+    shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle, as the task's terms are),
+    from ``applied`` and the previous action ``prev_action``. The tuples are unpacked once per call: unpacking
+    references each array (two atomic reference-count updates each, see ``lanes._lane_derivative``).
+    """
+    (
+        truth,
+        est,
+        cmd,
+        terms,
+        failure,
+        streak,
+        steps,
+        skip,
+        success_window,
+        terminate_on_success,
+        max_episode_steps,
+        cycle_s,
+        applied,
+        prev_action,
+        rate_weight,
+    ) = scoring
+    rewards, terminated, truncated, success, info = outcomes
+    deg = 180.0 / math.pi
+    last = terms.shape[1] - 1
+    for v in range(v_start, v_stop):
+        failed = failure[v] > 0
+        if failed or skip[v]:
+            terms[v, last] = 0.0
+        else:
+            terms[v, last] = -rate_weight * action_rate(row_view(applied, v), row_view(prev_action, v))
+        success[v] = streak[v] >= success_window and not failed and not skip[v]
+        terminated[v] = failed or (success[v] and terminate_on_success)
+        truncated[v] = steps[v] >= max_episode_steps
+        total = 0.0
+        for k in range(terms.shape[1]):
+            total += terms[v, k]
+        rewards[v] = total - (10.0 if failed else 0.0)
+        info[v, 0] = steps[v] * cycle_s
+        info[v, 1] = deg * wrap(cmd[v, CMD_HEADING] - truth[v, NAV_HEADING])
+        info[v, 2] = cmd[v, CMD_SPEED] - truth[v, NAV_SPEED]
+        info[v, 3] = deg * truth[v, NAV_ROLL]
+        info[v, 4] = deg * truth[v, NAV_PITCH]
+        info[v, 5] = deg * math.hypot(est[v, NAV_ROLL] - truth[v, NAV_ROLL], est[v, NAV_PITCH] - truth[v, NAV_PITCH])
+
+
+@jit
+def outcomes_batch(scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
+    """``outcome_rows`` of every vehicle (the staged path; the batched INS kernels do it per block)."""
+    outcome_rows(0, outcomes[0].shape[0], scoring, outcomes)
