@@ -48,7 +48,7 @@ from fin_env.sensing.attitude_batch import (
 )
 from fin_env.sensing.ins import parse_ins_config, scale_sensor_noise
 from fin_env.sensing.navigation import DeadReckoning, FinModelSpeed
-from fin_env.sensing.suite import (
+from fin_env.sensing.sensor_rows import (
     P_ACC_LSB,
     P_CMP_UPDATE_DT,
     P_CMP_UPDATE_OFFSET,

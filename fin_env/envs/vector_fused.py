@@ -27,7 +27,8 @@ from fin_env.envs.vector_outcomes import outcome_rows
 from fin_env.sensing.attitude_batch import attitude_row
 from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, navigation_row
 from fin_env.sensing.navigation import fin_model_speed_row
-from fin_env.sensing.suite import N_TRUTH, lane_substep_truth, sense_row, sense_scratch, sense_truth_row
+from fin_env.sensing.sensor_cycle import sense_row, sense_scratch, sense_truth_row
+from fin_env.sensing.sensor_truth import N_TRUTH, lane_substep_truth
 
 __all__ = ["cycle_batch", "lane_scratch", "post_plant_batch", "post_plant_rows"]
 

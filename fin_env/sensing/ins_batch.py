@@ -29,7 +29,8 @@ from fin_env.sensing.layout import (
     N_AGGREGATES,
 )
 from fin_env.sensing.navigation import fin_model_speed_batch, navigation_row
-from fin_env.sensing.suite import (
+from fin_env.sensing.sensor_cycle import sense_cycle, sense_cycles_batch
+from fin_env.sensing.sensor_rows import (
     N_KEYS,
     N_PARAMS,
     N_STATE,
@@ -37,8 +38,6 @@ from fin_env.sensing.suite import (
     draw_sensor_keys,
     pack_sensor_params,
     reset_sensor_state,
-    sense_cycle,
-    sense_cycles_batch,
 )
 
 __all__ = ["FIN_MODEL_SUBSTEPS", "BatchInertialNavigation", "navigation_row", "supports"]

@@ -51,7 +51,8 @@ from fin_env.dynamics.packing import (
 )
 from fin_env.dynamics.plant import Plant
 from fin_env.dynamics.rigid_body import quaternion_from_euler
-from fin_env.sensing.suite import N_PARAMS, N_TRUTH, P_GRAVITY, T_Z, lane_substep_truth, substep_truth
+from fin_env.sensing.sensor_rows import N_PARAMS, P_GRAVITY
+from fin_env.sensing.sensor_truth import N_TRUTH, T_Z, lane_substep_truth, substep_truth
 
 TOL = 1e-12
 SIMD_TOL = 1e-9
