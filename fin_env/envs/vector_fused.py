@@ -146,7 +146,7 @@ def post_plant_rows(
     n_failed = 0
     n_done = 0
     for v in range(v_start, v_stop):
-        # the rows as views that are not reference-counted (``_compile.row_view``; see lanes._lane_derivative)
+        # the rows as views that are not reference-counted (``_compile.row_view``; see lane_derivative.lane_derivative)
         state_v, truth_v, agg_v = row_view(states, v), row_view(truth, v), row_view(aggregates, v)
         attitude_v, est_v, cmd_v = row_view(attitude, v), row_view(est, v), row_view(cmd, v)
         applied_v, integrals_v = row_view(applied, v), row_view(integrals, v)

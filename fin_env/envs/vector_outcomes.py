@@ -115,7 +115,7 @@ def outcome_rows(v_start: int, v_stop: int, scoring: tuple[Any, ...], outcomes: 
     ``outcomes`` = (rewards, terminated, truncated, success, info) receive the rows. The last reward term is the
     shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle, as the task's terms are),
     from ``applied`` and the previous action ``prev_action``. The tuples are unpacked once per call: unpacking
-    references each array (two atomic reference-count updates each, see ``lanes._lane_derivative``).
+    references each array (two atomic reference-count updates each, see ``lane_derivative.lane_derivative``).
     """
     (
         truth,
