@@ -3,7 +3,7 @@
 Built with ``ast`` over the sources of ``fin_env``, ``agents`` and ``baselines``; nothing is imported. It must have
 no cycle, and its arrows must run one way (house style): ``agents → envs → sensing, dynamics``; ``dynamics`` imports
 nothing of ours but ``config`` (and the compile switch ``fin_env._compile``); ``baselines`` imports ``fin_env`` only;
-``fin_env`` below the CLI imports neither ``agents`` nor ``baselines``; nothing imports ``fin_env.cli``.
+``fin_env`` below the CLI imports neither ``agents`` nor ``baselines``; nothing outside ``fin_env.cli`` imports it.
 """
 
 from __future__ import annotations
@@ -95,7 +95,7 @@ def _in(module: str, room: str) -> bool:
 
 def _upward(source: str, target: str) -> str | None:
     """Why the arrow ``source → target`` breaks the house's one-way rule, or None if it is allowed."""
-    if _in(target, "fin_env.cli"):
+    if _in(target, "fin_env.cli") and not _in(source, "fin_env.cli"):
         return "nothing imports the CLI"
     if _in(source, "fin_env.cli") or _in(source, "fin_env.__main__"):
         return None  # the CLI calls everything
@@ -140,3 +140,5 @@ def test_the_graph_sees_function_level_and_type_checking_imports() -> None:
     assert _upward("fin_env.dynamics.lanes", "fin_env.sensing.suite") is not None
     assert _upward("baselines.mpc", "agents.paper") is not None
     assert _upward("agents.paper", "fin_env.cli") is not None
+    assert _upward("agents.paper", "fin_env.cli.commands") is not None
+    assert _upward("fin_env.cli", "fin_env.cli.parser") is None  # the CLI package's own modules
