@@ -29,7 +29,7 @@ from fin_env.config import ConfigError, InsConfig, VehicleConfig
 from fin_env.envs.base import FinUUVEnv
 from fin_env.envs.spaces import Obs
 from fin_env.sensing.attitude import NoisePolicy
-from fin_env.sensing.attitude_batch import (
+from fin_env.sensing.attitude_params import (
     NP_ACCEL_QUANT_VAR,
     NP_ACCEL_VAR,
     NP_DYNAMIC_VAR,

@@ -35,7 +35,8 @@ from typing import Any
 import numpy as np
 
 from fin_env.config import EKFConfig, SensorsConfig
-from fin_env.sensing.attitude_batch import (
+from fin_env.sensing.attitude_batch import extrapolate_cycle, stage_cycle
+from fin_env.sensing.attitude_params import (
     ALIGN_CYCLE_END,
     ALIGNMENT_CODES,
     N_NOISE_PARAMS,
@@ -48,9 +49,7 @@ from fin_env.sensing.attitude_batch import (
     W_R,
     W_U,
     W_X_PRIOR,
-    extrapolate_cycle,
     pack_noise_policy,
-    stage_cycle,
 )
 from fin_env.sensing.ekf import AttitudeEKF, GyroIntegrator, attitude_from_accel, process_jacobian, process_model
 from fin_env.sensing.noise_policy import NoisePolicy
