@@ -422,8 +422,11 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         backend=args.backend,
         address=args.address,
         record_dir=args.record,
+        resume=args.resume,
     )
     title = f"robustness: {result['rows']} episodes in {result['cells']} cells, {result['wall_time_s']:.1f} s"
+    if result["resumed_cells"]:
+        title += f" ({result['resumed_cells']} cells from checkpoints)"
     emit(args, result, title)
     return 0
 

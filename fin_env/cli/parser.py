@@ -170,6 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend", default="local", choices=["local", "ray"], help="local processes or Ray tasks (fin-env[ray])"
     )
     p.add_argument("--address", default=None, help="Ray cluster to join (auto, HOST:6379, ray://HOST:10001)")
+    p.add_argument("--resume", action="store_true", help="reuse the cells a stopped run of this grid left in OUT/cells")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["reference-table"]
     p.add_argument("--algo", default="ppo", choices=["ppo", "sac"], help="RL algorithm (default ppo)")

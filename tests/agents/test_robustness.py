@@ -273,6 +273,21 @@ def test_a_stopped_run_resumes_from_its_checkpoints_with_the_same_result(
         run_grid(cfg, resume=True)
 
 
+def test_cli_resume_of_a_finished_run_flies_nothing_and_writes_the_same_csv(
+    small_run: tuple[Path, Path, dict[str, Any]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config, out, first = small_run
+    assert first["resumed_cells"] == 0 and len(list((out / "cells").glob("*.pkl"))) == 2
+    copy = tmp_path / "again"
+    copy.mkdir()
+    (copy / "cells").mkdir()
+    for path in (out / "cells").glob("*.pkl"):
+        (copy / "cells" / path.name).write_bytes(path.read_bytes())
+    assert main(["robustness", "--config", str(config), "--out", str(copy), "--resume", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["resumed_cells"] == 2
+    assert (copy / "episodes.csv").read_bytes() == (out / "episodes.csv").read_bytes()
+
+
 def test_membership_heading_rms_grows_as_left_fin_efficiency_drops() -> None:
     cfg = load_robustness_config(
         None,
