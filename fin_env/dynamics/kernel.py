@@ -15,8 +15,8 @@ scalar, so the compiled code keeps them in registers. What makes it fast, withou
   water ν_r = ν exactly, and the current's rotation is skipped.
 - No array views, no allocation and no exception branch inside the substep loop: numba can then prune the
   reference counting of the array arguments of ``tabulated_derivative``, which was half the cost of a substep.
-- ``tabulated_derivative`` is inlined into the RK4 loop (as ``lanes._lane_derivative`` is into the lanes' loop): a
-  call passed each of its five arrays as a seven-word structure four times a substep. ``Plant.step_cycle`` took
+- ``tabulated_derivative`` is inlined into the RK4 loop (as ``lane_derivative.lane_derivative`` is into the lanes'
+  loop): a call passed each of its five arrays as a seven-word structure four times a substep. ``Plant.step_cycle`` took
   11.9–12.6 µs against 13.9–16.7 µs called (medians of 15 × 2 000 cycles, three processes each).
 """
 
