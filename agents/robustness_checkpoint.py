@@ -15,6 +15,7 @@ you wrote (pickle runs code on load).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import pickle
@@ -50,7 +51,9 @@ def _policy_identity(label: str, task: str) -> str:
     return f"{name}:{_file_digest(path)}" if path.exists() else name
 
 
+@functools.cache
 def _code_digest() -> str:
+    """The source hash of ``fin_env``, ``baselines`` and ``agents``, read once per process (not once per cell)."""
     from fin_env._cache import SOURCE_ROOTS, source_hash
 
     return source_hash((*SOURCE_ROOTS, _AGENTS))
