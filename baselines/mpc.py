@@ -41,6 +41,7 @@ __all__ = [
     "MPCPolicy",
     "PlanResult",
     "SamplingPlanner",
+    "TASK_BUDGETS",
     "make_mpc_policy",
 ]
 
@@ -51,11 +52,23 @@ MPC_POLICIES = ("mpc", "mpc-oracle")  # the policy names ``load_policy`` and the
 # ten times the compiled tasks'): half the samples and one iteration fewer keep a solve within one fin cycle.
 HOOK_TASK_BUDGET: dict[str, int] = {"samples": 96, "iterations": 3}
 
+# Tasks whose manoeuvre outlasts the default horizon (H = 8 cycles, 3.2 s) plan twice as far ahead. Measured on the
+# grid's episodes (README, "Model-predictive reference"): Turn with the left fin at 0.2 needs most of its 180° turn in
+# view (episode 14 timed out at H = 8 and succeeded at H = 16; more samples or iterations also rescued it, at a higher
+# return cost), Waypoint with a buoyancy error needs the climb back to its waypoint's depth (success 0.2 → 0.6 on
+# seeds 0–4 at +0.1 N; K = 192 × 4 at H = 8 did not help). Both stay within one fin cycle (``fin-env bench --mpc``).
+TASK_BUDGETS: dict[str, dict[str, int]] = {
+    "TurnEnv": {"horizon": 16},
+    "HoverEnv": HOOK_TASK_BUDGET,
+    "WaypointEnv": {**HOOK_TASK_BUDGET, "horizon": 16},
+}
+
 
 class MPCConfig(StrictModel):
     """The planner's settings (the defaults solve a step within one fin cycle on 2 cores: ``fin-env bench --mpc``).
 
-    ``for_env`` gives the tasks scored in Python hooks the smaller ``HOOK_TASK_BUDGET`` unless the caller sets it.
+    ``for_env`` gives each task its budget (``TASK_BUDGETS``; a task scored in Python hooks that is not listed gets
+    the smaller ``HOOK_TASK_BUDGET``) unless the caller sets it.
     """
 
     samples: int = Field(default=192, ge=2, le=8192, description="K, action sequences per iteration, in [2, 8192].")
@@ -83,10 +96,11 @@ class MPCConfig(StrictModel):
 
     @classmethod
     def for_env(cls, env: gym.Env[Any, Any], source: str = "MPCConfig", **kwargs: Any) -> MPCConfig:
-        """``from_kwargs`` with the budget defaults of ``env``'s task (``HOOK_TASK_BUDGET`` for hook-scored tasks)."""
+        """``from_kwargs`` with the budget defaults of ``env``'s task (``TASK_BUDGETS``, see the class docstring)."""
         base = env.unwrapped
         hooks = isinstance(base, FinUUVEnv) and not base._scores_in_kernel
-        return cls.from_kwargs(source, **{**(HOOK_TASK_BUDGET if hooks else {}), **kwargs})
+        budget = TASK_BUDGETS.get(type(base).__name__, HOOK_TASK_BUDGET if hooks else {})
+        return cls.from_kwargs(source, **{**budget, **kwargs})
 
     @classmethod
     def from_kwargs(cls, source: str = "MPCConfig", **kwargs: Any) -> MPCConfig:

@@ -236,6 +236,30 @@ def test_hook_scored_tasks_get_the_smaller_budget_unless_set() -> None:
     assert MPCConfig.for_env(gym.make("FinUUV-Waypoint-v0"), samples=12).samples == 12
 
 
+def test_each_task_gets_its_budget_and_an_unlisted_hook_task_the_hook_budget() -> None:
+    from baselines.mpc import HOOK_TASK_BUDGET, TASK_BUDGETS
+    from fin_env.envs.waypoint import WaypointEnv
+
+    default = MPCConfig()
+    turn = MPCConfig.for_env(gym.make("FinUUV-Turn-v0"))
+    waypoint = MPCConfig.for_env(gym.make("FinUUV-Waypoint-v0"))
+    climb = MPCConfig.for_env(gym.make("FinUUV-Climb-v0"))
+    assert (turn.horizon, turn.samples) == (TASK_BUDGETS["TurnEnv"]["horizon"], default.samples)
+    assert turn.horizon > default.horizon == climb.horizon
+    assert (waypoint.horizon, waypoint.samples, waypoint.iterations) == (16, 96, 3)
+    assert MPCConfig.for_env(gym.make("FinUUV-Turn-v0"), horizon=5).horizon == 5
+
+    class MyWaypoint(WaypointEnv):  # a user's task with Python hooks, not in the table
+        pass
+
+    mine = MPCConfig.for_env(MyWaypoint())
+    assert (mine.samples, mine.iterations, mine.horizon) == (
+        HOOK_TASK_BUDGET["samples"],
+        HOOK_TASK_BUDGET["iterations"],
+        default.horizon,
+    )
+
+
 def test_a_rollout_that_ends_in_success_keeps_the_bonus_for_the_cycles_it_no_longer_flies() -> None:
     """Turn ends on success: settling must not earn less bonus than hovering near the target without settling."""
     base = gym.make("FinUUV-Turn-v0").unwrapped
