@@ -1,13 +1,14 @@
 """Batched rollouts of K fin-action sequences on the package's own plant, scored with the task's own reward.
 
 ``RolloutModel`` is what a sampling planner (``baselines.mpc``) asks "what would these K action sequences earn from
-here?". It owns one ``BatchPlant`` of K vehicles and, per call, runs for each of the H cycles of the horizon:
+here?". It owns one ``BatchPlant`` of K vehicles and, per call, runs:
 
-- the env's actuator path on every rollout's action (``vector.command_row``: clip to [−1, 1], stuck fins hold their
-  command, per-fin memberships and bias β = a·β_max + offset; an actuator delay shifts the commands through the
-  env's queue, as ``FinUUVVectorEnv._delayed_commands`` does), for all K·H rows in one compiled call;
-- one ``BatchPlant.step_cycle`` over the K vehicles (the package's plant kernels; no second copy of the physics);
-- the true navigation rows and failure codes (``rows.truth_row``, ``rows.physical_failure``);
+- the env's actuator path on every rollout's action of every cycle (``vector.command_row``: clip to [−1, 1], stuck
+  fins hold their command, per-fin memberships and bias β = a·β_max + offset; an actuator delay shifts the commands
+  through the env's queue, as ``FinUUVVectorEnv._delayed_commands`` does), for all K·H rows in one compiled call;
+- one call of the batched plant for the whole horizon (``_rollout_cycles``: each block of vehicles flies its H cycles
+  with the plant's own block kernel, ``lanes.lane_block``, that ``BatchPlant.step_cycle`` runs; no second copy of the
+  physics), writing the true navigation rows and failure codes (``rows.truth_row``, ``rows.physical_failure``);
 
 then scores every rollout with the task's own reward: the compiled task kernels (``task_kernels.task_step_row``,
 Straight, Turn, Climb) or, for the tasks with Python reward hooks (Hover, Waypoint), those hooks on a scratch copy
@@ -25,9 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from fin_env._compile import jit
+from fin_env._compile import jit, prange
 from fin_env.degradation import ActiveDegradation
 from fin_env.dynamics.batch import BatchPlant
+from fin_env.dynamics.lanes import LANES, lane_block, n_lane_blocks
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, STATE_DIM, pack_params
 from fin_env.dynamics.rigid_body import quaternion_from_euler
 from fin_env.envs.base import Commands, FinUUVEnv, split_command
@@ -181,20 +183,39 @@ def _split_rows(
         split_command(command[v], bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
 
 
-@jit
-def _truth_rows(
-    states: np.ndarray,
-    record_x: np.ndarray,
+@jit(parallel=True)
+def _rollout_cycles(
+    plant: tuple[Any, ...],
+    thrust: np.ndarray,
+    lift: np.ndarray,
+    bias: np.ndarray,
     cycle_s: float,
     max_attitude_rad: float,
     max_depth_m: float,
     truth: np.ndarray,
     failure: np.ndarray,
 ) -> None:
-    """Every vehicle's true navigation row and failure code after a cycle."""
-    for v in range(states.shape[0]):
-        truth_row(states[v], record_x[v], cycle_s, truth[v])
-        failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
+    """H fin cycles of every vehicle of ``plant`` (``BatchPlant.lane_arguments``) in one parallel loop over its blocks.
+
+    Each block of ``LANES`` vehicles flies all H cycles while its state is in cache: per cycle it latches its rows of
+    ``thrust``, ``lift``, ``bias`` (H, K, n_fins) into the plant's command arrays, integrates the cycle with
+    ``lanes.lane_block`` (what ``BatchPlant.step_cycle`` runs), then writes each vehicle's true navigation row and
+    failure code into ``truth`` (H, K, N_NAV) and ``failure`` (H, K). The numbers are those of H ``step_cycle`` calls.
+    """
+    thrust_now, lift_now, bias_now, states, record_x = plant[1], plant[2], plant[3], plant[7], plant[12]
+    per_vehicle = np.empty((0, 0, 0))  # no lane record: the block writes the plant's record_x and record_xdot
+    for b in prange(n_lane_blocks(states.shape[0])):
+        v0 = b * LANES
+        v1 = min(states.shape[0], v0 + LANES)
+        for h in range(thrust.shape[0]):
+            for v in range(v0, v1):
+                thrust_now[v, :] = thrust[h, v]
+                lift_now[v, :] = lift[h, v]
+                bias_now[v, :] = bias[h, v]
+            lane_block(b, plant, per_vehicle)
+            for v in range(v0, v1):
+                truth_row(states[v], record_x[v], cycle_s, truth[h, v])
+                failure[h, v] = physical_failure(states[v], truth[h, v], max_attitude_rad, max_depth_m)
 
 
 @jit
@@ -324,6 +345,7 @@ class RolloutModel:
         self._applied = np.zeros((rows, self.action_dim))
         self._command = np.zeros((rows, self.action_dim))
         self._thrust, self._lift, self._bias = np.zeros((rows, nf)), np.zeros((rows, nf)), np.zeros((rows, nf))
+        self._buffers = tuple(np.zeros((n_rollouts, nf)) for _ in range(3))  # the plant's per-cycle commands
         self.rollouts = 0  # vehicle rollouts run so far (the bench's rollouts per second)
         self.met = np.zeros((n_rollouts, horizon))  # the last ``rewards`` call's cycles meeting the success condition
 
@@ -371,18 +393,15 @@ class RolloutModel:
         bias = self._bias.reshape(horizon, k, nf)
         efficiency = np.ascontiguousarray(np.broadcast_to(start.degradation.efficiency, (k, nf)), dtype=np.float64)
         truth, failure = np.zeros((horizon, k, N_NAV)), np.zeros((horizon, k), dtype=np.int64)
-        env = self.env
-        for h in range(horizon):
-            self.plant.step_cycle(thrust[h], lift[h], bias[h], efficiency)
-            _truth_rows(
-                self.plant.states,
-                self.plant.record_x,
-                self.cycle_s,
-                env.max_attitude_rad,
-                env.max_depth_m,
-                truth[h],
-                failure[h],
-            )
+        env, plant = self.env, self.plant
+        # one call of the batched plant for the whole horizon; the command buffers it latches each cycle into
+        buffers = self._buffers
+        plant_tuple = plant.lane_arguments(buffers[0], buffers[1], buffers[2], efficiency)
+        _rollout_cycles(
+            plant_tuple, thrust, lift, bias, self.cycle_s, env.max_attitude_rad, env.max_depth_m, truth, failure
+        )
+        for _ in range(horizon):
+            plant.advance_clock()
         self.rollouts += k
         return truth, failure, self._applied.reshape(horizon, k, self.action_dim).copy()
 

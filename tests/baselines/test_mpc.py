@@ -77,6 +77,40 @@ def test_oracle_rollouts_earn_what_the_env_pays(env_id: str, degradation: object
         assert ended[k] in ((len(paid) - 1, -len(paid)) if len(paid) < 4 else (3, -4, 4))
 
 
+@pytest.mark.parametrize("env_id", ["FinUUV-Turn-v0", "FinUUV-Hover-v0"])
+def test_one_rollout_call_flies_what_a_cycle_by_cycle_batched_plant_flies_bit_for_bit(env_id: str) -> None:
+    """The horizon in one plant call (``_rollout_cycles``) against ``BatchPlant.step_cycle`` once per cycle."""
+    from fin_env.dynamics.batch import BatchPlant
+    from fin_env.dynamics.lanes import LANES
+    from fin_env.envs.rows import N_NAV, physical_failure, truth_row
+
+    fin = "front_left" if env_id == "FinUUV-Hover-v0" else "left"
+    env = started(env_id, degradation=[{"kind": "fin_efficiency", "fin": fin, "efficiency": 0.5}])
+    base = env.unwrapped
+    k, horizon = 2 * LANES + 3, 5  # two full lane blocks and a partial one
+    model = RolloutModel(base, n_rollouts=k, horizon=horizon)
+    start = oracle_start(base)
+    actions = np.random.default_rng(1).uniform(-1.5, 1.5, (k, horizon, base.action_space.shape[0]))
+    actions[3, 2:] = 1.0  # one rollout pushed hard (towards a failure code)
+    truth, failure, _ = model.simulate(start, actions)
+
+    reference = BatchPlant(base.vehicle, k)
+    reference.params = np.tile(start.params, (k, 1))
+    reference.states[:] = start.state
+    thrust, lift, bias = (a.reshape(horizon, k, -1) for a in (model._thrust, model._lift, model._bias))
+    efficiency = np.tile(start.degradation.efficiency, (k, 1))
+    row = np.empty(N_NAV)
+    for h in range(horizon):
+        reference.step_cycle(thrust[h], lift[h], bias[h], efficiency)
+        for v in range(k):
+            truth_row(reference.states[v], reference.record_x[v], reference.cycle_s, row)
+            assert np.array_equal(row, truth[h, v], equal_nan=True), (h, v)
+            code = physical_failure(reference.states[v], row, base.max_attitude_rad, base.max_depth_m)
+            assert code == failure[h, v], (h, v)
+    assert np.array_equal(reference.states, model.plant.states)
+    assert np.allclose(model.plant.time_s, reference.time_s)
+
+
 def test_the_nominal_model_ignores_the_degradation_the_oracle_knows() -> None:
     env = started("FinUUV-Straight-v0", degradation=DEGRADED)
     base = env.unwrapped
