@@ -64,17 +64,22 @@ class Estimate:
 
 
 def estimate_from_row(row: np.ndarray, with_accel: bool = True) -> Estimate:
-    """The ``Estimate`` view of a navigation row (copies)."""
+    """The ``Estimate`` view of a navigation row (copies).
+
+    The scalars come from one ``tolist`` (the same Python floats as ``float(row[i])``, in a third of the time: the
+    reward hooks of the MPC rollouts build two of these per rollout cycle).
+    """
+    v = row.tolist()
     return Estimate(
-        roll=float(row[NAV_ROLL]),
-        pitch=float(row[NAV_PITCH]),
-        heading=float(row[NAV_HEADING]),
-        roll_rate=float(row[NAV_P]),
-        pitch_rate=float(row[NAV_Q]),
-        yaw_rate=float(row[NAV_R]),
-        depth=float(row[NAV_DEPTH]),
-        depth_rate=float(row[NAV_DEPTH_RATE]),
-        speed=float(row[NAV_SPEED]),
+        roll=v[NAV_ROLL],
+        pitch=v[NAV_PITCH],
+        heading=v[NAV_HEADING],
+        roll_rate=v[NAV_P],
+        pitch_rate=v[NAV_Q],
+        yaw_rate=v[NAV_R],
+        depth=v[NAV_DEPTH],
+        depth_rate=v[NAV_DEPTH_RATE],
+        speed=v[NAV_SPEED],
         position_ned=row[NAV_POS : NAV_POS + 3].copy(),
         accel=row[NAV_ACCEL : NAV_ACCEL + 3].copy() if with_accel else None,
     )
