@@ -11,6 +11,9 @@ The aggregate over cells is the interquartile mean (IQM, the mean of the middle 
 of every episode's normalised score, with a stratified bootstrap interval: each resample draws every cell's
 episodes with replacement within that cell (the cells are the strata), as rliable (Agarwal et al., 2021) does, here
 with ``scipy.stats.trim_mean`` and a seeded NumPy generator.
+
+A score of 100 means "as good as the ceiling" only where the ceiling is one: ``ceiling_check`` says, per cell,
+whether the ceiling's mean return and success rate are at least the reference controller's.
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ __all__ = [
     "NORMALISED_METRICS",
     "aggregate_scores",
     "can_normalise",
+    "ceiling_check",
+    "ceiling_csv",
+    "ceiling_markdown",
     "iqm",
     "normalised_csv",
     "normalised_markdown",
@@ -247,3 +253,91 @@ def normalised_csv(scores: Sequence[dict[str, Any]], metrics: Sequence[str] = NO
 
     columns = ["policy", "task", "degradation", "severity", *(f"{m}_score" for m in metrics)]
     return rows_to_csv(scores, columns)
+
+
+CEILING_COLUMNS = (
+    "task",
+    "degradation",
+    "severity",
+    "reference_return",
+    "ceiling_return",
+    "return_ok",
+    "reference_success",
+    "ceiling_success",
+    "success_ok",
+    "met",
+)
+
+
+def ceiling_check(rows: Sequence[dict[str, Any]], reference: str, ceiling: str = CEILING) -> list[dict[str, Any]]:
+    """Per cell where both ran: is the ceiling's mean return and success rate at least the reference's?
+
+    Returns:
+        Rows of ``CEILING_COLUMNS`` in first-seen cell order: the two policies' cell means of ``return`` and
+        ``success``, ``return_ok`` and ``success_ok`` (ceiling ≥ reference, exactly, on the means) and ``met``
+        (both).
+    """
+    cells = _by_cell(rows)
+    out = []
+    for (policy, key), group in cells.items():
+        other = cells.get((ceiling, key))
+        if policy != reference or other is None:
+            continue
+        ref_return = float(np.mean([float(r["return"]) for r in group]))
+        top_return = float(np.mean([float(r["return"]) for r in other]))
+        ref_success = float(np.mean([float(r["success"]) for r in group]))
+        top_success = float(np.mean([float(r["success"]) for r in other]))
+        return_ok, success_ok = top_return >= ref_return, top_success >= ref_success
+        out.append(
+            {
+                "task": key[0],
+                "degradation": key[1],
+                "severity": key[2],
+                "reference_return": ref_return,
+                "ceiling_return": top_return,
+                "return_ok": return_ok,
+                "reference_success": ref_success,
+                "ceiling_success": top_success,
+                "success_ok": success_ok,
+                "met": return_ok and success_ok,
+            }
+        )
+    return out
+
+
+def ceiling_markdown(checks: Sequence[dict[str, Any]], reference: str, ceiling: str = CEILING) -> list[str]:
+    """The report's section: in how many cells the ceiling is one, per task, and every cell where it is not."""
+    met = sum(c["met"] for c in checks)
+    lines = [
+        f"## Is `{ceiling}` the ceiling? Return and success at least `{reference}`'s",
+        "",
+        f"Met in **{met} of {len(checks)} cells** (cell means; "
+        + ", ".join(
+            f"{task} {sum(c['met'] for c in checks if c['task'] == task)}/{sum(c['task'] == task for c in checks)}"
+            for task in dict.fromkeys(c["task"] for c in checks)
+        )
+        + ").",
+        "",
+    ]
+    short = [c for c in checks if not c["met"]]
+    if short:
+        lines += [
+            f"| task | degradation | severity | return `{reference}` / `{ceiling}` | success `{reference}` / "
+            f"`{ceiling}` |",
+            "|---|---|---|---|---|",
+        ]
+        for c in short:
+            sev = c["severity"] if isinstance(c["severity"], str) else f"{c['severity']:g}"
+            lines.append(
+                f"| {c['task']} | {c['degradation']} | {sev} | {c['reference_return']:.2f} / {c['ceiling_return']:.2f}"
+                f" | {c['reference_success']:.2f} / {c['ceiling_success']:.2f} |"
+            )
+        lines.append("")
+    return lines
+
+
+def ceiling_csv(checks: Sequence[dict[str, Any]]) -> str:
+    """The per-cell ceiling check as CSV text (``ceiling.csv``)."""
+    from agents.robustness_cells import rows_to_csv
+
+    return rows_to_csv(checks, CEILING_COLUMNS)

@@ -54,6 +54,7 @@ from agents.robustness_grid import (
     build_cells,
     check_policies,
     evaluation_seeds,
+    format_severity,
     load_robustness_config,
     resolve_policy_name,
 )
@@ -270,7 +271,9 @@ def run_robustness(
     Returns:
         ``rows, cells, policies, tasks, episodes_per_cell, seeds, jobs, backend, wall_time_s``, the paths
         ``csv, summary_csv, trajectories_csv, report, config, figures`` and ``verdicts`` (per policy after the
-        first, ``agents.acceptance.grid_verdict``: cells passed, strictly better, failing cells, pass).
+        first, ``agents.acceptance.grid_verdict``: cells passed, strictly better, failing cells, pass); with
+        ``mpc-oracle`` after the first policy ``ceiling_cells_met``, ``ceiling_cells`` and ``ceiling_short`` (the
+        cells where its return or success is below the first policy's).
     """
     from agents.robustness_report import write_report
     from fin_env.trajectory import atomic_write_text
@@ -311,5 +314,12 @@ def run_robustness(
         "report": str(written["report"]),
         "figures": [str(p) for p in written["figures"]],
         "verdicts": grid_verdict(written["verdicts"]),
+        **(_ceiling_summary(written["ceiling"]) if written["ceiling"] else {}),
         **({"recordings": str(record_dir)} if record_dir is not None else {}),
     }
+
+
+def _ceiling_summary(checks: list[dict[str, Any]]) -> dict[str, Any]:
+    """The JSON keys of the ceiling check: cells met, cells checked, the cells short of it."""
+    short = [f"{c['task']} {c['degradation']} {format_severity(c['severity'])}" for c in checks if not c["met"]]
+    return {"ceiling_cells_met": sum(c["met"] for c in checks), "ceiling_cells": len(checks), "ceiling_short": short}

@@ -182,6 +182,7 @@ def _markdown(
     figures: list[Path],
     cell_verdicts: list[dict[str, Any]],
     normalised: Sequence[str] = (),
+    ceiling: Sequence[str] = (),
 ) -> str:
     from agents.robustness_grid import build_cells, evaluation_seeds
 
@@ -260,7 +261,7 @@ def _markdown(
             lines.append("")
     if cell_verdicts:
         lines += _verdict_markdown(grid, cell_verdicts)
-    lines += [*normalised, "## Figures", ""]
+    lines += [*normalised, *ceiling, "## Figures", ""]
     for figure in figures:
         lines += [f"![{figure.stem}]({figure.name})", ""]
     lines += [
@@ -274,6 +275,11 @@ def _markdown(
         "- `config.yaml`: the grid that ran.",
         *(["- `verdicts.csv`: every cell's non-inferiority verdict, criterion by criterion."] if cell_verdicts else []),
         *(["- `normalised.csv`: every policy's normalised scores per cell."] if normalised else []),
+        *(
+            ["- `ceiling.csv`: per cell, `mpc-oracle`'s return and success against the first policy's."]
+            if ceiling
+            else []
+        ),
         "",
     ]
     return "\n".join(lines)
@@ -453,11 +459,13 @@ def write_report(grid: GridResult, out: Path) -> dict[str, Any]:
     per cell (``agents.acceptance``).
 
     With ``random`` and ``mpc-oracle`` among the policies also ``normalised.csv``, ``normalised.png`` and the
-    report's normalised-score section (``agents.normalised``).
+    report's normalised-score section (``agents.normalised``); with ``mpc-oracle`` after the first policy also
+    ``ceiling.csv`` and a section on whether its return and success are at least the first policy's in every cell.
 
     Returns:
         ``{"summary_csv": Path, "report": Path, "figures": [Path, ...], "summary": rows, "paired": rows,
-        "verdicts": rows, "normalised": rows, "normalised_aggregates": {metric: {policy: IQM, CI, ...}}}``.
+        "verdicts": rows, "normalised": rows, "normalised_aggregates": {metric: {policy: IQM, CI, ...}},
+        "ceiling": rows}``.
     """
     from agents.robustness_cells import rows_to_csv
     from fin_env.trajectory import atomic_write_text
@@ -475,8 +483,10 @@ def write_report(grid: GridResult, out: Path) -> dict[str, Any]:
     for task in config.tasks:
         figures.append(plot_trajectories(grid, task, out / f"trajectories_{_slug(task)}.png"))
     normalised, scores, aggregates = _normalised(grid, out, figures)
+    ceiling, ceiling_lines = _ceiling(grid, out)
     atomic_write_text(out / "summary.csv", _summary_csv(summary))
-    atomic_write_text(out / "report.md", _markdown(grid, summary, paired, figures, cell_verdicts, normalised))
+    report = _markdown(grid, summary, paired, figures, cell_verdicts, normalised, ceiling_lines)
+    atomic_write_text(out / "report.md", report)
     return {
         "summary_csv": out / "summary.csv",
         "report": out / "report.md",
@@ -486,6 +496,7 @@ def write_report(grid: GridResult, out: Path) -> dict[str, Any]:
         "verdicts": cell_verdicts,
         "normalised": scores,
         "normalised_aggregates": aggregates,
+        "ceiling": ceiling,
     }
 
 
@@ -514,3 +525,16 @@ def _normalised(
     figures.append(plot_normalised(scores, config.degradations, config.policies, "return", out / "normalised.png"))
     lines = normalised_markdown(scores, aggregates, config.policies, f"{b.confidence:.0%}")
     return lines, scores, aggregates
+
+
+def _ceiling(grid: GridResult, out: Path) -> tuple[list[dict[str, Any]], list[str]]:
+    """With ``mpc-oracle`` among the policies after the first: ``ceiling.csv`` and the report's section."""
+    from agents.normalised import CEILING, ceiling_check, ceiling_csv, ceiling_markdown
+    from fin_env.trajectory import atomic_write_text
+
+    reference = grid.config.policies[0]
+    if CEILING not in grid.config.policies or reference == CEILING:
+        return [], []
+    checks = ceiling_check(grid.rows, reference)
+    atomic_write_text(out / "ceiling.csv", ceiling_csv(checks))
+    return checks, ceiling_markdown(checks, reference)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from agents.normalised import aggregate_scores, can_normalise, iqm, normalised_scores
+from agents.normalised import aggregate_scores, can_normalise, ceiling_check, iqm, normalised_scores
 from agents.robustness import CSV_COLUMNS, GridResult, RobustnessConfig
 from agents.robustness_report import write_report
 
@@ -115,3 +115,21 @@ def test_report_has_the_normalised_section_csv_and_plot(tmp_path: Path) -> None:
     assert (tmp_path / "normalised.png").stat().st_size > 0
     assert "membership,FinUUV-Straight-v0,eff,1,50" in (tmp_path / "normalised.csv").read_text()
     assert written["normalised_aggregates"]["return"]["membership"]["cells"] == 1
+    # the ceiling check: the oracle's −10 beats the controller's −55 at 1.0, its −100 loses to −80 at 0.5
+    assert "Met in **1 of 2 cells** (cell means; FinUUV-Straight-v0 1/2)" in report
+    assert "| FinUUV-Straight-v0 | eff | 0.5 | -80.00 / -100.00 | 1.00 / 1.00 |" in report
+    assert [c["met"] for c in written["ceiling"]] == [True, False]
+    assert "FinUUV-Straight-v0,eff,0.5,-80" in (tmp_path / "ceiling.csv").read_text()
+
+
+def test_ceiling_check_compares_the_cell_means_of_return_and_success() -> None:
+    table = rows()
+    for r in table:  # the oracle loses one episode's success at severity 1.0: 0.5 against the controller's 1.0
+        if r["policy"] == "mpc-oracle" and r["severity"] == 1.0 and r["episode"] == 1:
+            r["success"] = 0
+    by_severity = {c["severity"]: c for c in ceiling_check(table, "membership")}
+    assert by_severity[1.0]["return_ok"] and not by_severity[1.0]["success_ok"] and not by_severity[1.0]["met"]
+    assert by_severity[1.0]["ceiling_success"] == 0.5 and by_severity[1.0]["reference_return"] == -55.0
+    assert not by_severity[0.5]["return_ok"] and by_severity[0.5]["success_ok"]
+    assert ceiling_check(table, "random", ceiling="membership")[0]["met"]  # −55 ≥ −100, success 1 ≥ 1
+    assert ceiling_check([r for r in table if r["policy"] != "mpc-oracle"], "membership") == []
