@@ -197,7 +197,7 @@ def run_grid(
             if done is None or len(done.rows) != per_cell:
                 todo.append(job)
             else:
-                results.append(done)
+                results.append(_placed(done, job))
                 bar.update(per_cell)
     partial: dict[tuple[int, int, int], CellResult] = {}  # a cell's batches until all its episodes are in
     try:
@@ -219,6 +219,17 @@ def run_grid(
     for r in results:  # a cell split into batches: only the batch with the representative episode has traces
         traces.setdefault((r.cell.task, r.cell.degradation, r.cell.severity), {}).update(r.traces)
     return GridResult(config, rows, traces, time.perf_counter() - start, len(job_list) - len(todo))
+
+
+def _placed(done: CellResult, job: _CellJob) -> CellResult:
+    """A checkpointed cell, put in its place in the grid that runs now.
+
+    A cell keeps its key in a grid of other tasks or sweeps (a run over some tasks resumed into the whole grid), but
+    its rows sort by the cell's place in this grid.
+    """
+    for row in done.rows:
+        row["_order"] = (row["_order"][0], *job.cell.order, row["_order"][-1])  # (policy, cell, episode)
+    return CellResult(job.cell, done.rows, done.traces)
 
 
 # --------------------------------------------------------------------------------------------------------------------

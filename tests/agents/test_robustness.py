@@ -273,6 +273,23 @@ def test_a_stopped_run_resumes_from_its_checkpoints_with_the_same_result(
         run_grid(cfg, resume=True)
 
 
+def test_cells_of_a_smaller_grid_resume_into_their_place_in_the_whole_grid(
+    small_run: tuple[Path, Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    """A run over the severe cell only (its first cell there) resumed into the whole grid: same rows, same order."""
+    config, out, _ = small_run
+    cfg = load_robustness_config(config)
+    severe = RobustnessConfig.model_validate(
+        {**SMALL, "degradations": [{**SMALL["degradations"][0], "severities": [0.2]}]}
+    )
+    folder = tmp_path / "cells"
+    run_grid(severe, checkpoint_dir=folder)
+    whole = run_grid(cfg, checkpoint_dir=folder, resume=True)
+    assert whole.resumed_cells == 1
+    assert rows_to_csv(whole.rows) == (out / "episodes.csv").read_text()
+    assert traces_to_csv(whole) == (out / "trajectories.csv").read_text()
+
+
 def test_cli_resume_of_a_finished_run_flies_nothing_and_writes_the_same_csv(
     small_run: tuple[Path, Path, dict[str, Any]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
