@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.robustness_grid import format_severity
+
 __all__ = [
     "CEILING",
     "FLOOR",
@@ -242,8 +244,7 @@ def normalised_markdown(
     for task, degradation, severity in seen:
         values = [table.get((p, task, degradation, severity)) for p in policies]
         text = [("—" if v is None else _score(v[f"{metrics[0]}_score"])) for v in values]
-        sev = severity if isinstance(severity, str) else f"{severity:g}"
-        lines.append(f"| {task} | {degradation} | {sev} | " + " | ".join(text) + " |")
+        lines.append(f"| {task} | {degradation} | {format_severity(severity)} | " + " | ".join(text) + " |")
     return [*lines, ""]
 
 
@@ -327,9 +328,9 @@ def ceiling_markdown(checks: Sequence[dict[str, Any]], reference: str, ceiling: 
             "|---|---|---|---|---|",
         ]
         for c in short:
-            sev = c["severity"] if isinstance(c["severity"], str) else f"{c['severity']:g}"
             lines.append(
-                f"| {c['task']} | {c['degradation']} | {sev} | {c['reference_return']:.2f} / {c['ceiling_return']:.2f}"
+                f"| {c['task']} | {c['degradation']} | {format_severity(c['severity'])} | "
+                f"{c['reference_return']:.2f} / {c['ceiling_return']:.2f}"
                 f" | {c['reference_success']:.2f} / {c['ceiling_success']:.2f} |"
             )
         lines.append("")
