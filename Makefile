@@ -13,6 +13,7 @@ $(BIN)/python:
 $(STAMP): $(BIN)/python pyproject.toml requirements-torch.txt
 	$(BIN)/pip install --quiet -r requirements-torch.txt
 	$(BIN)/pip install --quiet -e ".[dev]"
+	$(BIN)/fin-env compile  # the kernels compiled ahead of time into fin_env/_prebuilt (agents/prebuild.py)
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -36,6 +37,6 @@ type: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/fin-env bench --json
 
-clean:  # also numba's cache of our kernels (fin_env/__pycache__/numba, see fin_env/_cache.py)
-	rm -rf $(VENV) build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache
+clean:  # also numba's cache of our kernels (fin_env/__pycache__/numba) and the prebuilt ones (see fin_env/_cache.py)
+	rm -rf $(VENV) build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache fin_env/_prebuilt
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -16,20 +16,41 @@ each entry to a temporary file and renames it, so concurrent writers are safe.
 The cache root is ``$NUMBA_CACHE_DIR`` when set, else ``fin_env/__pycache__/numba`` in the installed tree (removed
 by ``make clean`` with the other ``__pycache__`` folders), else, when that is not writable, a ``fin-env-numba``
 folder under ``$XDG_CACHE_HOME`` (``~/.cache``). Functions of other packages keep numba's own locators.
+
+**Compiled ahead of time.** ``fin-env compile`` (run by ``make install``; ``agents.prebuild``) compiles the kernels
+that the envs, the native vector env, the controller and the paper table use into ``fin_env/_prebuilt/<source hash>``
+inside the installed package. A process whose cache directory has not been seeded yet copies those entries into it
+before its first compile (once per cache directory; entries it already has are kept), so a new cache (a CI run, a
+``SubprocVecEnv`` or Ray worker with its own ``NUMBA_CACHE_DIR``, a user's first step) starts with machine code
+instead of compiling it. The prebuilt entries are keyed like any other: a tree whose sources differ has another hash
+and never reads them, and numba itself recompiles an entry built for another CPU. ``FIN_ENV_PREBUILT=0`` ignores
+them (``fin-env bench --cold`` uses it to time the compile from nothing).
 """
 
 from __future__ import annotations
 
 import functools
+import glob
 import hashlib
 import os
+import shutil
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SOURCE_ROOTS", "cache_dir", "install_cache_locator", "source_hash"]
+__all__ = [
+    "PREBUILT_ROOT",
+    "SOURCE_ROOTS",
+    "cache_dir",
+    "install_cache_locator",
+    "prebuilt_dir",
+    "seed_from_prebuilt",
+    "source_hash",
+]
 
 _TREE = Path(__file__).resolve().parent.parent
 SOURCE_ROOTS = tuple(p for p in (_TREE / "fin_env", _TREE / "baselines") if p.is_dir())
+PREBUILT_ROOT = _TREE / "fin_env" / "_prebuilt"  # written by ``fin-env compile``; read-only at run time
+_SEEDED = ".seeded"  # marker: this cache directory has taken the prebuilt entries (or there were none to take)
 
 
 def source_hash(roots: tuple[Path, ...] = SOURCE_ROOTS, salt: str = "") -> str:
@@ -75,6 +96,43 @@ def cache_dir() -> Path:
     return _cache_root() / _this_tree_hash()
 
 
+def prebuilt_dir() -> Path:
+    """Where ``fin-env compile`` puts this tree's machine code: ``PREBUILT_ROOT / <source hash>``."""
+    return PREBUILT_ROOT / _this_tree_hash()
+
+
+def seed_from_prebuilt(target: Path | None = None, source: Path | None = None) -> int:
+    """Copy prebuilt entries from ``source`` (default ``prebuilt_dir()``) into ``target`` (default ``cache_dir()``).
+
+    A function's entries (its index ``.nbi`` and data ``.nbc`` files) are copied only where ``target`` has no index
+    for that function, so nothing compiled or loaded there before is replaced. Each file goes to a temporary name
+    first and is renamed into place, the data before the index that names it (processes that seed the same
+    directory at once each write whole files). A marker file then keeps ``target`` from being seeded again.
+
+    Returns:
+        How many functions' entries were copied (0 when ``source`` does not exist or ``target`` was seeded before).
+    """
+    target = cache_dir() if target is None else target
+    source = prebuilt_dir() if source is None else source
+    if not source.is_dir() or (target / _SEEDED).exists():
+        return 0
+    copied = 0
+    for index in sorted(source.rglob("*.nbi")):
+        folder = target / index.parent.relative_to(source)
+        if (folder / index.name).exists():
+            continue
+        folder.mkdir(parents=True, exist_ok=True)
+        stem = index.name[: -len(".nbi")]
+        for entry in [*index.parent.glob(f"{glob.escape(stem)}.*.nbc"), index]:
+            partial = folder / f".{entry.name}.{os.getpid()}.tmp"
+            shutil.copyfile(entry, partial)
+            os.replace(partial, folder / entry.name)
+        copied += 1
+    target.mkdir(parents=True, exist_ok=True)
+    (target / _SEEDED).touch()
+    return copied
+
+
 def _ours(py_file: str) -> Path | None:
     """``py_file`` relative to the tree when it lies in one of ``SOURCE_ROOTS``, else None."""
     path = Path(py_file).resolve()
@@ -114,3 +172,5 @@ def install_cache_locator() -> None:
             return super().from_function(py_func, py_file)
 
     classes.insert(0, SourceHashCacheLocator)
+    if os.environ.get("FIN_ENV_PREBUILT", "1") not in ("0", "false", "no") and _writable(cache_dir()):
+        seed_from_prebuilt()

@@ -12,6 +12,12 @@ temporary directory:
 - ``cold_paper_s``: the paper's acceptance table (``agents.paper.paper_table``), from its own empty cache;
 - ``pendulum_cold_s``: import Gymnasium, ``gym.make("Pendulum-v1")``, reset and one step: the reference.
 
+The empty cache is seeded, as every new cache is, from the machine code ``fin-env compile`` built into the package at
+install time (``fin_env._cache.seed_from_prebuilt``): ``prebuilt`` says whether there was any for this source tree
+(``prebuilt_functions``, how many functions), so these figures are what a new process of an installed tree meets.
+``prebuilt=False`` (``fin-env bench --cold --no-prebuilt``) sets ``FIN_ENV_PREBUILT=0`` instead: every function is
+compiled from nothing, as on a tree without ``fin-env compile`` or after an edit of any source file.
+
 Each is the median over ``runs`` repetitions (each with its own fresh processes and caches). ``compile_s`` lists the
 compile time of every compiled function of the first-step-and-vector script (of the last run), largest first:
 numba's ``numba:compile`` events, each function's time excluding the functions compiled inside it (a caller
@@ -130,13 +136,17 @@ def _name(dispatcher: Any) -> str:
     return f"{func.__module__}.{func.__qualname__}"
 
 
-def run_script(script: str, cache_dir: str, timeout_s: float = 1800.0) -> tuple[float, dict[str, Any]]:
+def run_script(
+    script: str, cache_dir: str, timeout_s: float = 1800.0, prebuilt: bool = True
+) -> tuple[float, dict[str, Any]]:
     """Run ``script`` in a fresh ``python -c`` with ``NUMBA_CACHE_DIR=cache_dir``: (spawn time, its last JSON line).
+
+    ``prebuilt=False`` runs it with ``FIN_ENV_PREBUILT=0``: the new cache is not seeded from ``fin-env compile``'s.
 
     Raises:
         RuntimeError: if the script fails (its standard error is in the message) or runs out of time.
     """
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, FIN_ENV_PREBUILT="1" if prebuilt else "0")
     spawned = time.time()
     try:
         done = subprocess.run(
@@ -149,11 +159,11 @@ def run_script(script: str, cache_dir: str, timeout_s: float = 1800.0) -> tuple[
     return spawned, json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def _one_run(paper: bool) -> dict[str, Any]:
+def _one_run(paper: bool, prebuilt: bool) -> dict[str, Any]:
     result: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="fin-env-cold-") as cache:
         for phase in ("cold", "warm"):
-            spawned, out = run_script(STEP_SCRIPT, cache)
+            spawned, out = run_script(STEP_SCRIPT, cache, prebuilt=prebuilt)
             result[f"{phase}_first_step_s"] = out["t_step"] - spawned
             result[f"{phase}_first_vector_step_s"] = out["t_vector"] - out["t_step"]
             if phase == "cold":
@@ -164,28 +174,42 @@ def _one_run(paper: bool) -> dict[str, Any]:
         result["pendulum_cold_s"] = out["t_done"] - spawned
     if paper:
         with tempfile.TemporaryDirectory(prefix="fin-env-cold-") as cache:
-            spawned, out = run_script(PAPER_SCRIPT, cache)
+            spawned, out = run_script(PAPER_SCRIPT, cache, prebuilt=prebuilt)
             result["cold_paper_s"] = out["t_done"] - spawned
             result["paper_compile_s"] = out["compile_s"]
             result["paper_rows_passed"] = out["passed"]
     return result
 
 
-def bench_cold(runs: int = 3, paper: bool = True, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def bench_cold(
+    runs: int = 3, paper: bool = True, progress: Callable[[str], None] | None = None, prebuilt: bool = True
+) -> dict[str, Any]:
     """The ``fin-env bench --cold`` figures (see the module docstring): medians over ``runs`` runs.
+
+    Args:
+        runs: fresh-process repetitions (each with its own empty caches).
+        paper: also time the paper table's cold start.
+        progress: called with a line before each run.
+        prebuilt: seed each new cache from ``fin-env compile``'s machine code, as every process does; False
+            compiles everything from nothing (``FIN_ENV_PREBUILT=0``).
 
     Returns:
         The median of every ``*_s`` figure, ``runs`` (every run's figures, without compile lists), ``n_runs``,
-        ``compile_s`` / ``paper_compile_s`` of the last run (seconds per function, largest first) and
-        ``compile_total_s`` / ``paper_compile_total_s`` (their sums).
+        ``compile_s`` / ``paper_compile_s`` of the last run (seconds per function, largest first),
+        ``compile_total_s`` / ``paper_compile_total_s`` (their sums), ``prebuilt`` (whether the runs started from
+        prebuilt machine code) and ``prebuilt_functions``.
     """
+    from fin_env import _cache
+
     if runs < 1:
         raise ValueError(f"runs must be at least 1, got {runs}")
     say = progress or (lambda _: None)
+    shipped = _cache.prebuilt_dir()
+    functions = len(list(shipped.rglob("*.nbi"))) if prebuilt and shipped.is_dir() else 0
     each = []
     for i in range(runs):
         say(f"cold run {i + 1} of {runs}")
-        each.append(_one_run(paper))
+        each.append(_one_run(paper, prebuilt))
     last = each[-1]
     figures = [key for key, value in last.items() if key.endswith("_s") and isinstance(value, float)]
     result: dict[str, Any] = {key: statistics.median(run[key] for run in each) for key in figures}
@@ -198,5 +222,7 @@ def bench_cold(runs: int = 3, paper: bool = True, progress: Callable[[str], None
     if "paper_rows_passed" in last:
         result["paper_rows_passed"] = last["paper_rows_passed"]
     result["n_runs"] = runs
+    result["prebuilt"] = functions > 0
+    result["prebuilt_functions"] = functions
     result["runs"] = [{k: v for k, v in run.items() if "compile" not in k} for run in each]
     return result

@@ -18,6 +18,7 @@ from fin_env.envs import ENV_IDS, default_vehicle
 
 __all__ = [
     "cmd_bench",
+    "cmd_compile",
     "cmd_demo",
     "cmd_ekf",
     "cmd_evaluate",
@@ -87,6 +88,20 @@ def cmd_open_loop(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compile(args: argparse.Namespace) -> int:
+    """Compile the kernels the envs, vector envs, controller and paper table use into fin_env/_prebuilt (AOT)."""
+    from agents.prebuild import prebuild
+
+    say = None if args.json else (lambda what: print(f"  {what}", file=sys.stderr, flush=True))
+    try:
+        built = prebuild(jobs=args.jobs, progress=say)
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    emit(args, built, "machine code compiled ahead of time (every new numba cache of this tree starts from it)")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """Speed of the envs against Pendulum-v1 and PPO on both; --plant times the plant alone, --mpc the MPC solve."""
     from fin_env.bench import bench_envs, bench_plant
@@ -106,11 +121,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
         say = None if args.json else (lambda what: print(f"  {what} ...", file=sys.stderr, flush=True))
         runs = args.runs if args.runs > 1 else 3
         try:
-            cold = bench_cold(runs, paper=not args.no_paper, progress=say)
+            cold = bench_cold(runs, paper=not args.no_paper, progress=say, prebuilt=not args.no_prebuilt)
         except RuntimeError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1
-        emit(args, cold, f"cold start from an empty numba cache (medians of {runs} fresh processes)")
+        start = "prebuilt machine code" if cold["prebuilt"] else "nothing prebuilt: every function compiled"
+        emit(args, cold, f"cold start from an empty numba cache, {start} (medians of {runs} fresh processes)")
         return 0
     if args.mpc:
         from baselines.mpc_bench import bench_mpc

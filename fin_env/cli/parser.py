@@ -8,6 +8,7 @@ from collections.abc import Callable
 from fin_env import __version__
 from fin_env.cli.commands import (
     cmd_bench,
+    cmd_compile,
     cmd_demo,
     cmd_ekf,
     cmd_evaluate,
@@ -39,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
         "thrust-drag": (cmd_thrust_drag, "fin thrust vs hull drag and their crossing speed (Fig. 8)"),
         "open-loop": (cmd_open_loop, "fixed fin memberships from hover: speed metrics"),
         "bench": (cmd_bench, "speed of the simulator"),
+        "compile": (cmd_compile, "compile the kernels ahead of time into the package (make install runs it)"),
         "maneuver": (cmd_maneuver, "a paper maneuver closed loop (straight, yaw, climb, hover)"),
         "paper": (cmd_paper, "the paper's acceptance table (§8), every target with its band"),
         "evaluate": (cmd_evaluate, "evaluate a policy (membership, random, a trained model) on an environment"),
@@ -93,6 +95,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="time the cold start (fresh processes, empty numba cache; medians of --runs, default 3) and compiles",
     )
     p.add_argument("--no-paper", action="store_true", help="with --cold: skip the paper table's cold start")
+    p.add_argument(
+        "--no-prebuilt",
+        action="store_true",
+        help="with --cold: do not seed the new caches from `fin-env compile`'s machine code (compile from nothing)",
+    )
+    p = parsers["compile"]
+    p.add_argument("--jobs", type=_positive_int, default=2, help="workloads compiled at once (default 2)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["maneuver"]
     p.add_argument("name", choices=["straight", "yaw", "climb", "hover"], help="the maneuver")
     p.add_argument("--vehicle", default=None, help="vehicle (default: the maneuver's own; two_fin, four_fin or a YAML)")
