@@ -268,7 +268,7 @@ def _score_kernel_task(
 
 
 class _HookScorer:
-    """The rewards of a task with Python hooks (``_reward_terms``, ``_task_status``, ``_update_commands``).
+    """The rewards of a task that scores its steps in Python (its own ``FinUUVEnv._score_task``).
 
     The hooks run on a scratch env of the same task, restored to the episode's commands and progress for each
     rollout, with the rollout's true rows in place of the env's, in the order ``FinUUVEnv.step`` calls them.
@@ -286,6 +286,7 @@ class _HookScorer:
         rewards, ended = np.zeros((n, horizon)), np.full(n, horizon, dtype=np.int64)
         met[:] = 0.0
         rate_weight = env.reward_weights["action_rate"]
+        n_task = len(env._task_term_names)
         fields = type(env).progress_fields
         for k in range(n):
             env.commands = Commands(**{key: _copy(value) for key, value in snap["commands"].items()})
@@ -300,13 +301,10 @@ class _HookScorer:
                 env._truth_row[:] = truth[h, k]
                 env._est_row[:] = truth[h, k]  # the rollout's prediction is what the vehicle would know
                 env._steps = int(snap["steps"]) + h + 1
-                terms = env._reward_terms(applied[h, k])
-                rewards[k, h] = sum(terms.values()) - rate_weight * action_rate(applied[h, k], previous)
-                success, stop = env._task_status()
+                success, stop = env._score_task(applied[h, k], False)
+                terms = env._step_terms[:n_task].tolist()
+                rewards[k, h] = sum(terms) - rate_weight * action_rate(applied[h, k], previous)
                 met[k, h] = 1.0 if env._streak > 0 or success else 0.0
-                env._update_commands()
-                if env._syncs_commands:
-                    env._sync_commands()
                 previous = applied[h, k]
                 if success and stop:
                     ended[k] = h

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from fin_env.bench import bench_envs
@@ -118,3 +120,20 @@ def test_bench_cold_rejects_plant_and_no_runs(capsys) -> None:
     assert "--cold" in capsys.readouterr().err
     with pytest.raises(ValueError, match="runs must be at least 1"):
         bench_cold(0)
+
+
+@pytest.mark.parametrize(("argv", "runs", "prebuilt"), [([], 3, True), (["--runs", "1", "--no-prebuilt"], 1, False)])
+def test_bench_cold_takes_three_runs_unless_told_and_skips_prebuilt_code(monkeypatch, capsys, argv, runs, prebuilt):
+    from fin_env import coldstart
+    from fin_env.cli import main
+
+    seen: dict[str, object] = {}
+
+    def fake(n: int, paper: bool, progress: object, prebuilt: bool) -> dict[str, object]:
+        seen.update(runs=n, prebuilt=prebuilt)
+        return {"cold_first_step_s": 1.0, "prebuilt": prebuilt, "n_runs": n}
+
+    monkeypatch.setattr(coldstart, "bench_cold", fake)
+    assert main(["bench", "--cold", "--json", *argv]) == 0
+    assert seen == {"runs": runs, "prebuilt": prebuilt}
+    assert json.loads(capsys.readouterr().out)["n_runs"] == runs

@@ -106,12 +106,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Speed of the envs against Pendulum-v1 and PPO on both; --plant times the plant alone, --mpc the MPC solve."""
     from fin_env.bench import bench_envs, bench_plant
 
-    if (args.plant or args.mpc) and args.runs > 1:
+    if (args.plant or args.mpc) and (args.runs or 1) > 1:
         print("error: --runs applies to the env bench, not to --plant or --mpc (use --repeats)", file=sys.stderr)
         return 2
     if args.plant and args.mpc:
         print("error: --plant and --mpc time different things: pass one", file=sys.stderr)
         return 2
+    runs = args.runs if args.runs is not None else (3 if args.cold else 1)
     if args.cold:
         if args.plant or args.mpc:
             print("error: --cold times the cold start of the envs, not --plant or --mpc: pass one", file=sys.stderr)
@@ -119,7 +120,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from fin_env.coldstart import bench_cold
 
         say = None if args.json else (lambda what: print(f"  {what} ...", file=sys.stderr, flush=True))
-        runs = args.runs if args.runs > 1 else 3
         try:
             cold = bench_cold(runs, paper=not args.no_paper, progress=say, prebuilt=not args.no_prebuilt)
         except RuntimeError as exc:
@@ -141,18 +141,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
         emit(args, result, f"plant speed ({vehicle.name}, median of {args.repeats} runs of {args.cycles} cycles)")
         return 0
     progress = None if args.json else (lambda what: print(f"  timing {what} ...", file=sys.stderr, flush=True))
-    if args.runs > 1:
+    if runs > 1:
         from fin_env.bench import bench_runs
 
         forwarded = ["--env", args.env, "--repeats", str(args.repeats), "--ppo-n-envs", str(args.ppo_n_envs)]
         try:
-            result = bench_runs(args.runs, forwarded, progress=progress)
+            result = bench_runs(runs, forwarded, progress=progress)
         except RuntimeError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1
         if not args.json:
             result = {k: v for k, v in result.items() if k != "runs"}
-        emit(args, result, f"env speed ({args.env}): medians of {args.runs} runs, each in its own process")
+        emit(args, result, f"env speed ({args.env}): medians of {runs} runs, each in its own process")
         return 0
     result = bench_envs(args.env, repeats=args.repeats, progress=progress, ppo_n_envs=args.ppo_n_envs)
     emit(

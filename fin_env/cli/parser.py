@@ -86,8 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--runs",
         type=_positive_int,
-        default=1,
-        help="whole bench runs, each in its own process; > 1 reports every run, the medians and the targets",
+        default=None,
+        help="whole bench runs, each in its own process; > 1 reports every run, the medians and the targets "
+        "(default 1; with --cold, 3)",
     )
     p.add_argument(
         "--cold",

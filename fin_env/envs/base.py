@@ -1,8 +1,10 @@
 """The base environment: one step is one fin cycle of plant, sensors, EKF and dead reckoning.
 
-Tasks (one thin module each) subclass ``FinUUVEnv`` and implement ``_sample_task`` (initial state and commands),
-``_reward_terms`` and ``_task_status``. Everything else — action checking, degradation, the plant, the INS, the
-observation, rendering — lives here once.
+Tasks (one thin module each) subclass ``FinUUVEnv`` and implement ``_sample_task`` (initial state and commands) and
+either name their compiled reward and success kernels (``task_code``, ``fin_env.envs.task_kernels``) or override
+``_score_task`` (tasks with progress beyond a success streak: hover, waypoint). Everything else — action checking,
+degradation, the plant, the INS, the observation, rendering — lives here once, and every task's step takes the same
+path through it.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from fin_env._compile import jit
 from fin_env.config import ConfigError, VehicleConfig, load_vehicle
 from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
 from fin_env.dynamics.plant import Plant
-from fin_env.envs.rewards import SHARED_REWARD_WEIGHTS, action_rate
+from fin_env.envs.rewards import SHARED_REWARD_WEIGHTS
 from fin_env.envs.rows import (
     CMD_DEPTH,
     CMD_HEADING,
@@ -39,7 +41,6 @@ from fin_env.envs.rows import (
     NAV_SPEED,
     estimate_from_row,
     fill_observation,
-    integrate_errors,
     mean_specific_force,
     physical_failure,
     truth_row,
@@ -51,7 +52,7 @@ from fin_env.envs.spaces import (
     clip_action,
     observation_space,
 )
-from fin_env.envs.task_kernels import score_step_row
+from fin_env.envs.task_kernels import finish_step_row, task_row
 from fin_env.sensing.estimate import Estimate
 
 __all__ = ["Commands", "FinUUVEnv"]
@@ -160,15 +161,9 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._prev_action = np.zeros(3 * self.n_fins)
         self._error_integrals = np.zeros(2)
         self._error_decay = math.exp(-self.plant.cycle_s / self.error_integral_time_s)
-        self._syncs_commands = type(self)._update_commands is not FinUUVEnv._update_commands
         cls = type(self)
-        # a task with kernels and the base hooks scores its step in one compiled call (task_kernels.score_step_row)
-        self._scores_in_kernel = (
-            cls.task_code is not None
-            and not self._syncs_commands
-            and cls._reward_terms is FinUUVEnv._reward_terms
-            and cls._task_status is FinUUVEnv._task_status
-        )
+        # a task with kernels and the base scoring hook scores its step in one compiled call (task_kernels.task_row)
+        self._scores_in_kernel = cls.task_code is not None and cls._score_task is FinUUVEnv._score_task
         self._task_code = -1 if cls.task_code is None else cls.task_code
         self._step_terms = np.zeros(len(self._term_names))
         self._obs_size = len(Obs) + 3 * self.n_fins
@@ -192,22 +187,35 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         raise NotImplementedError
 
     # A task whose reward and success condition are compiled kernels (``fin_env.envs.task_kernels``) names them here;
-    # a task with richer state overrides ``_reward_terms`` and ``_task_status`` instead.
+    # a task with richer state overrides ``_score_task`` instead.
     reward_kernel: ClassVar[Any] = None
     task_code: ClassVar[int | None] = None  # the task's branch of ``task_kernels.task_step_row`` (both envs)
-    status_kernel: ClassVar[Any] = None
     success_window: ClassVar[int] = 1
     terminate_on_success: ClassVar[bool] = False
 
+    def _score_task(self, action: np.ndarray, failed: bool) -> tuple[bool, bool]:
+        """The task's part of a step, after the plant and INS: (is_success, terminate_on_success).
+
+        Writes the task's reward terms into ``self._step_terms`` (in ``default_reward_weights`` order; the shared
+        terms after them and the zeros of a ``failed`` step are the step's own) and advances the task's progress
+        (its success streak) and commands. This base version, for a task with kernels, is one compiled call; a task
+        with progress of its own overrides it (``HoverEnv``, ``WaypointEnv``).
+        """
+        if failed:
+            return False, False
+        self._streak = task_row(
+            self._task_code, self._truth_row, self._cmd_row, action, self._weights, self._streak, self._step_terms
+        )
+        return self._streak >= self.success_window, self.terminate_on_success
+
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
-        """The task's named reward terms for this step (the ``SHARED_REWARD_WEIGHTS`` terms are added by ``step``)."""
+        """The task's named reward terms for the current rows, without the shared terms (``reward_kernel``)."""
         type(self).reward_kernel(self._truth_row, self._cmd_row, action, self._weights, self._terms)
         return dict(zip(self._task_term_names, self._terms.tolist(), strict=True))
 
-    def _task_status(self) -> tuple[bool, bool]:
-        """(is_success, terminate_on_success) after this step."""
-        self._streak = int(type(self).status_kernel(self._truth_row, self._cmd_row, self._streak))
-        return self._streak >= self.success_window, self.terminate_on_success
+    def _store_terms(self, terms: dict[str, float]) -> None:
+        """Put a task's named terms (from ``_reward_terms``) into ``self._step_terms``, as ``_score_task`` does."""
+        self._step_terms[: len(self._task_term_names)] = [terms[name] for name in self._task_term_names]
 
     # ---------------------------------------------------------------------------------------------------------------
     # the flat rows behind the step (``fin_env.envs.rows``)
@@ -233,9 +241,6 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         if self.obs_mode == "truth":
             mean_specific_force(record_x, record_xdot, self.vehicle.water.gravity_m_s2, self._truth_row)
             self._est_row[:] = self._truth_row
-
-    def _update_commands(self) -> None:
-        """Called after every step before the observation is built (e.g. waypoint switching)."""
 
     # ---------------------------------------------------------------------------------------------------------------
     # INS
@@ -388,30 +393,13 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             issued_bias = command[2::3] * self.bias_limit_rad
             self._ins.update_row(self.plant, self._thrust, self._lift, issued_bias, self._est_row)
         previous, self._prev_action = self._prev_action, applied
-        if self._scores_in_kernel:
-            obs = np.empty(self._obs_size, dtype=np.float32)
-            self._streak = score_step_row(
-                self._task_code, failure is not None, self._truth_row, self._cmd_row, self._est_row, applied,
-                previous, self._weights, self.reward_weights["action_rate"], self._streak, self._error_decay,
-                self.plant.cycle_s, self._error_integrals, self._step_terms, obs,
-            )  # fmt: skip
-            terms = dict(zip(self._term_names, self._step_terms.tolist(), strict=True))
-            success, stop_on_success = (
-                failure is None and self._streak >= self.success_window,
-                self.terminate_on_success,
-            )
-        else:
-            if failure is None:
-                terms = self._reward_terms(applied)
-                terms["action_rate"] = -self.reward_weights["action_rate"] * action_rate(applied, previous)
-            else:
-                terms = dict.fromkeys(self._term_names, 0.0)
-            success, stop_on_success = self._task_status() if failure is None else (False, False)
-            self._update_commands()
-            if self._syncs_commands:
-                self._sync_commands()
-            integrate_errors(self._est_row, self._cmd_row, self._error_decay, self.plant.cycle_s, self._error_integrals)
-            obs = self._observation()
+        success, stop_on_success = self._score_task(applied, failure is not None)
+        obs = np.empty(self._obs_size, dtype=np.float32)
+        finish_step_row(
+            failure is not None, applied, previous, self.reward_weights["action_rate"], self._est_row, self._cmd_row,
+            self._error_decay, self.plant.cycle_s, self._error_integrals, self._step_terms, obs,
+        )  # fmt: skip
+        terms = dict(zip(self._term_names, self._step_terms.tolist(), strict=True))
         terminated = failure is not None or (success and stop_on_success)
         reason = failure if failure is not None else ("success" if terminated else None)
         reward = float(sum(terms.values())) - (10.0 if failure is not None else 0.0)

@@ -9,7 +9,7 @@ import numpy as np
 
 from fin_env.envs.base import Commands, FinUUVEnv
 from fin_env.envs.docs import task_docstring
-from fin_env.envs.task_kernels import TASK_CLIMB, climb_reward, climb_status
+from fin_env.envs.task_kernels import TASK_CLIMB, climb_reward
 from fin_env.seeding import uniform
 
 __all__ = ["ClimbEnv"]
@@ -39,7 +39,6 @@ class ClimbEnv(FinUUVEnv):
         return {"position_ned_m": (0.0, 0.0, 3.0), "euler_rad": (0.0, 0.0, psi0), "nu": (u0, 0, 0, 0, 0, 0)}
 
     reward_kernel = staticmethod(climb_reward)
-    status_kernel = staticmethod(climb_status)
     task_code: ClassVar[int | None] = TASK_CLIMB
 
 

@@ -52,7 +52,11 @@ class HoverEnv(FinUUVEnv):
             "effort": -w["effort"] * effort(action),
         }
 
-    def _task_status(self) -> tuple[bool, bool]:
+    def _score_task(self, action: np.ndarray, failed: bool) -> tuple[bool, bool]:
+        """The position, attitude, heading and effort terms; success so far (drift and attitude bounds), no stop."""
+        if failed:
+            return False, False
+        self._store_terms(self._reward_terms(action))
         t = self.true_estimate
         assert t.position_ned is not None
         self.max_drift_m = max(self.max_drift_m, float(np.linalg.norm(t.position_ned - self.home)))

@@ -9,7 +9,7 @@ import numpy as np
 
 from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
 from fin_env.envs.docs import task_docstring
-from fin_env.envs.task_kernels import TASK_STRAIGHT, straight_reward, straight_status
+from fin_env.envs.task_kernels import TASK_STRAIGHT, straight_reward
 from fin_env.seeding import uniform
 
 __all__ = ["StraightEnv"]
@@ -36,7 +36,6 @@ class StraightEnv(FinUUVEnv):
         return {"position_ned_m": (0.0, 0.0, 2.0), "euler_rad": (0.0, 0.0, psi0)}
 
     reward_kernel = staticmethod(straight_reward)
-    status_kernel = staticmethod(straight_status)
     task_code: ClassVar[int | None] = TASK_STRAIGHT
 
 

@@ -2,10 +2,10 @@
 
 Each task's reward terms (in the order of its ``default_reward_weights``) and its per-cycle success condition are
 written once here, over the flat rows of ``fin_env.envs.rows`` (true navigation row, command row, applied action).
-``FinUUVEnv`` calls ``score_step_row`` on its one row (the task's kernels by task code, then the rest of the step's
-arithmetic); ``FinUUVVectorEnv`` calls ``task_step_batch``, which dispatches on the task code and loops the same
-kernels over every vehicle. Tasks with state beyond a success streak (hover, waypoint) keep their Python hooks and
-have no native vector env.
+``FinUUVEnv`` calls ``task_row`` on its one row (the task's kernels by task code) and then, for every task,
+``finish_step_row`` (the rest of the step's arithmetic); ``FinUUVVectorEnv`` calls ``task_step_batch``, which
+dispatches on the task code and loops the same kernels over every vehicle. Tasks with state beyond a success streak
+(hover, waypoint) score in Python (their ``_score_task``) and have no native vector env.
 
 A status kernel returns the new success streak: ``streak + 1`` when the cycle meets the task's condition, else 0;
 the task succeeds once the streak reaches its window.
@@ -39,10 +39,11 @@ __all__ = [
     "TASK_TURN",
     "climb_reward",
     "climb_status",
-    "score_step_row",
+    "finish_step_row",
     "straight_reward",
     "straight_status",
     "task_step_batch",
+    "task_row",
     "task_step_row",
     "turn_reward",
     "turn_status",
@@ -151,35 +152,37 @@ def task_step_row(
 
 
 @jit
-def score_step_row(
-    task: int,
+def task_row(
+    task: int, truth: np.ndarray, cmd: np.ndarray, action: np.ndarray, w: np.ndarray, streak: int, terms: np.ndarray
+) -> int:
+    """``task_step_row`` called from Python: the single env's scoring of a task with kernels (``FinUUVEnv``)."""
+    return task_step_row(task, truth, cmd, action, w, streak, terms)
+
+
+@jit
+def finish_step_row(
     failed: bool,
-    truth: np.ndarray,
-    cmd: np.ndarray,
-    est: np.ndarray,
     applied: np.ndarray,
     previous: np.ndarray,
-    weights: np.ndarray,
     rate_weight: float,
-    streak: int,
+    est: np.ndarray,
+    cmd: np.ndarray,
     decay: float,
     cycle_s: float,
     integrals: np.ndarray,
     terms: np.ndarray,
     obs: np.ndarray,
-) -> int:
-    """The rest of a single env's step after its INS, for a task with kernels (``FinUUVEnv.step``), in one call.
+) -> None:
+    """The rest of a single env's step after the task scored it (``FinUUVEnv.step``), in one call.
 
-    Writes the reward terms (the task's, then the shared ``action_rate`` = −``rate_weight``·``action_rate``; all
-    zero for a ``failed`` vehicle) into ``terms``, advances the error ``integrals`` on the estimate and fills the
-    observation ``obs`` (with ``applied`` as its previous action). Returns the new success streak (kept on failure).
+    Writes the shared term (the last of ``terms``: ``action_rate`` = −``rate_weight``·``action_rate``), or zeros every
+    term of a ``failed`` step, advances the error ``integrals`` on the estimate and fills the observation ``obs``
+    (with ``applied`` as its previous action).
     """
     if failed:
         for k in range(terms.shape[0]):
             terms[k] = 0.0
     else:
-        streak = task_step_row(task, truth, cmd, applied, weights, streak, terms)
         terms[terms.shape[0] - 1] = -rate_weight * action_rate(applied, previous)
     integrate_errors(est, cmd, decay, cycle_s, integrals)
     fill_observation(est, cmd, integrals, applied, obs)
-    return streak

@@ -9,7 +9,7 @@ import numpy as np
 
 from fin_env.envs.base import Commands, FinUUVEnv, wrap_angle
 from fin_env.envs.docs import task_docstring
-from fin_env.envs.task_kernels import TASK_TURN, turn_reward, turn_status
+from fin_env.envs.task_kernels import TASK_TURN, turn_reward
 from fin_env.seeding import uniform
 
 __all__ = ["TurnEnv"]
@@ -38,7 +38,6 @@ class TurnEnv(FinUUVEnv):
         return {"position_ned_m": (0.0, 0.0, 2.0), "euler_rad": (0.0, 0.0, psi0)}
 
     reward_kernel = staticmethod(turn_reward)
-    status_kernel = staticmethod(turn_status)
     task_code: ClassVar[int | None] = TASK_TURN
     terminate_on_success: ClassVar[bool] = True
 

@@ -75,11 +75,18 @@ class WaypointEnv(FinUUVEnv):
             "speed": -w["speed"] * bounded_square(self.commands.speed - t.speed, 0.05),
         }
 
-    def _task_status(self) -> tuple[bool, bool]:
-        done = self._reached_now and self.index == len(self.waypoints) - 1
-        return done, True
+    def _score_task(self, action: np.ndarray, failed: bool) -> tuple[bool, bool]:
+        """Progress, reach, attitude, effort, speed terms; success (stop) at the last waypoint; the next waypoint."""
+        done = False
+        if not failed:
+            self._store_terms(self._reward_terms(action))
+            done = self._reached_now and self.index == len(self.waypoints) - 1
+        self._next_waypoint()
+        self._sync_commands()
+        return (done, True) if not failed else (False, False)
 
-    def _update_commands(self) -> None:
+    def _next_waypoint(self) -> None:
+        """Switch to the next waypoint once this one is reached; the guidance commands from the new estimate."""
         if self._reached_now and self.index < len(self.waypoints) - 1:
             self.index += 1
             target = self.waypoints[self.index]

@@ -211,27 +211,40 @@ def test_an_episode_on_a_used_env_matches_the_same_episode_on_a_fresh_env() -> N
 
 
 @pytest.mark.parametrize("env_id", ["FinUUV-Straight-v0", "FinUUV-Turn-v0", "FinUUV-Climb-v0"])
-def test_the_compiled_scoring_of_a_step_equals_the_task_hooks(env_id: str) -> None:
-    """``task_kernels.score_step_row`` against the Python path (reward and status hooks, integrals, observation)."""
+def test_the_compiled_scoring_of_a_step_equals_the_task_kernels_called_one_by_one(env_id: str) -> None:
+    """``task_kernels.task_row`` (the task's branch by code) against its reward and status kernels called apart."""
+    from fin_env.envs import task_kernels
+
+    status = {"Straight": task_kernels.straight_status, "Turn": task_kernels.turn_status}
+    status_kernel = status.get(env_id.split("-")[1], task_kernels.climb_status)
     weights = {"action_rate": 0.5}
-    fused, hooks = gym.make(env_id, reward_weights=weights), gym.make(env_id, reward_weights=weights)
+    fused, apart = gym.make(env_id, reward_weights=weights), gym.make(env_id, reward_weights=weights)
+    base = apart.unwrapped
     assert fused.unwrapped._scores_in_kernel
-    hooks.unwrapped._scores_in_kernel = False
+
+    def score_apart(action: np.ndarray, failed: bool) -> tuple[bool, bool]:
+        if failed:
+            return False, False
+        base._store_terms(base._reward_terms(action))
+        base._streak = int(status_kernel(base._truth_row, base._cmd_row, base._streak))
+        return base._streak >= base.success_window, base.terminate_on_success
+
+    base._score_task = score_apart
     rng = np.random.default_rng(2)
-    for env in (fused, hooks):
+    for env in (fused, apart):
         env.reset(seed=4)
     ends = 0
     for _ in range(120):
         action = rng.uniform(-1, 1, fused.action_space.shape).astype(np.float32)
-        a, b = fused.step(action), hooks.step(action)
+        a, b = fused.step(action), apart.step(action)
         assert a[0].tobytes() == b[0].tobytes() and a[1:4] == b[1:4]
-        assert fused.unwrapped._streak == hooks.unwrapped._streak
+        assert fused.unwrapped._streak == apart.unwrapped._streak
         assert {k: v for k, v in a[4].items() if k != "position_ned_m"} == {
             k: v for k, v in b[4].items() if k != "position_ned_m"
         }
         if a[2] or a[3]:
             ends += 1
-            assert fused.reset()[0].tobytes() == hooks.reset()[0].tobytes()
+            assert fused.reset()[0].tobytes() == apart.reset()[0].tobytes()
     assert ends > 0  # failures (zero terms, the streak kept) are exercised
 
 
