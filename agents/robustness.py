@@ -98,16 +98,39 @@ CellMapper = Callable[[Sequence[_CellJob]], Iterator[CellResult]]
 """A backend: runs ``_run_cell`` over the jobs (in any order, any batching) and yields each result once."""
 
 
-def _map_local(job_list: Sequence[_CellJob], jobs: int) -> Iterator[CellResult]:
-    """The local backend: in this process (``jobs = 1``) or a pool of worker processes."""
+def _map_local(job_list: Sequence[Any], jobs: int, run: Callable[[Any], Any] = _run_cell) -> Iterator[Any]:
+    """The local backend: ``run`` of each job in this process (``jobs = 1``) or in a pool of worker processes.
+
+    If the caller stops early (an exception, Ctrl-C, ``SIGTERM`` through the CLI, or closing this generator), the
+    pool's pending cells are cancelled and its workers terminated rather than left to finish cells nobody reads.
+    """
     if jobs == 1:
         for job in job_list:
-            yield _run_cell(job)
+            yield run(job)
         return
-    with ProcessPoolExecutor(max_workers=min(jobs, len(job_list)), mp_context=_pool_context()) as pool:
-        futures = [pool.submit(_run_cell, job) for job in job_list]
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(job_list)), mp_context=_pool_context())
+    finished = False
+    try:
+        futures = [pool.submit(run, job) for job in job_list]
         for future in as_completed(futures):
             yield future.result()
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _stop_pool(pool)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and terminate the workers (their cells' results would be thrown away)."""
+    workers = list((getattr(pool, "_processes", None) or {}).values())  # the executor's own table of its processes
+    pool.shutdown(wait=False, cancel_futures=True)
+    for worker in workers:
+        if worker.is_alive():
+            worker.terminate()
+    for worker in workers:
+        worker.join(timeout=5.0)
 
 
 def _cell_mapper(backend: str | CellMapper, jobs: int, address: str | None) -> CellMapper:

@@ -12,7 +12,8 @@ breakpoints on the grid); a user's CSV set is fitted by its first harmonics.
 Because forces superpose linearly in the memberships (docs/model.md §4.2 "Blending"), and the bias rotation β and the
 thrust efficiency η are constant over a cycle, a fin's whole cycle command collapses into one blended, rotated, scaled
 coefficient table, built once per cycle (``build_command_table``). The substep only interpolates in the fin's local
-inflow speed and sums the harmonics (``add_fin_wrench``).
+inflow speed and sums the harmonics, inside the plant's derivative (``kernel.tabulated_derivative``, and its SIMD
+lanes in ``lane_derivative``, held to it bit for bit).
 """
 
 from __future__ import annotations
@@ -29,12 +30,10 @@ from fin_env.config import (
     FinModel,
     TabulatedKinematicsSet,
 )
-from fin_env.dynamics.packing import P_FINPOS, P_NFIN
 
 __all__ = [
     "COMPOSITION_CODES",
     "KinematicsLibrary",
-    "add_fin_wrench",
     "blended_force",
     "build_command_table",
     "command_table_row",
@@ -281,46 +280,3 @@ def harmonic_basis(phase: float, out: np.ndarray) -> None:
         ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
         out[2 * k - 1] = ck
         out[2 * k] = sk
-
-
-@jit
-def add_fin_wrench(
-    nu_r: np.ndarray,
-    params: np.ndarray,
-    table: np.ndarray,
-    speed_grid: np.ndarray,
-    basis: np.ndarray,
-    out: np.ndarray,
-) -> None:
-    """Add every fin's force and moment at the current phase (``basis`` from ``harmonic_basis``) to ``out``.
-
-    Fin i at r_i sees the local axial inflow U_i = u_r + q·z_i − r·y_i; its force (X, 0, Z) gives the moment
-    r_i × F = (y·Z, z·X − x·Z, −y·X).
-    """
-    n_u = speed_grid.shape[0]
-    n_coef = basis.shape[0]
-    for f in range(int(params[P_NFIN])):
-        rx = params[P_FINPOS + 3 * f]
-        ry = params[P_FINPOS + 3 * f + 1]
-        rz = params[P_FINPOS + 3 * f + 2]
-        inflow = nu_r[0] + nu_r[4] * rz - nu_r[5] * ry
-        if inflow <= speed_grid[0]:
-            i0, i1, frac = 0, 0, 0.0
-        elif inflow >= speed_grid[n_u - 1]:
-            i0, i1, frac = n_u - 1, n_u - 1, 0.0
-        else:
-            i1 = 1
-            while speed_grid[i1] < inflow:
-                i1 += 1
-            i0 = i1 - 1
-            frac = (inflow - speed_grid[i0]) / (speed_grid[i1] - speed_grid[i0])
-        fx = 0.0
-        fz = 0.0
-        for k in range(n_coef):
-            fx += ((1.0 - frac) * table[f, i0, 0, k] + frac * table[f, i1, 0, k]) * basis[k]
-            fz += ((1.0 - frac) * table[f, i0, 1, k] + frac * table[f, i1, 1, k]) * basis[k]
-        out[0] += fx
-        out[2] += fz
-        out[3] += ry * fz
-        out[4] += rz * fx - rx * fz
-        out[5] += -ry * fx

@@ -1,14 +1,17 @@
-"""The fast RK4 fin cycle: the reference arithmetic of ``integrate``, restructured for the compiler.
+"""The plant's derivative and its RK4 fin cycle, written for the compiler.
 
-``integrate.state_derivative`` (over ``rigid_body.hull_wrench`` and ``fins.add_fin_wrench``) is the readable form of
-ẋ, written over small work vectors. ``tabulated_derivative`` evaluates the same ẋ with every intermediate in a local
-scalar, so the compiled code keeps them in registers. What makes it fast, without changing a single rounding:
+``tabulated_derivative`` is the plant's one ẋ: the Fossen rigid body (Coriolis with the Munk scale, damping,
+restoring forces), the tails and every fin's force, with every intermediate in a local scalar so the compiled code
+keeps them in registers. ``integrate.state_derivative`` evaluates it at any time into the cycle (for ``solve_ivp``
+and the tests' textbook RK4); the SIMD lanes of ``lane_derivative`` repeat its expressions in its order and are held
+to it bit for bit. What makes it fast, without changing a single rounding:
 
-- Every sum is accumulated in the reference's order, so both paths agree bit for bit wherever they share a libm
-  (the tests hold them to 1e-12 and observe 0).
+- Every sum is accumulated in one fixed order, the lanes' too, so the scalar and SIMD paths agree bit for bit
+  wherever they share a libm.
 - The harmonic basis depends only on the time into the cycle, and every cycle restarts the phase at 0 with the same
   ``n_sub``, so the three stage times of each substep (t, t + dt/2, t + dt) are tabulated once per vehicle
-  (``phase_basis_table``) with exactly the expressions the reference evaluates per call: no ``sin``/``cos`` per ẋ.
+  (``phase_basis_table``) with exactly the expressions ``state_derivative`` evaluates per call: no ``sin``/``cos``
+  per ẋ.
 - When the three packed mass matrices are diagonal (every vehicle ``pack_params`` builds: the origin is at the CG
   and the added mass is diagonal) the products skip their zero terms; dropping ``+ 0·x`` leaves a sum unchanged.
   ``rk4_cycle`` passes the flag down as a compile-time constant, so the compiled ẋ has no branch on it. In still
@@ -147,7 +150,7 @@ def _coriolis(
     q: float,
     r: float,
 ) -> tuple[float, float, float, float, float, float]:
-    """The six terms ``rigid_body._add_coriolis`` adds: −C(ν)ν (Fossen ``m2c``) with the Munk block × ``munk``."""
+    """−C(ν)ν (Fossen ``m2c``: C = [[0, −S(a1)], [−S(a1), −S(a2)]], a = Mν) with the Munk block × ``munk``."""
     a1x, a1y, a1z, a2x, a2y, a2z = _product(params, offset, diagonal, u, v, w, p, q, r)
     return (
         a1y * r - a1z * q,
@@ -163,7 +166,7 @@ def _coriolis(
 def _tail(
     params: np.ndarray, i_area: int, i_pos: int, axis: int, u: float, v: float, w: float, p: float, q: float, r: float
 ) -> tuple[float, float, float, float, float]:
-    """One tail's (Y, Z, K, M, N), as ``rigid_body._add_tail`` adds them; ``axis`` 1 = sway, 2 = heave."""
+    """One tail's (Y, Z, K, M, N): lift ½ρS·CL_α·|u|·v⊥ + cross-flow drag ½ρ·C_D·S·v⊥|v⊥|; ``axis`` 1 sway, 2 heave."""
     rx, ry, rz = params[i_pos], params[i_pos + 1], params[i_pos + 2]
     half_rho_s = 0.5 * params[P_RHO] * params[i_area]
     if axis == 1:
@@ -191,7 +194,7 @@ def _hull_terms(
     q: float,
     r: float,
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """(u_r, v_r, w_r) and the hull wrench ``rigid_body.hull_wrench`` writes: −C ν − D ν_r − g(η) + τ_tails."""
+    """(u_r, v_r, w_r) and the hull wrench −C_RB(ν)ν − C_A(ν_r)ν_r − D(ν_r)ν_r − g(η) + τ_tails."""
     # ν_r: relative to the water current (in still water R(q)ᵀ·0 = 0 and ν − 0 = ν exactly)
     ncx, ncy, ncz = params[P_CURRENT], params[P_CURRENT + 1], params[P_CURRENT + 2]
     if ncx == 0.0 and ncy == 0.0 and ncz == 0.0:
@@ -250,7 +253,7 @@ def tabulated_derivative(
 ) -> None:
     """ẋ of the state ``src[src_row]`` at stage ``stage`` of substep ``s``, into ``dst[dst_row]``.
 
-    Equal to ``integrate.state_derivative`` at t = s·dt (stage 0), t + dt/2 (1) or t + dt (2).
+    ``integrate.state_derivative`` is this at any time; here at t = s·dt (stage 0), t + dt/2 (1) or t + dt (2).
 
     Args:
         src: array whose row ``src_row`` is the state (13,).
@@ -321,7 +324,7 @@ def _rk4_cycle(
     record_xdot: np.ndarray,
     work: np.ndarray,
 ) -> None:
-    """The reference RK4 loop of ``integrate.integrate_cycle_reference`` over ``tabulated_derivative``.
+    """The classic RK4 loop over ``tabulated_derivative``, the quaternion renormalised after each substep.
 
     The four stages run as one loop (one call site, so one compiled specialisation of ẋ): stage j's derivative goes
     into ``work[j]`` and the next stage's state into ``work[4]``.
@@ -359,7 +362,7 @@ def rk4_cycle(
     record_xdot: np.ndarray,
     work: np.ndarray,
 ) -> None:
-    """Advance ``x`` in place through one fin cycle; the same result as ``integrate.integrate_cycle_reference``.
+    """Advance ``x`` in place through one fin cycle of RK4 substeps (``_rk4_cycle``).
 
     Args:
         x: state (13,), advanced in place.

@@ -480,3 +480,64 @@ def test_robustness_records_every_episode_and_each_replays(tmp_path: Path, capsy
     assert recording.header["seed"] == 10_000_001 and recording.steps == int(row["steps"])
     assert float(np.sum(recording.arrays["rewards"])) == pytest.approx(float(row["return"]), rel=1e-9)
     assert replay_recording(path).difference is None
+
+
+_POOL_SCRIPT = """
+import os, time
+from agents.robustness import _map_local
+from fin_env.cli import terminate_unwinds
+with terminate_unwinds():
+    for _ in _map_local([120.0, 120.0, 120.0], 2, run=time.sleep):
+        pass
+"""
+
+
+def _descendants(pid: int) -> set[int]:
+    """Live (not zombie) processes below ``pid``, from /proc."""
+    parents: dict[int, int] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z":
+            parents[int(stat.parent.name)] = int(fields[1])
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_sigterm_to_a_pool_run_terminates_its_workers_instead_of_leaving_them_running() -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-c", _POOL_SCRIPT])
+    try:
+        deadline = time.monotonic() + 60.0
+        while len(_descendants(proc.pid)) < 3 and time.monotonic() < deadline:  # the forkserver and two workers
+            time.sleep(0.2)
+        workers = _descendants(proc.pid)
+        assert len(workers) >= 3, "the pool did not start"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 128 + signal.SIGTERM
+        deadline = time.monotonic() + 15.0
+        alive = workers
+        while alive and time.monotonic() < deadline:  # without the stop, orphaned workers sleep on for 120 s
+            time.sleep(0.2)
+            alive = {pid for pid in workers if _state(pid) != "Z"}
+        assert not alive, f"workers still running their 120 s cells: {sorted(alive)}"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "Z"

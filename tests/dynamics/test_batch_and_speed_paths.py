@@ -1,6 +1,8 @@
-"""The fast and batched plant paths against the readable reference loop, and the batch against single plants.
+"""The fast and batched plant paths against a textbook RK4 loop, and the batch against single plants.
 
-Oracles: ``integrate_cycle_reference`` (the RK4 loop over ``state_derivative`` that the optimisation started from),
+Oracles: ``rk4_textbook`` (the classic RK4 written out here, in NumPy, over the plant's derivative at any time,
+``state_derivative``; the derivative itself is held to solve_ivp, conservation laws and hydrostatics in
+``test_plant_physics.py``),
 N independent ``Plant`` objects, and kinetic-energy conservation in an ideal fluid for the non-diagonal mass-matrix
 path. Every comparison of the scalar paths is held to 1e-12 (they are written to agree bit for bit). The SIMD path of
 ``BatchPlant.step_cycle`` (``lanes.lane_cycles``, N > 1) uses fused multiply-adds, so it is held to ``SIMD_TOL`` =
@@ -24,7 +26,7 @@ import yaml
 from fin_env.config import VehicleConfig, load_vehicle
 from fin_env.dynamics.batch import BatchPlant, build_command_tables, integrate_cycles_batch
 from fin_env.dynamics.fins import build_command_table, harmonic_basis
-from fin_env.dynamics.integrate import integrate_cycle, integrate_cycle_reference
+from fin_env.dynamics.integrate import integrate_cycle, state_derivative
 from fin_env.dynamics.kernel import mass_matrices_are_diagonal, phase_basis_table
 from fin_env.dynamics.lanes import (
     LANE_SHAPES,
@@ -117,8 +119,37 @@ def cg_offset_params(plant: Plant, r_g: tuple[float, float, float], cross_added_
     return params
 
 
+def rk4_textbook(
+    x: np.ndarray,
+    params: np.ndarray,
+    table: np.ndarray,
+    grid: np.ndarray,
+    n_sub: int,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+) -> None:
+    """One fin cycle of classic RK4 over ``state_derivative``, the quaternion renormalised after each substep."""
+    dt = params[P_CYCLE] / n_sub
+    scratch = np.empty(table.shape[3])
+    k = np.empty((4, STATE_DIM))
+
+    def f(state: np.ndarray, t: float, out: np.ndarray) -> np.ndarray:
+        state_derivative(np.ascontiguousarray(state), t, params, table, grid, scratch, out)
+        return out
+
+    for s in range(n_sub):
+        t = s * dt
+        record_x[s] = x
+        record_xdot[s] = f(x, t, k[0])
+        f(x + 0.5 * dt * k[0], t + 0.5 * dt, k[1])
+        f(x + 0.5 * dt * k[1], t + 0.5 * dt, k[2])
+        f(x + dt * k[2], t + dt, k[3])
+        x += dt / 6.0 * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
+        x[I_QUAT : I_QUAT + 4] /= np.sqrt(np.sum(x[I_QUAT : I_QUAT + 4] ** 2))
+
+
 def assert_fast_matches_reference(plant: Plant, x0: np.ndarray, rng: np.random.Generator, n_cycles: int) -> None:
-    """Fast ``integrate_cycle`` and ``Plant.step_cycle`` against the reference loop, cycle by cycle."""
+    """Fast ``integrate_cycle`` and ``Plant.step_cycle`` against the textbook RK4 loop, cycle by cycle."""
     n_fins, n_sub = plant.n_fins, plant.n_sub
     x_ref, x_fast = x0.copy(), x0.copy()
     plant.state[:] = x0
@@ -127,7 +158,7 @@ def assert_fast_matches_reference(plant: Plant, x0: np.ndarray, rng: np.random.G
     for _ in range(n_cycles):
         command = random_commands(rng, (n_fins,))
         build_command_table(plant.library.tables, *command, plant.composition, table)
-        integrate_cycle_reference(x_ref, plant.params, table, plant.library.speed_grid, n_sub, rec[0], rec[1])
+        rk4_textbook(x_ref, plant.params, table, plant.library.speed_grid, n_sub, rec[0], rec[1])
         integrate_cycle(x_fast, plant.params, table, plant.library.speed_grid, n_sub, rec[2], rec[3])
         plant.step_cycle(*command)
         for got_x, got_rx, got_rd in ((x_fast, rec[2], rec[3]), (plant.state, plant.record_x, plant.record_xdot)):
@@ -259,7 +290,7 @@ def test_batched_functions_match_single_calls(two_fin: VehicleConfig, rng: np.ra
         assert np.array_equal(tables[i], table)
         x = starts[i].copy()
         ref_x, ref_d = np.zeros((plant.n_sub, STATE_DIM)), np.zeros((plant.n_sub, STATE_DIM))
-        integrate_cycle_reference(x, params[i], table, plant.library.speed_grid, plant.n_sub, ref_x, ref_d)
+        rk4_textbook(x, params[i], table, plant.library.speed_grid, plant.n_sub, ref_x, ref_d)
         assert np.max(np.abs(states[i] - x)) <= TOL
         assert np.max(np.abs(rec_x[i] - ref_x)) <= TOL
         assert np.max(np.abs(rec_d[i] - ref_d)) <= TOL

@@ -10,7 +10,7 @@ from fin_env.config import VehicleConfig, load_vehicle
 from fin_env.dynamics.integrate import integrate_cycle, state_derivative
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_MA, P_MRB, STATE_DIM
 from fin_env.dynamics.plant import Plant
-from fin_env.dynamics.rigid_body import hull_wrench, quaternion_from_euler, relative_velocity, rotate_body_to_ned
+from fin_env.dynamics.rigid_body import quaternion_from_euler, rotate_body_to_ned
 
 ZERO_DAMPING = {k: 0.0 for k in ("X_u Y_v Z_w K_p M_q N_r X_uu Y_vv Z_ww K_pp M_qq N_rr".split())}
 NO_TAILS = {"vertical": {"area_m2": 0.0}, "horizontal": {"area_m2": 0.0}}
@@ -33,6 +33,14 @@ def start_state(euler: tuple[float, float, float], nu: tuple[float, ...]) -> np.
 def mass_matrix(plant: Plant) -> np.ndarray:
     p = plant.params
     return p[P_MRB : P_MRB + 36].reshape(6, 6) + p[P_MA : P_MA + 36].reshape(6, 6)
+
+
+def wrench(plant: Plant, x: np.ndarray, t: float = 0.0) -> np.ndarray:
+    """The total wrench τ = M·ν̇ on the vehicle in state ``x``, from the plant's derivative at time ``t``."""
+    out = np.empty(STATE_DIM)
+    scratch = np.empty(plant.table.shape[3])
+    state_derivative(x, t, plant.params, plant.table, plant.library.speed_grid, scratch, out)
+    return mass_matrix(plant) @ out[I_NU:]
 
 
 def run_cycles(plant: Plant, x: np.ndarray, n_cycles: int) -> tuple[np.ndarray, np.ndarray]:
@@ -117,34 +125,30 @@ def test_restoring_moment_sign_and_size(two_fin: VehicleConfig, angle_deg: float
     bg = -two_fin.hull.r_b_m[2]
     b = two_fin.buoyancy_n
     a = np.radians(angle_deg)
-    out = np.zeros(6)
-    nu_r = np.zeros(6)
+    latch(plant, [0, 0], [0, 0], [0, 0], [0, 0])  # fins exert nothing
     for euler, axis, expected in (((0.0, a, 0.0), 4, -bg * b * np.sin(a)), ((a, 0.0, 0.0), 3, -bg * b * np.sin(a))):
-        x = start_state(euler, (0.0,) * 6)
-        relative_velocity(x, plant.params, nu_r)
-        hull_wrench(x, plant.params, nu_r, out)
-        assert out[axis] == pytest.approx(expected, rel=1e-12)
+        out = wrench(plant, start_state(euler, (0.0,) * 6))  # at rest: only the restoring forces
+        assert out[axis] == pytest.approx(expected, rel=1e-9)
         assert np.sign(out[axis]) == -np.sign(angle_deg)  # restoring: back towards level
         assert np.allclose(out[:3], 0.0, atol=1e-12)  # neutral buoyancy: no net force
+        assert np.allclose(np.delete(out[3:], axis - 3), 0.0, atol=1e-12)  # about that axis only
 
 
 @pytest.mark.parametrize("vehicle_name", ["two_fin", "four_fin"])
 def test_mirror_symmetric_fin_commands_give_no_yaw_or_roll(vehicle_name: str) -> None:
-    from fin_env.dynamics.fins import add_fin_wrench, harmonic_basis
-
     plant = Plant(load_vehicle(vehicle_name))
     n = plant.n_fins
     thrust = [0.8, 0.8, -0.3, -0.3][:n]
     lift = [0.4, 0.4, -0.6, -0.6][:n]
     latch(plant, thrust, lift, [0.3] * n, [0.9] * n)
-    nu_r = np.array([0.25, 0.0, 0.02, 0.0, 0.1, 0.0])  # symmetric (longitudinal) motion
-    basis = np.empty(plant.table.shape[3])
-    for phase in np.linspace(0, 1, 17):
-        out = np.zeros(6)
-        harmonic_basis(phase, basis)
-        add_fin_wrench(nu_r, plant.params, plant.table, plant.library.speed_grid, basis, out)
+    idle = Plant(load_vehicle(vehicle_name))
+    latch(idle, [0] * n, [0] * n, [0] * n, [0] * n)
+    x = start_state((0.0, 0.05, 0.0), (0.25, 0.0, 0.02, 0.0, 0.1, 0.0))  # symmetric (longitudinal) motion
+    for t in np.linspace(0.0, plant.cycle_s, 17):
+        out = wrench(plant, x, t)
         assert abs(out[1]) < 1e-15 and abs(out[3]) < 1e-15 and abs(out[5]) < 1e-15
-        assert abs(out[0]) + abs(out[2]) > 1e-3
+        still = wrench(idle, x, t)  # the same motion with the fins off
+        assert abs(out[0] - still[0]) + abs(out[2] - still[2]) > 1e-3  # the fins do push
 
 
 def test_bias_rotates_the_force_by_the_bias_angle(two_fin: VehicleConfig) -> None:
