@@ -173,6 +173,15 @@ def euler_angles(states: np.ndarray, out: np.ndarray) -> None:
         )
 
 
+def _rows(value: np.ndarray | Sequence[float], k: int, width: int) -> np.ndarray:
+    """``value`` as a fresh, writable C-contiguous (k, width) float64 array: one compiled signature of its callee.
+
+    (``np.ascontiguousarray`` of a broadcast keeps it read-only when no copy is needed, and numba compiles read-only
+    arrays as another type.)
+    """
+    return np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), (k, width)), dtype=np.float64, order="C")
+
+
 class BatchPlant:
     """N vehicles of one design, stepped together one fin cycle at a time (the batched counterpart of ``Plant``).
 
@@ -311,13 +320,7 @@ class BatchPlant:
         if rows.size and (rows.min() < 0 or rows.max() >= self.n_vehicles):
             raise ValueError(f"indices: every index must be in [0, {self.n_vehicles - 1}], got {rows.tolist()}")
         k = rows.shape[0]
-        place_vehicles(
-            self.states,
-            rows,
-            np.ascontiguousarray(np.broadcast_to(np.asarray(position_ned_m, dtype=np.float64), (k, 3))),
-            np.ascontiguousarray(np.broadcast_to(np.asarray(euler_rad, dtype=np.float64), (k, 3))),
-            np.ascontiguousarray(np.broadcast_to(np.asarray(nu, dtype=np.float64), (k, 6))),
-        )
+        place_vehicles(self.states, rows, _rows(position_ned_m, k, 3), _rows(euler_rad, k, 3), _rows(nu, k, 6))
         self.time_s[rows] = 0.0
 
     def step_cycle(
