@@ -121,15 +121,21 @@ def seed_from_prebuilt(target: Path | None = None, source: Path | None = None) -
         folder = target / index.parent.relative_to(source)
         if (folder / index.name).exists():
             continue
-        folder.mkdir(parents=True, exist_ok=True)
         stem = index.name[: -len(".nbi")]
-        for entry in [*index.parent.glob(f"{glob.escape(stem)}.*.nbc"), index]:
-            partial = folder / f".{entry.name}.{os.getpid()}.tmp"
-            shutil.copyfile(entry, partial)
-            os.replace(partial, folder / entry.name)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            for entry in [*index.parent.glob(f"{glob.escape(stem)}.*.nbc"), index]:
+                partial = folder / f".{entry.name}.{os.getpid()}.tmp"
+                shutil.copyfile(entry, partial)
+                os.replace(partial, folder / entry.name)
+        except OSError:  # the prebuilt folder replaced under us (fin-env compile running): compile that one instead
+            continue
         copied += 1
-    target.mkdir(parents=True, exist_ok=True)
-    (target / _SEEDED).touch()
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        (target / _SEEDED).touch()
+    except OSError:
+        pass
     return copied
 
 
