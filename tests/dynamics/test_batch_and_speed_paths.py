@@ -471,6 +471,19 @@ def test_simd_blocks_in_still_water_and_narrow_blocks_match_plants(vehicle_name:
     assert assert_batch_tracks_plants(batch, singles, rng, seconds=6.0) <= SIMD_TOL
 
 
+def test_simd_batch_with_the_tails_off_the_centreline_matches_plants(rng: np.random.Generator) -> None:
+    """Every lever arm of the tails' velocities (zero for the shipped tails, on the centreline) in the lanes too."""
+    tails = {"vertical": {"position_m": [-0.19, 0.0, -0.03]}, "horizontal": {"position_m": [-0.17, 0.02, 0.0]}}
+    vehicle = load_vehicle("two_fin", tails=tails)
+    n = LANES + 3
+    modifiers = varied_modifiers(n)
+    batch = BatchPlant(vehicle, n, modifiers)
+    singles = [Plant(vehicle, m) for m in modifiers]
+    for i, plant in enumerate(singles):
+        batch.states[i] = plant.state[:] = STARTS[i % len(STARTS)]
+    assert assert_batch_tracks_plants(batch, singles, rng, seconds=6.0) <= SIMD_TOL
+
+
 def test_batch_of_a_design_outside_the_lane_shapes_runs_the_scalar_kernel(
     tmp_path: Path, rng: np.random.Generator
 ) -> None:

@@ -183,3 +183,29 @@ def test_pitch_pole_state_integrates_without_garbage(two_fin: VehicleConfig) -> 
     assert plant.is_finite()
     assert np.linalg.norm(plant.state[I_QUAT : I_QUAT + 4]) == pytest.approx(1.0, abs=1e-12)
     assert np.degrees(plant.euler_rad[1]) < 90.0  # the restoring moment pulls it back from the pole
+
+
+def test_tail_cross_flow_by_hand_with_the_tails_off_the_centreline() -> None:
+    """Each body rate alone (u = 0, so no tail lift, and no gyroscopic or Coriolis term) against the cross-flow drag
+    −½ρ·S·C_D·|v⊥|v⊥ of each tail, its velocity v + r·x − p·z (vertical) or w + p·y − q·x (horizontal) computed here,
+    with both tails off the centreline so that every lever arm counts (the shipped tails sit on it: y = z = 0)."""
+    from fin_env.dynamics.packing import P_CDC, P_RHO
+
+    rv, rh = np.array([-0.19, 0.0, -0.03]), np.array([-0.17, 0.02, 0.0])
+    tails = {
+        "vertical": {"area_m2": 1.0e-3, "position_m": rv.tolist()},
+        "horizontal": {"area_m2": 2.0e-3, "position_m": rh.tolist()},
+    }
+    plant = Plant(load_vehicle("two_fin", damping=ZERO_DAMPING, tails=tails, hull={"r_b_m": [0, 0, 0]}))
+    latch(plant, [0, 0], [0, 0], [0, 0], [0, 0])
+    half = 0.5 * plant.params[P_RHO] * plant.params[P_CDC]
+    for axis, rate in ((3, 0.8), (4, -0.6), (5, 0.7)):
+        nu = np.zeros(6)
+        nu[axis] = rate
+        p, q, r = nu[3:]
+        v_vert = r * rv[0] - p * rv[2]
+        v_hori = p * rh[1] - q * rh[0]
+        fy = -half * 1.0e-3 * abs(v_vert) * v_vert
+        fz = -half * 2.0e-3 * abs(v_hori) * v_hori
+        expected = [0.0, fy, fz, -rv[2] * fy + rh[1] * fz, -rh[0] * fz, rv[0] * fy]
+        assert wrench(plant, start_state((0.0, 0.0, 0.0), tuple(nu))) == pytest.approx(expected, rel=1e-9, abs=1e-15)
