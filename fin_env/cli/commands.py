@@ -90,9 +90,11 @@ def cmd_open_loop(args: argparse.Namespace) -> int:
 
 def cmd_compile(args: argparse.Namespace) -> int:
     """Compile the kernels the envs, vector envs, controller and paper table use into fin_env/_prebuilt (AOT)."""
-    from agents.prebuild import prebuild
+    from agents.prebuild import WORKLOADS, prebuild
 
     say = None if args.json else (lambda what: print(f"  {what}", file=sys.stderr, flush=True))
+    if say is not None:
+        say(f"compiling the {', '.join(WORKLOADS)} workloads, {args.jobs} at a time (2-3 minutes on 2 cores) ...")
     try:
         built = prebuild(jobs=args.jobs, progress=say)
     except RuntimeError as exc:
