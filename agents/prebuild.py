@@ -14,7 +14,8 @@ The paths (``WORKLOADS``, each run in its own interpreter, two at a time):
 - ``vector``: the native vector env of every task that has one, with 8 and 256 envs (the serial and the threaded
   kernels), ``reset`` and steps across an episode's end;
 - ``paper``: the paper's acceptance table (``agents.paper.paper_table``: maneuvers, the EKF run, thrust and drag);
-- ``mpc``: one solve of the model-predictive reference (``mpc`` and ``mpc-oracle``) on every task.
+- ``mpc``: one solve of the model-predictive reference (``mpc`` and ``mpc-oracle``) on every task;
+- ``plant``: the batched plant (``BatchPlant.step_cycle``) of both vehicles at 1, 3, 35 and 256 vehicles.
 
 What they do not reach (a degradation kind's rarer branch, a user's own vehicle) still compiles on first use,
 into the user's cache, as before.
@@ -81,12 +82,27 @@ for env_id in ENV_IDS:
         obs, *_ = env.step(action)
 """
 
+_PLANT = """
+import numpy as np
+from fin_env.config import load_vehicle
+from fin_env.dynamics.batch import BatchPlant
+from fin_env.dynamics.plant import Plant
+for name in ("two_fin", "four_fin"):
+    vehicle = load_vehicle(name)
+    nf = Plant(vehicle).n_fins
+    for n in (1, 3, 35, 256):  # the scalar kernel, a narrow lane block, wide and narrow blocks, many blocks
+        batch = BatchPlant(vehicle, n)
+        batch.reset()
+        ones = np.ones((n, nf))
+        batch.step_cycle(ones, 0.2 * ones, 0.0 * ones, ones)
+"""
+
 _PAPER = """
 from agents.paper import paper_table
 paper_table(seed=0)
 """
 
-WORKLOADS: dict[str, str] = {"envs": _ENVS, "vector": _VECTOR, "paper": _PAPER, "mpc": _MPC}
+WORKLOADS: dict[str, str] = {"envs": _ENVS, "vector": _VECTOR, "paper": _PAPER, "mpc": _MPC, "plant": _PLANT}
 
 
 def _run(name: str, script: str, cache: Path) -> float:

@@ -99,7 +99,7 @@ def test_one_rollout_call_flies_what_a_cycle_by_cycle_batched_plant_flies_bit_fo
     reference.states[:] = start.state
     thrust, lift, bias = (a.reshape(horizon, k, -1) for a in (model._thrust, model._lift, model._bias))
     efficiency = np.tile(start.degradation.efficiency, (k, 1))
-    row = np.empty(N_NAV)
+    row = np.zeros(N_NAV)  # truth_row leaves the specific-force columns (truth mode fills them): 0, as the model's
     for h in range(horizon):
         reference.step_cycle(thrust[h], lift[h], bias[h], efficiency)
         for v in range(k):
