@@ -8,7 +8,9 @@ change that moves any value by more than 1e-9 relative fails here. If the change
 
 Each record: the single env (``gym.make``, default wrappers, the estimated observation with the INS in the loop):
 ``reset(seed=7)``, 40 seeded random actions with ``reset(seed=8)`` after step 20 (and after any episode end); for
-the three tasks with a native vector env also 3 vehicles of ``gym.make_vec`` for 30 steps (autoresets included).
+the three tasks with a native vector env also 3 vehicles of ``gym.make_vec`` for 30 steps (autoresets included);
+and the paper's membership controller flying one whole episode from ``reset(seed=7)``: its rewards and its
+``is_success`` flags, so that the success conditions (streaks, windows, tolerances) are pinned too.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 import pytest
 
 import fin_env  # noqa: F401  (registers the IDs)
+from baselines.membership import MembershipController
 
 GOLDEN = Path(__file__).parent / "golden"
 TASKS = ("Straight", "Turn", "Climb", "Hover", "Waypoint")
@@ -61,10 +64,28 @@ def vector_run(env_id: str) -> dict[str, np.ndarray]:
     return {"vector_obs": np.array(observations), "vector_rewards": np.array(rewards)}
 
 
+def controller_run(env_id: str) -> dict[str, np.ndarray]:
+    """Rewards and ``is_success`` of every step of the controller's episode (deterministic, seeded reset)."""
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=7)
+    controller = MembershipController(env.unwrapped.vehicle, mode="hover" if "Hover" in env_id else "cruise")  # type: ignore[attr-defined]
+    controller.reset(1)
+    rewards, success = [], []
+    done = False
+    while not done:
+        action, _ = controller.predict(obs[None], deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(action[0])
+        rewards.append(reward)
+        success.append(bool(info["is_success"]))
+        done = terminated or truncated
+    env.close()
+    return {"controller_rewards": np.array(rewards), "controller_success": np.array(success)}
+
+
 def record(task: str) -> dict[str, np.ndarray]:
     """Every array pinned for one task."""
     env_id = f"FinUUV-{task}-v0"
-    arrays = single_run(env_id)
+    arrays = single_run(env_id) | controller_run(env_id)
     if task in NATIVE_VECTOR:
         arrays.update(vector_run(env_id))
     return arrays
@@ -77,18 +98,16 @@ def test_observations_and_rewards_match_the_pinned_run(task: str) -> None:
     assert set(now) == set(pinned.files)
     for name in pinned.files:
         assert now[name].shape == pinned[name].shape, f"{task} {name}: shape {now[name].shape}"
-        np.testing.assert_allclose(
-            now[name],
-            pinned[name],
-            rtol=RTOL,
-            atol=ATOL,
-            err_msg=(
-                f"FinUUV-{task}-v0 {name} differ from the pinned run: a change of what the env observes or pays "
-                f"is a new env version — bump FinUUV-{task}-v0 to -v1 (fin_env/envs/__init__.py, CHANGELOG) and "
-                "re-record with `python tests/envs/test_golden_trajectories.py --write`; a refactoring must not "
-                "change them"
-            ),
+        message = (
+            f"FinUUV-{task}-v0 {name} differ from the pinned run: a change of what the env observes or pays "
+            f"is a new env version — bump FinUUV-{task}-v0 to -v1 (fin_env/envs/__init__.py, CHANGELOG) and "
+            "re-record with `python tests/envs/test_golden_trajectories.py --write`; a refactoring must not "
+            "change them"
         )
+        if pinned[name].dtype == np.bool_:
+            np.testing.assert_array_equal(now[name], pinned[name], err_msg=message)
+        else:
+            np.testing.assert_allclose(now[name], pinned[name], rtol=RTOL, atol=ATOL, err_msg=message)
 
 
 def test_the_pinned_runs_exercise_rewards_and_a_reset() -> None:
@@ -97,6 +116,10 @@ def test_the_pinned_runs_exercise_rewards_and_a_reset() -> None:
         pinned = np.load(GOLDEN / f"{task.lower()}.npz")
         assert pinned["rewards"].shape == (STEPS,) and np.ptp(pinned["rewards"]) > 0, task
         assert pinned["obs"].shape[0] >= STEPS + 2, task  # reset + steps + at least the reset after step 20
+    # the controller's episodes reach their success condition in every task that ends on it within the episode
+    flags = {task: np.load(GOLDEN / f"{task.lower()}.npz")["controller_success"] for task in TASKS}
+    for task in ("Straight", "Turn", "Climb"):
+        assert flags[task].any() and not flags[task][0], task  # success reached, not held from the start
 
 
 if __name__ == "__main__":
