@@ -3,9 +3,9 @@
 ``RolloutModel`` is what a sampling planner (``baselines.mpc``) asks "what would these K action sequences earn from
 here?". It owns one ``BatchPlant`` of K vehicles and, per call, runs:
 
-- the env's actuator path on every rollout's action of every cycle (``vector.command_row``: clip to [−1, 1], stuck
-  fins hold their command, per-fin memberships and bias β = a·β_max + offset; an actuator delay shifts the commands
-  through the env's queue, as ``FinUUVVectorEnv._delayed_commands`` does), for all K·H rows in one compiled call;
+- the env's actuator path on every rollout's action of every cycle (clip to [−1, 1], then ``actuators.actuate``:
+  stuck fins hold their command, an actuator delay passes the commands through a copy of the env's queue, per-fin
+  memberships and bias β = a·β_max + offset), for all K·H rows in one compiled call;
 - one call of the batched plant for the whole horizon (``_rollout_cycles``: each block of vehicles flies its H cycles
   with the plant's own block kernel, ``lanes.lane_block``, that ``BatchPlant.step_cycle`` runs; no second copy of the
   physics), writing the true navigation rows and failure codes (``rows.truth_row``, ``rows.physical_failure``);
@@ -26,13 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from fin_env._compile import jit, prange
+from fin_env._compile import jit, prange, row_view
 from fin_env.degradation import ActiveDegradation
 from fin_env.dynamics.batch import BatchPlant
 from fin_env.dynamics.lanes import LANES, lane_block, n_lane_blocks
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, STATE_DIM, pack_params
 from fin_env.dynamics.rigid_body import quaternion_from_euler
-from fin_env.envs.base import Commands, FinUUVEnv, split_command
+from fin_env.envs.actuators import actuate, actuator_table
+from fin_env.envs.base import Commands, FinUUVEnv
 from fin_env.envs.episode_state import restore_episode_state
 from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
@@ -47,8 +48,8 @@ from fin_env.envs.rows import (
     physical_failure,
     truth_row,
 )
+from fin_env.envs.spaces import clip_action
 from fin_env.envs.task_kernels import task_step_row
-from fin_env.envs.vector import command_row
 from fin_env.snapshot import plain, restore
 
 __all__ = [
@@ -152,35 +153,40 @@ def state_from_estimate(est: np.ndarray) -> np.ndarray:
 @jit
 def _fin_command_rows(
     actions: np.ndarray,
+    n_rollouts: int,
+    table: np.ndarray,
+    queue: np.ndarray,
+    delay: int,
+    bias_limit_rad: float,
     applied: np.ndarray,
     command: np.ndarray,
-    stuck: np.ndarray,
-    stuck_action: np.ndarray,
-    bias_limit_rad: float,
-    bias_offset_rad: np.ndarray,
     thrust: np.ndarray,
     lift: np.ndarray,
     bias_rad: np.ndarray,
 ) -> None:
-    """``vector.command_row`` of every row (clip, stuck fins, split into fin commands); arrays as it takes them."""
-    for v in range(actions.shape[0]):
-        command_row(
-            v, actions, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad, thrust, lift, bias_rad
-        )
+    """The env's actuator path of every rollout's every cycle (rows in (h, k) order): clip, ``actuators.actuate``.
 
-
-@jit
-def _split_rows(
-    command: np.ndarray,
-    bias_limit_rad: float,
-    bias_offset_rad: np.ndarray,
-    thrust: np.ndarray,
-    lift: np.ndarray,
-    bias_rad: np.ndarray,
-) -> None:
-    """``base.split_command`` of every row of ``command`` (the delayed commands)."""
-    for v in range(command.shape[0]):
-        split_command(command[v], bias_limit_rad, bias_offset_rad[v], thrust[v], lift[v], bias_rad[v])
+    Each rollout starts from the start's ``queue`` (the ``delay`` commands in flight, oldest first) and flies its
+    cycles through its own copy of it, as the env would.
+    """
+    in_flight = np.zeros((max(delay, 1), actions.shape[1]))
+    for k in range(n_rollouts):
+        in_flight[:delay] = queue[:delay]
+        head = 0
+        for v in range(k, actions.shape[0], n_rollouts):
+            clip_action(row_view(actions, v), row_view(applied, v))
+            head = actuate(
+                row_view(applied, v),
+                table,
+                in_flight,
+                delay,
+                head,
+                bias_limit_rad,
+                row_view(command, v),
+                row_view(thrust, v),
+                row_view(lift, v),
+                row_view(bias_rad, v),
+            )
 
 
 @jit(parallel=True)
@@ -356,24 +362,23 @@ class RolloutModel:
 
     def _fin_commands(self, start: PlanningStart, actions: np.ndarray) -> None:
         """Every rollout's fin commands of every cycle, rows in (h, k) order."""
-        deg, rows, nf = start.degradation, self.horizon * self.n_rollouts, self.n_fins
-        stuck = np.ascontiguousarray(np.broadcast_to(deg.stuck, (rows, nf)))
-        stuck_action = np.ascontiguousarray(np.broadcast_to(deg.stuck_action, (rows, nf, 3)))
-        offset = np.ascontiguousarray(np.broadcast_to(deg.bias_offset_rad, (rows, nf)))
+        deg, rows = start.degradation, self.horizon * self.n_rollouts
+        if start.queue.shape[0] != deg.delay_cycles:
+            raise ValueError(f"start.queue: {start.queue.shape[0]} commands in flight, the delay is {deg.delay_cycles}")
         flat = np.ascontiguousarray(actions.transpose(1, 0, 2).reshape(rows, self.action_dim), dtype=np.float64)
-        limit = float(self.env.bias_limit_rad)
         _fin_command_rows(
-            flat, self._applied, self._command, stuck, stuck_action, limit, offset, self._thrust, self._lift, self._bias
+            flat,
+            self.n_rollouts,
+            actuator_table(deg),
+            np.ascontiguousarray(start.queue, dtype=np.float64),
+            deg.delay_cycles,
+            float(self.env.bias_limit_rad),
+            self._applied,
+            self._command,
+            self._thrust,
+            self._lift,
+            self._bias,
         )
-        if deg.delay_cycles:  # the command of cycle h acts in cycle h + d; the queue's commands act first
-            d, k = deg.delay_cycles, self.n_rollouts
-            issued = np.concatenate(
-                (np.repeat(start.queue[:, None, :], k, axis=1), self._command.reshape(self.horizon, k, -1)), axis=0
-            )[: self.horizon]
-            _split_rows(
-                np.ascontiguousarray(issued.reshape(rows, -1)), limit, offset, self._thrust, self._lift, self._bias
-            )
-            assert d == start.queue.shape[0], "the delay queue must hold delay_cycles commands"
 
     def simulate(self, start: PlanningStart, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Roll the K action sequences (K, H, 3·n_fins) out from ``start``.

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -34,6 +34,9 @@ __all__ = [
     "parse_fin_efficiency_shorthand",
     "sample_degradation",
 ]
+
+
+MAX_DELAY_CYCLES = 10  # the longest actuator delay a spec may ask (the actuator path keeps this many in flight)
 
 
 class Uniform(StrictModel):
@@ -104,7 +107,7 @@ class ActuatorDelay(_Item):
     """Transport delay: the command computed in cycle k acts in cycle k + cycles (docs/model.md §4.2)."""
 
     kind: Literal["actuator_delay"] = "actuator_delay"
-    cycles: int = Field(default=1, ge=1, le=10, description="Delay in fin cycles (-).")
+    cycles: int = Field(default=1, ge=1, le=MAX_DELAY_CYCLES, description="Delay in fin cycles (-).")
 
 
 class BiasOffset(_Item):
@@ -220,6 +223,21 @@ class ActiveDegradation:
         """No degradation."""
         n = len(fin_names)
         return cls(np.ones(n), np.zeros(n, bool), np.zeros((n, 3)), np.zeros(n), 0, 1.0, PlantModifiers(), fin_names)
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any], fin_names: tuple[str, ...]) -> ActiveDegradation:
+        """The degradation of ``dataclasses.asdict`` of one (a snapshot's), the shared nominal one if it is that."""
+        scalars = {"delay_cycles": int(state["delay_cycles"]), "sensor_noise_scale": state["sensor_noise_scale"]}
+        arrays: dict[str, Any] = {
+            f.name: np.array(state[f.name], dtype=bool if f.name == "stuck" else np.float64)
+            for f in fields(cls)
+            if f.name not in ("modifiers", "fin_names", *scalars)
+        }
+        modifiers = dict(state["modifiers"])
+        modifiers["current_ned_mps"] = tuple(float(c) for c in modifiers["current_ned_mps"])
+        deg = cls(**arrays, **scalars, modifiers=PlantModifiers(**modifiers), fin_names=fin_names)
+        nominal = nominal_degradation(fin_names)
+        return nominal if deg.as_dict() == nominal.as_dict() else deg
 
     @property
     def is_nominal(self) -> bool:

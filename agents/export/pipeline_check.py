@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-from collections import deque
 from typing import Any
 
 import gymnasium as gym
@@ -107,7 +106,6 @@ class _Tap:
         self.cp = cp
         self.fixes = 0
         self.first = True
-        self.queue: deque[np.ndarray] = deque()
 
     def start(self) -> None:
         base = self.base
@@ -119,7 +117,6 @@ class _Tap:
                 f"the episode's sensor-noise scale is {scale}, the C pipeline was built for {self.cp.noise_scale}: "
                 "build it with CPipeline.build(..., noise_scale=...) of the episode"
             )
-        self.queue = deque(np.zeros(3 * self.cp.n_fins) for _ in range(base.active_degradation.delay_cycles))
         self.cp.reset(np.asarray(base.plant.position_ned_m), float(base.plant.state[I_NU]))
 
     def observe(self) -> np.ndarray:
@@ -142,18 +139,8 @@ class _Tap:
         return samples, commands_struct(self.cp, base._cmd_row, base._prev_action, actuated)
 
     def _actuated(self) -> np.ndarray:
-        """The command the fins ran in the step just taken: ``FinUUVEnv.step``'s stuck fins and delay queue."""
-        base = self.base
-        deg = base.active_degradation
-        command: np.ndarray = base._prev_action
-        if deg.stuck.any() or deg.delay_cycles:
-            per_fin = command.reshape(self.cp.n_fins, 3).copy()
-            per_fin[deg.stuck] = deg.stuck_action[deg.stuck]
-            command = per_fin.ravel()
-            if deg.delay_cycles:
-                self.queue.append(command)
-                command = self.queue.popleft()
-        return command
+        """The command the fins ran in the step just taken (``FinUUVEnv.step``'s, after stuck fins and delay)."""
+        return np.array(self.base._command)
 
 
 def episode_metrics(infos: list[dict[str, Any]], rewards: list[float]) -> dict[str, float]:

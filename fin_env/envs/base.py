@@ -10,7 +10,6 @@ path through it.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
@@ -19,10 +18,10 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from fin_env._compile import jit
 from fin_env.config import ConfigError, VehicleConfig, load_vehicle
 from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
 from fin_env.dynamics.plant import Plant
+from fin_env.envs.actuators import MAX_DELAY_CYCLES, actuate, actuator_table
 from fin_env.envs.rewards import SHARED_REWARD_WEIGHTS
 from fin_env.envs.rows import (
     CMD_DEPTH,
@@ -79,23 +78,6 @@ class Commands:
 def wrap_angle(angle: float) -> float:
     """Wrap to (−π, π]."""
     return math.atan2(math.sin(angle), math.cos(angle))
-
-
-@jit
-def split_command(
-    command: np.ndarray,
-    bias_limit_rad: float,
-    bias_offset_rad: np.ndarray,
-    thrust: np.ndarray,
-    lift: np.ndarray,
-    bias_rad: np.ndarray,
-) -> None:
-    """Per-fin memberships and applied bias clip(a·β_max + offset, ±π/2) of a (3·n_fins,) command."""
-    half_pi = 0.5 * math.pi
-    for f in range(thrust.shape[0]):
-        thrust[f] = command[3 * f]
-        lift[f] = command[3 * f + 1]
-        bias_rad[f] = min(half_pi, max(-half_pi, command[3 * f + 2] * bias_limit_rad + bias_offset_rad[f]))
 
 
 class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
@@ -167,7 +149,10 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._task_code = -1 if cls.task_code is None else cls.task_code
         self._step_terms = np.zeros(len(self._term_names))
         self._obs_size = len(Obs) + 3 * self.n_fins
-        self._queue: deque[np.ndarray] = deque()
+        self._command = np.zeros(3 * self.n_fins)  # what acts at the fins this cycle (stuck fins, delay)
+        self._queue = np.zeros((MAX_DELAY_CYCLES, 3 * self.n_fins))  # the commands in flight (actuators.actuate)
+        self._queue_head = 0
+        self._actuators = actuator_table(self.active_degradation)
         self._steps = 0
         self._history: dict[str, list[Any]] = {}
         self._renderer: Any = None
@@ -289,14 +274,18 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             self._ins.reset_row(self.plant, sensor_rng, fix_rng, scale, self._est_row)
         self._prev_action = np.zeros(3 * self.n_fins)
         self._error_integrals = np.zeros(2)
-        deg = self.active_degradation
-        self._plain_actuators = not deg.stuck.any() and deg.delay_cycles == 0
-        self._queue = deque(np.zeros(3 * self.n_fins) for _ in range(self.active_degradation.delay_cycles))
+        self._start_actuators(self.active_degradation)
         self._steps = 0
         self._history = {k: [] for k in ("t", "position", "euler", "euler_est", "action")}
         self._record_history()
         self._episode_started = True
         return self._observation(), self._info({}, False)
+
+    def _start_actuators(self, degradation: ActiveDegradation) -> None:
+        """The actuator path of an episode of ``degradation``: its table, no command in flight yet."""
+        self._actuators = actuator_table(degradation)
+        self._queue[:] = 0.0
+        self._queue_head = 0
 
     # ---------------------------------------------------------------------------------------------------------------
     # snapshots (``fin_env.envs.episode_state``)
@@ -375,15 +364,19 @@ class FinUUVEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             raise ValueError(f"action must have shape {applied.shape} = 3 values per fin, got shape {a.shape}")
         check_action_finite(a, clip_action(a, applied))
         deg = self.active_degradation
-        command: np.ndarray = applied
-        if not self._plain_actuators:
-            per_fin = applied.reshape(self.n_fins, 3).copy()
-            per_fin[deg.stuck] = deg.stuck_action[deg.stuck]
-            command = per_fin.ravel()
-            if deg.delay_cycles:
-                self._queue.append(command)
-                command = self._queue.popleft()
-        split_command(command, self.bias_limit_rad, deg.bias_offset_rad, self._thrust, self._lift, self._bias)
+        command = self._command
+        self._queue_head = actuate(
+            applied,
+            self._actuators,
+            self._queue,
+            deg.delay_cycles,
+            self._queue_head,
+            self.bias_limit_rad,
+            command,
+            self._thrust,
+            self._lift,
+            self._bias,
+        )
         self.plant.step_cycle(self._thrust, self._lift, self._bias, deg.efficiency)
         self._steps += 1
         self._update_truth(self.plant.record_x, self.plant.record_xdot)

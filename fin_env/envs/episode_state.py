@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-from collections import deque
 from typing import Any
 
 import numpy as np
 
-from fin_env.degradation import ActiveDegradation, nominal_degradation, parse_degradation
-from fin_env.dynamics.packing import PlantModifiers
+from fin_env.degradation import ActiveDegradation, parse_degradation
+from fin_env.envs.actuators import queue_in_order
 from fin_env.snapshot import (
     FORMAT_VERSION,
     SnapshotError,
@@ -77,7 +76,7 @@ def episode_state(env: FinUUVEnv) -> dict[str, Any]:
         "np_random_seed": env._np_random_seed,
         "degradation_spec": degradation_spec_state(env),
         "degradation": plain(dataclasses.asdict(deg)),
-        "queue": np.array(list(env._queue), dtype=np.float64).reshape(len(env._queue), 3 * env.n_fins),
+        "queue": queue_in_order(env._queue, deg.delay_cycles, env._queue_head),
         "plant": env.plant.get_state(),
         "ins": None if env._ins is None else env._ins.get_state(),
         "rows": capture(env, _ROWS),
@@ -87,23 +86,6 @@ def episode_state(env: FinUUVEnv) -> dict[str, Any]:
         "progress": capture(env, type(env).progress_fields),
         "history": plain(env._history) if env.render_mode is not None else None,
     }
-
-
-def _degradation(state: dict[str, Any], fin_names: tuple[str, ...]) -> ActiveDegradation:
-    modifiers = dict(state["modifiers"])
-    modifiers["current_ned_mps"] = tuple(float(c) for c in modifiers["current_ned_mps"])
-    deg = ActiveDegradation(
-        efficiency=np.array(state["efficiency"], dtype=np.float64),
-        stuck=np.array(state["stuck"], dtype=bool),
-        stuck_action=np.array(state["stuck_action"], dtype=np.float64),
-        bias_offset_rad=np.array(state["bias_offset_rad"], dtype=np.float64),
-        delay_cycles=int(state["delay_cycles"]),
-        sensor_noise_scale=state["sensor_noise_scale"],
-        modifiers=PlantModifiers(**modifiers),
-        fin_names=fin_names,
-    )
-    nominal = nominal_degradation(fin_names)
-    return nominal if deg.as_dict() == nominal.as_dict() else deg
 
 
 def restore_episode_state(env: FinUUVEnv, state: dict[str, Any]) -> None:
@@ -119,10 +101,11 @@ def restore_episode_state(env: FinUUVEnv, state: dict[str, Any]) -> None:
     env._np_random = generator_from_state(state["np_random"])
     env._np_random_seed = state["np_random_seed"]
     env._degradation_spec = parse_degradation(state["degradation_spec"], env.fin_names)
-    deg = env.active_degradation = _degradation(state["degradation"], env.fin_names)
+    deg = env.active_degradation = ActiveDegradation.from_state(state["degradation"], env.fin_names)
     env._degradation_info = deg.as_dict()
-    env._plain_actuators = not deg.stuck.any() and deg.delay_cycles == 0
-    env._queue = deque(np.array(row, dtype=np.float64) for row in state["queue"])
+    env._start_actuators(deg)
+    queue = np.array(state["queue"], dtype=np.float64).reshape(-1, 3 * env.n_fins)
+    env._queue[: queue.shape[0]] = queue
     env.plant.set_modifiers(deg.modifiers)
     env.plant.set_state(state["plant"])
     if env._ins is not None:

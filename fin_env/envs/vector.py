@@ -25,7 +25,6 @@ This module holds the env (reset, step, infos); its compiled kernels live beside
 
 from __future__ import annotations
 
-from collections import deque
 from typing import Any
 
 import gymnasium as gym
@@ -38,7 +37,8 @@ from fin_env._compile import threads_for
 from fin_env.config import ConfigError
 from fin_env.degradation import ActiveDegradation, nominal_degradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
-from fin_env.envs.base import FinUUVEnv, split_command
+from fin_env.envs.actuators import ACTUATOR_COLUMNS, MAX_DELAY_CYCLES, actuator_table
+from fin_env.envs.base import FinUUVEnv
 from fin_env.envs.rows import (
     N_CMD,
     N_NAV,
@@ -151,15 +151,14 @@ class FinUUVVectorEnv(VectorEnv):
         self._integrals = np.zeros((n, 2))
         self._applied = np.zeros((n, 3 * nf))
         self._command = np.zeros((n, 3 * nf))
-        self._has_delay = False
         self._prev_action = np.zeros((n, 3 * nf))
         self._bad = np.zeros(n, dtype=np.int64)
         self._thrust, self._lift, self._bias = np.zeros((n, nf)), np.zeros((n, nf)), np.zeros((n, nf))
         self._efficiency = np.ones((n, nf))
-        self._stuck = np.zeros((n, nf), dtype=np.bool_)
-        self._stuck_action = np.zeros((n, nf, 3))
-        self._bias_offset = np.zeros((n, nf))
-        self._delay: list[deque[np.ndarray] | None] = [None] * n
+        self._actuators = np.zeros((n, nf, ACTUATOR_COLUMNS))  # each row's actuator table (actuators.actuate)
+        self._queue = np.zeros((n, MAX_DELAY_CYCLES, 3 * nf))  # each row's commands in flight
+        self._delay = np.zeros(n, dtype=np.int64)
+        self._queue_head = np.zeros(n, dtype=np.int64)
         self._streak = np.zeros(n, dtype=np.int64)
         self._terms = np.zeros((n, len(self._term_names)))
         self._failure = np.zeros(n, dtype=np.int64)
@@ -176,13 +175,13 @@ class FinUUVVectorEnv(VectorEnv):
         self._post_args_samples = -1
         self._lane_scratch = lane_scratch(self.plant.n_sub)  # cycle_batch's per-thread work arrays
         self._commands = (  # cycle_batch's command arguments (the actions' fin commands and issued bias)
-            True,
             self._applied,
             self._command,
-            self._stuck,
-            self._stuck_action,
+            self._actuators,
+            self._queue,
+            self._delay,
+            self._queue_head,
             float(t.bias_limit_rad),
-            self._bias_offset,
             self._thrust,
             self._lift,
             self._bias,
@@ -250,11 +249,6 @@ class FinUUVVectorEnv(VectorEnv):
             deg = sample_degradation(spec, t.fin_names, episode_rng)
             degradations.append(deg)
             self._degradations[v] = deg
-            if deg.delay_cycles:
-                self._delay[v] = deque(np.zeros(3 * self.n_fins) for _ in range(deg.delay_cycles))
-                self._has_delay = True
-            else:
-                self._delay[v] = None
             initial = t._sample_task(episode_rng, dict(task_options))
             t._sync_commands()
             self._cmd[v] = t._cmd_row
@@ -267,13 +261,12 @@ class FinUUVVectorEnv(VectorEnv):
         self._degradation_info.update(rows.tolist(), degradations)
         nominal = nominal_degradation(t.fin_names)
         if all(d is nominal for d in degradations):  # no degradation spec (the usual case): whole-row fills
-            self._efficiency[rows], self._stuck[rows], self._stuck_action[rows], self._bias_offset[rows] = 1, 0, 0, 0
+            self._efficiency[rows], self._actuators[rows], self._delay[rows] = 1, 0, 0
             self.plant.set_modifiers(nominal.modifiers, indices=rows)
         else:
             self._efficiency[rows] = [d.efficiency for d in degradations]
-            self._stuck[rows] = [d.stuck for d in degradations]
-            self._stuck_action[rows] = [d.stuck_action for d in degradations]
-            self._bias_offset[rows] = [d.bias_offset_rad for d in degradations]
+            self._actuators[rows] = [actuator_table(d) for d in degradations]
+            self._delay[rows] = [d.delay_cycles for d in degradations]
             self.plant.set_modifiers([d.modifiers for d in degradations], indices=rows)
         self.plant.reset(np.array(positions, float), np.array(eulers, float), np.array(nus, float), indices=rows)
         truth_rows_at_rest(
@@ -282,6 +275,7 @@ class FinUUVVectorEnv(VectorEnv):
         if self._ins is not None:
             scales = [d.sensor_noise_scale for d in degradations]
             self._ins.reset_rows(rows, episode_rngs, episode_rngs, scales, self.plant.states, self._est)
+        self._queue[rows], self._queue_head[rows] = 0.0, 0
         self._prev_action[rows] = 0.0
         self._integrals[rows] = 0.0
         self._streak[rows] = 0
@@ -333,13 +327,10 @@ class FinUUVVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         a = np.ascontiguousarray(a)
         fused = isinstance(self._ins, BatchInertialNavigation) and self.num_envs > 1
-        command = self._command
-        if not fused or self._has_delay:
+        if not fused:
             first_bad = commands_batch(a, self._bad, self._commands)
             if first_bad >= 0:
                 check_action_finite(a[first_bad], int(self._bad[first_bad]))
-            if self._has_delay:
-                command = self._delayed_commands()
         skip = self._skip  # NEXT_STEP: the sub-envs this step resets instead of stepping (SAME_STEP: none, ever)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             skip[:] = self._needs_reset
@@ -352,17 +343,14 @@ class FinUUVVectorEnv(VectorEnv):
         # observation; the staged path does those three below
         if fused:
             # commands, plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
-            commands = self._commands
-            if self._has_delay:  # split beforehand: the kernel only writes the issued bias of the delayed command
-                commands = (False, *commands[1:2], command, *commands[3:])
             plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
             post = self._post_plant_arguments()
-            n_failed, n_done = cycle_batch(a, commands, plant_args, outcomes, post, self._lane_scratch)
+            n_failed, n_done = cycle_batch(a, self._commands, plant_args, outcomes, post, self._lane_scratch)
             if n_failed < 0:  # a non-finite action, found before anything moved
                 self._raise_non_finite(a, n_done)
             return outcomes, n_failed, n_done
         self._steps += 1
-        np.multiply(command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
+        np.multiply(self._command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
         self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
         if isinstance(self._ins, BatchInertialNavigation):
             n_failed, n_done = post_plant_batch(outcomes, self._post_plant_arguments())
@@ -517,23 +505,6 @@ class FinUUVVectorEnv(VectorEnv):
             self._task_code, self._truth, self._cmd, self._applied, self._weights, active, self._streak, self._terms
         )
         integrate_errors_batch(self._est, self._cmd, self._error_decay, self.cycle_s, active, self._integrals)
-
-    def _delayed_commands(self) -> np.ndarray:
-        command = self._command.copy()
-        for v, queue in enumerate(self._delay):
-            if queue is None:
-                continue
-            queue.append(command[v].copy())
-            command[v] = queue.popleft()
-            split_command(
-                command[v],
-                self.template.bias_limit_rad,
-                self._bias_offset[v],
-                self._thrust[v],
-                self._lift[v],
-                self._bias[v],
-            )
-        return command
 
     def _step_info(self, success: np.ndarray, columns: np.ndarray, terminated: np.ndarray) -> dict[str, Any]:
         """The step's info: the single env's step keys as arrays over sub-envs, with ``_key`` masks.

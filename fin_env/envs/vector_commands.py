@@ -1,4 +1,4 @@
-"""The native vector env's actuator path: each vehicle's action to its fin commands (clip, stuck fins, split).
+"""The native vector env's actuator path: each vehicle's action to its fin commands (clip, then ``actuators.actuate``).
 
 ``command_row`` is one row (also used by planners that model the actuators); ``commands_batch`` runs it over every
 vehicle (the staged path), ``command_rows`` over a block inside the fused kernel (``vector_fused.cycle_batch``),
@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from fin_env._compile import jit, row_view
-from fin_env.envs.base import split_command
+from fin_env.envs.actuators import actuate
 from fin_env.envs.spaces import clip_action
 
 __all__ = ["command_row", "command_rows", "commands_batch", "first_non_finite_row"]
@@ -24,31 +24,30 @@ def command_row(
     actions: np.ndarray,
     applied: np.ndarray,
     command: np.ndarray,
-    stuck: np.ndarray,
-    stuck_action: np.ndarray,
+    actuators: np.ndarray,
+    queue: np.ndarray,
+    delay: np.ndarray,
+    head: np.ndarray,
     bias_limit_rad: float,
-    bias_offset_rad: np.ndarray,
     thrust: np.ndarray,
     lift: np.ndarray,
     bias_rad: np.ndarray,
 ) -> int:
-    """Row v: clip the action into ``applied``, apply stuck fins into ``command``, split that into fin commands.
+    """Row v: clip the action into ``applied``, then ``actuators.actuate`` it into ``command`` and fin commands.
 
-    The actuator path of one row, public for planners that model the actuators (``baselines``).
-
-    Returns the index of the action's first non-finite entry, or −1.
+    ``actuators`` (N, n_fins, ``ACTUATOR_COLUMNS``) are the rows' actuator tables, ``queue`` (N, ``MAX_DELAY_CYCLES``,
+    3·n_fins) their commands in flight, ``delay`` and ``head`` (N,) int64 their delays and oldest rows (``head[v]``
+    is updated). Returns the index of the action's first non-finite entry, or −1.
     """
     bad = clip_action(row_view(actions, v), row_view(applied, v))
-    for i in range(applied.shape[1]):
-        command[v, i] = applied[v, i]
-    for f in range(thrust.shape[1]):
-        if stuck[v, f]:
-            for k in range(3):
-                command[v, 3 * f + k] = stuck_action[v, f, k]
-    split_command(
-        row_view(command, v),
+    head[v] = actuate(
+        row_view(applied, v),
+        row_view(actuators, v),
+        row_view(queue, v),
+        delay[v],
+        head[v],
         bias_limit_rad,
-        row_view(bias_offset_rad, v),
+        row_view(command, v),
         row_view(thrust, v),
         row_view(lift, v),
         row_view(bias_rad, v),
@@ -64,7 +63,7 @@ def commands_batch(actions: np.ndarray, bad: np.ndarray, commands: tuple[Any, ..
     """
     first_bad = -1
     for v in range(actions.shape[0]):
-        bad[v] = command_row(v, actions, *commands[1:10])
+        bad[v] = command_row(v, actions, *commands[:10])
         if bad[v] >= 0 and first_bad < 0:
             first_bad = v
     return first_bad
@@ -74,29 +73,15 @@ def commands_batch(actions: np.ndarray, bad: np.ndarray, commands: tuple[Any, ..
 def command_rows(v_start: int, v_stop: int, actions: np.ndarray, commands: tuple[Any, ...]) -> None:
     """The fused kernel's start of the step for vehicles ``v_start`` … ``v_stop − 1``.
 
-    Counts the step, advances the clock and turns each action into its fin commands (``commands`` as for
-    ``cycle_batch``). With ``commands[0]`` (``with_commands``) each row's action becomes its fin commands
-    (``command_row``); without (a delayed command, split beforehand) only the issued bias is written.
+    Counts the step, advances the clock, turns each action into its fin commands (``command_row``) and writes the
+    issued bias of the command that acts (``commands`` as for ``cycle_batch``).
     """
-    with_commands, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad = commands[:7]
+    applied, command, actuators, queue, delay, head, bias_limit_rad = commands[:7]
     thrust, lift, bias_rad, issued_bias, steps, time_s, cycle_s = commands[7:]
     for v in range(v_start, v_stop):  # the tuple unpacked once, not per row (see outcome_rows)
         steps[v] += 1
         time_s[v] += cycle_s  # the clock first: dead reckoning reads the cycle-end time
-        if with_commands:
-            command_row(
-                v,
-                actions,
-                applied,
-                command,
-                stuck,
-                stuck_action,
-                bias_limit_rad,
-                bias_offset_rad,
-                thrust,
-                lift,
-                bias_rad,
-            )
+        command_row(v, actions, applied, command, actuators, queue, delay, head, bias_limit_rad, thrust, lift, bias_rad)
         for f in range(issued_bias.shape[1]):
             issued_bias[v, f] = command[v, 3 * f + 2] * bias_limit_rad
 

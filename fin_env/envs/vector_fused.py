@@ -278,9 +278,9 @@ def cycle_batch(
 ) -> tuple[int, int]:
     """Each block's commands, plant cycle and ``post_plant_rows`` in one parallel loop, the record in cache.
 
-    ``commands`` = (with_commands, applied, command, stuck, stuck_action, bias_limit_rad, bias_offset_rad, thrust,
-    lift, bias_rad, issued_bias, steps, time_s, cycle_s): each row's step count and clock (the plant's ``time_s``)
-    advance and its action becomes its fin commands (``command_rows``); ``plant`` is ``lanes.lane_cycles``'s
+    ``commands`` = (applied, command, actuators, queue, delay, head, bias_limit_rad, thrust, lift, bias_rad,
+    issued_bias, steps, time_s, cycle_s): each row's step count and clock (the plant's ``time_s``) advance and its
+    action becomes its fin commands (``command_rows``: ``actuators.actuate``); ``plant`` is ``lanes.lane_cycles``'s
     arguments (``BatchPlant.lane_arguments``, whose command arrays are ``commands``' thrust, lift and bias),
     ``outcomes`` and ``post`` as for ``post_plant_batch``. Each block of ``lanes.LANES`` vehicles is commanded,
     integrated (``lanes.lane_block``) and then sensed, filtered and scored while its substep record is still in

@@ -103,7 +103,10 @@ def test_vector_env_reproduces_the_shared_action_rate_term():
 
 
 def test_vector_env_reproduces_actuator_delay_and_the_per_vehicle_ins_fallback():
-    delayed = [{"kind": "actuator_delay", "cycles": 2, "probability": 0.5}]
+    delayed = [  # a stuck fin holds its command before the delay: the two together in some rows
+        {"kind": "actuator_delay", "cycles": 2, "probability": 0.5},
+        {"kind": "stuck_fin", "fin": "random", "thrust": 0.5, "bias": -0.3, "probability": 0.5},
+    ]
     _assert_reproduces(_rollout_pair("FinUUV-Straight-v0", n=3, steps=12, degradation=delayed))
     sensor_rate = {"ekf": {"mode": "sensor_rate"}}
     venv = gym.make_vec("FinUUV-Straight-v0", num_envs=2, sensors=sensor_rate)
