@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fin_env.degradation import ActiveDegradation, parse_degradation, sample_degradation
-from fin_env.envs.actuators import MAX_DELAY_CYCLES, actuate, actuator_table, queue_in_order
+from fin_env.envs.actuators import ACTUATOR_COLUMNS, MAX_DELAY_CYCLES, actuate, actuator_table, queue_in_order
 
 FINS = ("left", "right")
 LIMIT = math.radians(80.0)  # wider than the vehicle's, so that the offset bias reaches the ±90° clip
@@ -54,7 +54,7 @@ def test_stuck_fins_hold_then_the_delay_passes_commands_through_a_fifo_then_the_
 
 def test_the_nominal_table_leaves_the_action_as_it_is():
     table = actuator_table(ActiveDegradation.nominal(FINS))
-    assert table.shape == (2, 5) and not table.any()
+    assert table.shape == (2, ACTUATOR_COLUMNS) and not table.any()
     applied = np.array([0.5, -0.2, 0.3, 1.0, 0.0, -1.0])
     command, thrust, lift, bias = np.zeros(6), np.zeros(2), np.zeros(2), np.zeros(2)
     assert actuate(applied, table, np.zeros((1, 6)), 0, 0, LIMIT, command, thrust, lift, bias) == 0
