@@ -47,8 +47,8 @@ from fin_env.envs.rows import (
 )
 from fin_env.envs.spaces import Obs, check_action_finite
 from fin_env.envs.task_kernels import task_step_batch
-from fin_env.envs.vector_commands import command_row, commands_batch
-from fin_env.envs.vector_fused import cycle_batch, lane_scratch, post_plant_batch
+from fin_env.envs.vector_commands import Actuation, command_row, commands_batch
+from fin_env.envs.vector_fused import PlantRows, PostPlant, cycle_batch, lane_scratch, post_plant_batch
 from fin_env.envs.vector_info import (
     NAV_INFO_COLUMNS,
     DegradationInfo,
@@ -59,6 +59,7 @@ from fin_env.envs.vector_info import (
 from fin_env.envs.vector_ins import LoopINS
 from fin_env.envs.vector_outcomes import (
     INFO_COLUMNS,
+    TaskRows,
     after_plant_batch,
     integrate_errors_batch,
     outcomes_batch,
@@ -171,24 +172,46 @@ class FinUUVVectorEnv(VectorEnv):
         self._all = np.ones(n, dtype=np.bool_)
         self._skip = np.zeros(n, dtype=np.bool_)  # the rows this step leaves out (NEXT_STEP: the ones resetting)
         self._issued_bias = np.zeros((n, nf))
-        self._post_args: tuple[Any, ...] | None = None
+        self._post_args: PostPlant | None = None
         self._post_args_samples = -1
         self._lane_scratch = lane_scratch(self.plant.n_sub)  # cycle_batch's per-thread work arrays
-        self._commands = (  # cycle_batch's command arguments (the actions' fin commands and issued bias)
-            self._applied,
-            self._command,
-            self._actuators,
-            self._queue,
-            self._delay,
-            self._queue_head,
-            float(t.bias_limit_rad),
-            self._thrust,
-            self._lift,
-            self._bias,
-            self._issued_bias,
-            self._steps,
-            self.plant.time_s,
-            float(self.cycle_s),
+        self._commands = Actuation(  # the actuator side of the step (cycle_batch, commands_batch)
+            applied=self._applied,
+            command=self._command,
+            actuators=self._actuators,
+            queue=self._queue,
+            delay=self._delay,
+            head=self._queue_head,
+            bias_limit_rad=float(t.bias_limit_rad),
+            thrust=self._thrust,
+            lift=self._lift,
+            bias_rad=self._bias,
+            issued_bias=self._issued_bias,
+            steps=self._steps,
+            time_s=self.plant.time_s,
+            cycle_s=float(self.cycle_s),
+        )
+        self._task_rows = TaskRows(  # the task side of the step (outcome_rows, post_plant_rows)
+            task=self._task_code,
+            weights=self._weights,
+            decay=self._error_decay,
+            cmd=self._cmd,
+            truth=self._truth,
+            failure=self._failure,
+            est=self._est,
+            streak=self._streak,
+            terms=self._terms,
+            integrals=self._integrals,
+            obs=self._obs,
+            steps=self._steps,
+            skip=self._skip,
+            success_window=self.env_cls.success_window,
+            terminate_on_success=self.env_cls.terminate_on_success,
+            max_episode_steps=self.max_episode_steps,
+            cycle_s=self.cycle_s,
+            applied=self._applied,
+            prev_action=self._prev_action,
+            rate_weight=self._rate_weight,
         )
         self._table_info_keys = (*(f"reward_{name}" for name in self._term_names), "is_success", *INFO_COLUMNS)
         self.dense_info_keys: tuple[str, ...] = (
@@ -344,8 +367,11 @@ class FinUUVVectorEnv(VectorEnv):
         if fused:
             # commands, plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
             plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
-            post = self._post_plant_arguments()
-            n_failed, n_done = cycle_batch(a, self._commands, plant_args, outcomes, post, self._lane_scratch)
+            post = self._post_plant()
+            n_failed, n_done = cycle_batch(
+                a, self._commands, plant_args, outcomes,
+                post.plant, post.sensors, post.ekf, post.fin_model, post.dead_reckoning, post.task, self._lane_scratch,
+            )  # fmt: skip
             if n_failed < 0:  # a non-finite action, found before anything moved
                 self._raise_non_finite(a, n_done)
             return outcomes, n_failed, n_done
@@ -353,10 +379,10 @@ class FinUUVVectorEnv(VectorEnv):
         np.multiply(self._command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
         self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
         if isinstance(self._ins, BatchInertialNavigation):
-            n_failed, n_done = post_plant_batch(outcomes, self._post_plant_arguments())
+            n_failed, n_done = post_plant_batch(outcomes, *self._post_plant())
             return outcomes, n_failed, n_done
         self._post_plant_staged(skip)
-        n_failed, n_done = self._outcomes_staged(skip, outcomes)
+        n_failed, n_done = self._outcomes_staged(outcomes)
         self._prev_action[:] = self._applied
         fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return outcomes, n_failed, n_done
@@ -373,104 +399,37 @@ class FinUUVVectorEnv(VectorEnv):
         fill_observation_rows(rows, self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return rows, final_obs
 
-    def _outcomes_staged(self, skip: np.ndarray, outcomes: tuple[np.ndarray, ...]) -> tuple[int, int]:
+    def _outcomes_staged(self, outcomes: tuple[np.ndarray, ...]) -> tuple[int, int]:
         """The staged path's ``outcome_rows`` of every vehicle; returns the numbers that failed and that are done."""
-        scoring = (
-            self._truth,
-            self._est,
-            self._cmd,
-            self._terms,
-            self._failure,
-            self._streak,
-            self._steps,
-            skip,
-            self.env_cls.success_window,
-            self.env_cls.terminate_on_success,
-            self.max_episode_steps,
-            self.cycle_s,
-            self._applied,
-            self._prev_action,
-            self._rate_weight,
-        )
-        outcomes_batch(scoring, outcomes)
+        outcomes_batch(self._task_rows, outcomes)
         _, terminated, truncated, _, _ = outcomes
         return int(np.count_nonzero(self._failure)), int(np.count_nonzero(terminated | truncated))
 
-    def _post_plant_arguments(self) -> tuple[Any, ...]:
-        """``post_plant_rows``'s arguments after the vehicle range (``post`` of the batch kernels), for this step.
+    def _post_plant(self) -> PostPlant:
+        """``post_plant_rows``'s groups (``post`` of the batch kernels), for this step.
 
         Every array is one the env owns and updates in place (the issued bias of the step is written into its
-        buffer, the rows to skip are ``self._skip``), so the tuple is built once and again only when the sensors'
+        buffer, the rows to skip are ``self._skip``), so the groups are built once and again only when the sensors'
         samples per cycle change (a reset).
         """
         ins = self._ins
         assert isinstance(ins, BatchInertialNavigation)
         if self._post_args is None or self._post_args_samples != ins._n_samples:
-            self._post_args, self._post_args_samples = self._build_post_plant_arguments(ins), ins._n_samples
+            plant = self.plant
+            rows = PlantRows(
+                states=plant.states,
+                record_x=plant.record_x,
+                record_xdot=plant.record_xdot,
+                time_s=plant.time_s,
+                cycle_s=self.cycle_s,
+                max_attitude_rad=self.template.max_attitude_rad,
+                max_depth_m=self.template.max_depth_m,
+                thrust=self._thrust,
+                lift=self._lift,
+                issued_bias=self._issued_bias,
+            )
+            self._post_args, self._post_args_samples = PostPlant(rows, *ins.rows(), self._task_rows), ins._n_samples
         return self._post_args
-
-    def _build_post_plant_arguments(self, ins: BatchInertialNavigation) -> tuple[Any, ...]:
-        skip, issued_bias = self._skip, self._issued_bias
-        return (
-            self.plant.states,
-            self.plant.record_x,
-            self.plant.record_xdot,
-            self.cycle_s,
-            self.template.max_attitude_rad,
-            self.template.max_depth_m,
-            skip,
-            self.plant.time_s,
-            self._thrust,
-            self._lift,
-            issued_bias,
-            ins.sensor_params,
-            ins.sensor_state,
-            ins.keys,
-            ins.aggregates,
-            ins.noise_params,
-            ins._n_samples,
-            ins.alignment,
-            ins.x,
-            ins.p,
-            ins.prev_half,
-            ins.cycles,
-            ins.attitude,
-            ins.covariance,
-            ins.library.tables,
-            ins.composition,
-            ins.library.speed_grid,
-            ins.surge_mass_kg,
-            ins.vehicle.damping.X_u,
-            ins.vehicle.damping.X_uu,
-            ins._ones,
-            ins.speed,
-            ins.raw_attitude,
-            ins._dr,
-            ins.fix_noise,
-            ins.fix_count,
-            ins.depth_prev,
-            ins.position,
-            ins.variance,
-            ins.next_fix_s,
-            self._task_code,
-            self._applied,
-            self._weights,
-            self._error_decay,
-            self._cmd,
-            self._truth,
-            self._failure,
-            self._est,
-            self._streak,
-            self._terms,
-            self._integrals,
-            self._obs,
-            self._steps,
-            self.env_cls.success_window,
-            self.env_cls.terminate_on_success,
-            self.max_episode_steps,
-            self._rate_weight,
-            self._prev_action,
-        )
 
     def _post_plant_staged(self, skip: np.ndarray) -> None:
         """The same stages as ``post_plant_batch``, one batched call each (truth observation, per-vehicle INS)."""

@@ -7,7 +7,7 @@ which first looks for a non-finite action (``first_non_finite_row``) so that not
 
 from __future__ import annotations
 
-from typing import Any
+from typing import NamedTuple
 
 import numpy as np
 
@@ -15,7 +15,32 @@ from fin_env._compile import jit, row_view
 from fin_env.envs.actuators import actuate
 from fin_env.envs.spaces import clip_action
 
-__all__ = ["command_row", "command_rows", "commands_batch", "first_non_finite_row"]
+__all__ = ["Actuation", "command_row", "command_rows", "commands_batch", "first_non_finite_row"]
+
+
+class Actuation(NamedTuple):
+    """The actuator side of N vehicles' step (``commands_batch``, ``command_rows``, the fused ``cycle_batch``).
+
+    ``applied`` the clipped actions, ``command`` what acts at the fins this cycle, ``actuators`` / ``queue`` /
+    ``delay`` / ``head`` each row's actuator table and commands in flight (``actuators.actuate``), ``thrust``,
+    ``lift``, ``bias_rad`` the fin commands, ``issued_bias`` the bias the vehicle believes it commanded (dead
+    reckoning's), ``steps`` and ``time_s`` (the plant's clock) advanced by ``cycle_s`` per step.
+    """
+
+    applied: np.ndarray
+    command: np.ndarray
+    actuators: np.ndarray
+    queue: np.ndarray
+    delay: np.ndarray
+    head: np.ndarray
+    bias_limit_rad: float
+    thrust: np.ndarray
+    lift: np.ndarray
+    bias_rad: np.ndarray
+    issued_bias: np.ndarray
+    steps: np.ndarray
+    time_s: np.ndarray
+    cycle_s: float
 
 
 @jit
@@ -56,28 +81,34 @@ def command_row(
 
 
 @jit
-def commands_batch(actions: np.ndarray, bad: np.ndarray, commands: tuple[Any, ...]) -> int:
-    """``command_row`` of every vehicle (``commands`` as for ``cycle_batch``; only its fin-command arrays are used).
+def commands_batch(actions: np.ndarray, bad: np.ndarray, a: Actuation) -> int:
+    """``command_row`` of every vehicle (the staged path: the clock and issued bias are the caller's).
 
     ``bad[v]`` is the first non-finite index of row v's action, or −1. Returns the first row with one, or −1.
     """
     first_bad = -1
     for v in range(actions.shape[0]):
-        bad[v] = command_row(v, actions, *commands[:10])
+        bad[v] = command_row(
+            v, actions, a.applied, a.command, a.actuators, a.queue, a.delay, a.head, a.bias_limit_rad, a.thrust, a.lift,
+            a.bias_rad,
+        )  # fmt: skip
         if bad[v] >= 0 and first_bad < 0:
             first_bad = v
     return first_bad
 
 
 @jit
-def command_rows(v_start: int, v_stop: int, actions: np.ndarray, commands: tuple[Any, ...]) -> None:
+def command_rows(v_start: int, v_stop: int, actions: np.ndarray, a: Actuation) -> None:
     """The fused kernel's start of the step for vehicles ``v_start`` … ``v_stop − 1``.
 
     Counts the step, advances the clock, turns each action into its fin commands (``command_row``) and writes the
-    issued bias of the command that acts (``commands`` as for ``cycle_batch``).
+    issued bias of the command that acts.
     """
-    applied, command, actuators, queue, delay, head, bias_limit_rad = commands[:7]
-    thrust, lift, bias_rad, issued_bias, steps, time_s, cycle_s = commands[7:]
+    applied, command, actuators, queue, delay, head, bias_limit_rad = (
+        a.applied, a.command, a.actuators, a.queue, a.delay, a.head, a.bias_limit_rad,
+    )  # fmt: skip
+    thrust, lift, bias_rad, issued_bias = a.thrust, a.lift, a.bias_rad, a.issued_bias
+    steps, time_s, cycle_s = a.steps, a.time_s, a.cycle_s
     for v in range(v_start, v_stop):  # the tuple unpacked once, not per row (see outcome_rows)
         steps[v] += 1
         time_s[v] += cycle_s  # the clock first: dead reckoning reads the cycle-end time

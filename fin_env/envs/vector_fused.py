@@ -9,7 +9,7 @@ record is still in cache, with per-thread work arrays from ``lane_scratch``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -22,15 +22,55 @@ from fin_env.envs.rows import (
     truth_row,
 )
 from fin_env.envs.task_kernels import task_step_row
-from fin_env.envs.vector_commands import command_rows, first_non_finite_row
-from fin_env.envs.vector_outcomes import outcome_rows
+from fin_env.envs.vector_commands import Actuation, command_rows, first_non_finite_row
+from fin_env.envs.vector_outcomes import TaskRows, outcome_rows
 from fin_env.sensing.attitude_batch import attitude_row
-from fin_env.sensing.ins_batch import FIN_MODEL_SUBSTEPS, navigation_row
+from fin_env.sensing.ins_batch import (
+    FIN_MODEL_SUBSTEPS,
+    AttitudeRows,
+    FinModelRows,
+    NavigationRows,
+    SensorRows,
+    navigation_row,
+)
 from fin_env.sensing.navigation import fin_model_speed_row
 from fin_env.sensing.sensor_cycle import sense_row, sense_scratch, sense_truth_row
 from fin_env.sensing.sensor_truth import N_TRUTH, lane_substep_truth
 
-__all__ = ["cycle_batch", "lane_scratch", "post_plant_batch", "post_plant_rows"]
+__all__ = ["PlantRows", "PostPlant", "cycle_batch", "lane_scratch", "post_plant_batch", "post_plant_rows"]
+
+
+class PlantRows(NamedTuple):
+    """The plant side of N vehicles' step after the plant cycle: states, substep record, clock, limits, fin commands.
+
+    ``thrust``, ``lift`` and ``issued_bias`` are the cycle's fin commands as dead reckoning's fin model takes them.
+    """
+
+    states: np.ndarray
+    record_x: np.ndarray
+    record_xdot: np.ndarray
+    time_s: np.ndarray
+    cycle_s: float
+    max_attitude_rad: float
+    max_depth_m: float
+    thrust: np.ndarray
+    lift: np.ndarray
+    issued_bias: np.ndarray
+
+
+class PostPlant(NamedTuple):
+    """Everything after the plant, in named groups.
+
+    The arguments ``post_plant_rows``, ``post_plant_batch`` and ``cycle_batch`` end with, one by one: numba's
+    parallel loops take flat groups, not a group of groups.
+    """
+
+    plant: PlantRows
+    sensors: SensorRows
+    ekf: AttitudeRows
+    fin_model: FinModelRows
+    dead_reckoning: NavigationRows
+    task: TaskRows
 
 
 @jit
@@ -38,68 +78,18 @@ def post_plant_rows(
     v_start: int,
     v_stop: int,
     outcomes: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    states: np.ndarray,
     record_x: np.ndarray,
     record_xdot: np.ndarray,
     lane_record: np.ndarray,
     substep_truth: np.ndarray,
-    cycle_s: float,
-    max_attitude_rad: float,
-    max_depth_m: float,
-    skip: np.ndarray,
-    time_s: np.ndarray,
-    thrust: np.ndarray,
-    lift: np.ndarray,
-    issued_bias: np.ndarray,
-    sensor_params: np.ndarray,
-    sensor_state: np.ndarray,
-    keys: np.ndarray,
-    aggregates: np.ndarray,
-    noise_params: np.ndarray,
-    n_samples: int,
-    alignment: int,
-    x: np.ndarray,
-    p: np.ndarray,
-    prev_half: np.ndarray,
-    cycles: np.ndarray,
-    attitude: np.ndarray,
-    covariance: np.ndarray,
-    library: np.ndarray,
-    composition: int,
-    speed_grid: np.ndarray,
-    surge_mass_kg: float,
-    x_u: float,
-    x_uu: float,
-    ones: np.ndarray,
-    speed: np.ndarray,
-    raw_attitude: bool,
-    dr: np.ndarray,
-    fix_noise: np.ndarray,
-    fix_count: np.ndarray,
-    depth_prev: np.ndarray,
-    position: np.ndarray,
-    variance: np.ndarray,
-    next_fix_s: np.ndarray,
-    task: int,
-    applied: np.ndarray,
-    weights: np.ndarray,
-    decay: float,
-    cmd: np.ndarray,
-    truth: np.ndarray,
-    failure: np.ndarray,
-    est: np.ndarray,
-    streak: np.ndarray,
-    terms: np.ndarray,
-    integrals: np.ndarray,
-    obs: np.ndarray,
-    steps: np.ndarray,
-    success_window: int,
-    terminate_on_success: bool,
-    max_episode_steps: int,
-    rate_weight: float,
-    prev_action: np.ndarray,
+    plant: PlantRows,
+    sensors: SensorRows,
+    ekf: AttitudeRows,
+    fin_model: FinModelRows,
+    dead_reckoning: NavigationRows,
+    rows: TaskRows,
 ) -> tuple[int, int]:
-    """Everything after the plant for vehicles ``v_start`` … ``v_stop − 1`` (the rest: the step's arrays).
+    """Everything after the plant for vehicles ``v_start`` … ``v_stop − 1`` (the groups of ``PostPlant``).
 
     ``record_x`` and ``record_xdot`` are these rows' substep records (row 0 is vehicle ``v_start``): slices of the
     plant's, or in the fused kernel the views ``lanes.lane_record_rows`` of the block's ``lane_record``, from which
@@ -112,28 +102,24 @@ def post_plant_rows(
     the error integrals; then its reward, flags and info columns (``outcome_rows`` into ``outcomes`` = this step's
     rewards, terminated, truncated, success and ``INFO_COLUMNS`` arrays), ``applied`` as its previous action, and
     its observation. The row kernels of the staged path (and of the single env), in the same order. One call per
-    block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting).
+    block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting);
+    the groups are unpacked once, before the loop (each unpacked array is one reference-count update).
 
     Returns:
         (vehicles that failed, vehicles whose episode ended) among the rows.
     """
-    scoring = (
-        truth,
-        est,
-        cmd,
-        terms,
-        failure,
-        streak,
-        steps,
-        skip,
-        success_window,
-        terminate_on_success,
-        max_episode_steps,
-        cycle_s,
-        applied,
-        prev_action,
-        rate_weight,
-    )
+    states, time_s, cycle_s = plant.states, plant.time_s, plant.cycle_s
+    max_attitude_rad, max_depth_m = plant.max_attitude_rad, plant.max_depth_m
+    thrust, lift, issued_bias = plant.thrust, plant.lift, plant.issued_bias
+    sensor_params, sensor_state, keys, aggregates = sensors
+    noise_params, n_samples, alignment, x, p, prev_half, cycles, attitude, covariance = ekf
+    library, composition, speed_grid, surge_mass_kg, x_u, x_uu, ones, speed = fin_model
+    raw_attitude, dr, fix_noise, fix_count, depth_prev, position, variance, next_fix_s = dead_reckoning
+    task, weights, decay, cmd, truth, failure, est = (
+        rows.task, rows.weights, rows.decay, rows.cmd, rows.truth, rows.failure, rows.est,
+    )  # fmt: skip
+    streak, terms, integrals, obs, skip = rows.streak, rows.terms, rows.integrals, rows.obs, rows.skip
+    applied, prev_action = rows.applied, rows.prev_action
     # scratch, passed to the per-vehicle calls as borrowed views (``_compile.borrow``; released by ``retain`` below)
     truth_own, buf_own, scratch_own = sense_scratch(record_x.shape[1], n_samples)
     obs_own, weights_own, total_own = np.empty(obs.shape[1]), np.empty(library.shape[0]), np.empty(library.shape[1])
@@ -233,7 +219,7 @@ def post_plant_rows(
         else:
             for k in range(terms.shape[1]):
                 terms[v, k] = 0.0
-    outcome_rows(v_start, v_stop, scoring, outcomes)
+    outcome_rows(v_start, v_stop, rows, outcomes)
     for v in range(v_start, v_stop):
         applied_v, est_v = row_view(applied, v), row_view(est, v)
         cmd_v, integrals_v = row_view(cmd, v), row_view(integrals, v)
@@ -247,21 +233,31 @@ def post_plant_rows(
 
 
 @jit(parallel=True)
-def post_plant_batch(outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> tuple[int, int]:
+def post_plant_batch(
+    outcomes: tuple[Any, ...],
+    plant: PlantRows,
+    sensors: SensorRows,
+    ekf: AttitudeRows,
+    fin_model: FinModelRows,
+    dead_reckoning: NavigationRows,
+    rows: TaskRows,
+) -> tuple[int, int]:
     """``post_plant_rows`` over every vehicle, in chunks, in one parallel loop (one thread wake-up).
 
-    ``outcomes`` and ``post`` are ``post_plant_rows``'s arguments after the vehicle range (``post`` is
-    ``FinUUVVectorEnv._post_plant_arguments``). The truth observation and the per-vehicle INS take the staged path.
+    ``outcomes`` and the groups as ``post_plant_rows`` takes them (``*FinUUVVectorEnv._post_plant()``), the substep
+    records the plant's. The truth observation and the per-vehicle INS take the staged path.
     """
-    n_veh = post[0].shape[0]
+    n_veh = plant.states.shape[0]
+    record_x, record_xdot = plant.record_x, plant.record_xdot
     n_failed = 0
     n_done = 0
     for chunk in prange((n_veh + _CHUNK - 1) // _CHUNK):
         v0, v1 = chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)
         per_vehicle = np.empty((0, 0, 0))  # no lane record: the sensors take their truth from the plant's record
         failed, done = post_plant_rows(
-            v0, v1, outcomes, post[0], post[1][v0:v1], post[2][v0:v1], per_vehicle, per_vehicle, *post[3:]
-        )
+            v0, v1, outcomes, record_x[v0:v1], record_xdot[v0:v1], per_vehicle, per_vehicle,
+            plant, sensors, ekf, fin_model, dead_reckoning, rows,
+        )  # fmt: skip
         n_failed += failed
         n_done += done
     return n_failed, n_done
@@ -270,23 +266,27 @@ def post_plant_batch(outcomes: tuple[Any, ...], post: tuple[Any, ...]) -> tuple[
 @jit(parallel=True)
 def cycle_batch(
     actions: np.ndarray,
-    commands: tuple[Any, ...],
+    commands: Actuation,
     plant: tuple[Any, ...],
     outcomes: tuple[Any, ...],
-    post: tuple[Any, ...],
+    post_plant: PlantRows,
+    sensors: SensorRows,
+    ekf: AttitudeRows,
+    fin_model: FinModelRows,
+    dead_reckoning: NavigationRows,
+    rows: TaskRows,
     scratch: tuple[np.ndarray, np.ndarray],
 ) -> tuple[int, int]:
     """Each block's commands, plant cycle and ``post_plant_rows`` in one parallel loop, the record in cache.
 
-    ``commands`` = (applied, command, actuators, queue, delay, head, bias_limit_rad, thrust, lift, bias_rad,
-    issued_bias, steps, time_s, cycle_s): each row's step count and clock (the plant's ``time_s``) advance and its
-    action becomes its fin commands (``command_rows``: ``actuators.actuate``); ``plant`` is ``lanes.lane_cycles``'s
-    arguments (``BatchPlant.lane_arguments``, whose command arrays are ``commands``' thrust, lift and bias),
-    ``outcomes`` and ``post`` as for ``post_plant_batch``. Each block of ``lanes.LANES`` vehicles is commanded,
-    integrated (``lanes.lane_block``) and then sensed, filtered and scored while its substep record is still in
-    cache. The record stays in the block's lane layout (``lanes.new_lane_record``): the plant's ``record_x`` and
-    ``record_xdot`` are not written by this kernel. ``scratch`` (``lane_scratch``) holds each thread's lane record
-    and substep truth.
+    ``commands``: each row's step count and clock (the plant's ``time_s``) advance and its action becomes its fin
+    commands (``command_rows``: ``actuators.actuate``); ``plant`` is ``lanes.lane_cycles``'s arguments
+    (``BatchPlant.lane_arguments``, whose command arrays are ``commands``' thrust, lift and bias); ``outcomes`` and
+    the ``PostPlant`` groups as for ``post_plant_batch`` (``post_plant``: its ``PlantRows``). Each block of
+    ``lanes.LANES`` vehicles is commanded, integrated (``lanes.lane_block``) and then sensed, filtered and scored
+    while its substep record is still in cache. The record stays in the block's lane layout
+    (``lanes.new_lane_record``): the plant's ``record_x`` and ``record_xdot`` are not written by this kernel.
+    ``scratch`` (``lane_scratch``) holds each thread's lane record and substep truth.
 
     Returns:
         (vehicles that failed, vehicles whose episode ended); or (−1, row) and nothing changed when that row of
@@ -295,7 +295,7 @@ def cycle_batch(
     bad = first_non_finite_row(actions)
     if bad >= 0:
         return -1, bad
-    n_veh = post[0].shape[0]
+    n_veh = actions.shape[0]
     n_failed = 0
     n_done = 0
     for b in prange(n_lane_blocks(n_veh)):
@@ -305,8 +305,9 @@ def cycle_batch(
         v0, n_valid = lane_block(b, plant, lane_record)
         record_x, record_xdot = lane_record_rows(lane_record)
         failed, done = post_plant_rows(
-            v0, v0 + n_valid, outcomes, post[0], record_x, record_xdot, lane_record, scratch[1][t], *post[3:]
-        )
+            v0, v0 + n_valid, outcomes, record_x, record_xdot, lane_record, scratch[1][t],
+            post_plant, sensors, ekf, fin_model, dead_reckoning, rows,
+        )  # fmt: skip
         n_failed += failed
         n_done += done
     return n_failed, n_done

@@ -9,7 +9,7 @@ call per stage; the fused kernels (``vector_fused``) call the row functions per 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from fin_env.envs.rows import (
 
 __all__ = [
     "INFO_COLUMNS",
+    "TaskRows",
     "after_plant_batch",
     "integrate_errors_batch",
     "outcome_rows",
@@ -104,36 +105,62 @@ INFO_COLUMNS = (
 )
 
 
+class TaskRows(NamedTuple):
+    """The task side of N vehicles' step: rows, counters and settings (``outcome_rows``, ``post_plant_rows``).
+
+    ``task`` is the task code of ``task_kernels``; ``skip`` the rows this step leaves out (NEXT_STEP: resetting).
+    """
+
+    task: int
+    weights: np.ndarray
+    decay: float
+    cmd: np.ndarray
+    truth: np.ndarray
+    failure: np.ndarray
+    est: np.ndarray
+    streak: np.ndarray
+    terms: np.ndarray
+    integrals: np.ndarray
+    obs: np.ndarray
+    steps: np.ndarray
+    skip: np.ndarray
+    success_window: int
+    terminate_on_success: bool
+    max_episode_steps: int
+    cycle_s: float
+    applied: np.ndarray
+    prev_action: np.ndarray
+    rate_weight: float
+
+
 @jit
-def outcome_rows(v_start: int, v_stop: int, scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
+def outcome_rows(v_start: int, v_stop: int, rows: TaskRows, outcomes: tuple[np.ndarray, ...]) -> None:
     """Each vehicle's reward, flags and ``INFO_COLUMNS`` after a step (a single env's ``step`` return).
 
     Vehicles ``v_start`` … ``v_stop − 1``.
 
-    ``scoring`` = (truth, est, cmd, terms, failure, streak, steps, skip, success_window, terminate_on_success,
-    max_episode_steps, cycle_s, applied, prev_action, rate_weight): the step's rows, counters and settings.
-    ``outcomes`` = (rewards, terminated, truncated, success, info) receive the rows. The last reward term is the
+    ``rows``: the step's rows, counters and settings. ``outcomes`` = (rewards, terminated, truncated, success,
+    info) receive the rows. The last reward term is the
     shared ``action_rate`` (weight ``rate_weight``; zero for a failed or skipped vehicle, as the task's terms are),
     from ``applied`` and the previous action ``prev_action``. The tuples are unpacked once per call: unpacking
     references each array (two atomic reference-count updates each, see ``lane_derivative.lane_derivative``).
     """
-    (
-        truth,
-        est,
-        cmd,
-        terms,
-        failure,
-        streak,
-        steps,
-        skip,
-        success_window,
-        terminate_on_success,
-        max_episode_steps,
-        cycle_s,
-        applied,
-        prev_action,
-        rate_weight,
-    ) = scoring
+    truth, est, cmd, terms, failure, streak, steps, skip = (
+        rows.truth,
+        rows.est,
+        rows.cmd,
+        rows.terms,
+        rows.failure,
+        rows.streak,
+        rows.steps,
+        rows.skip,
+    )
+    success_window, terminate_on_success, max_episode_steps = (
+        rows.success_window,
+        rows.terminate_on_success,
+        rows.max_episode_steps,
+    )
+    cycle_s, applied, prev_action, rate_weight = rows.cycle_s, rows.applied, rows.prev_action, rows.rate_weight
     rewards, terminated, truncated, success, info = outcomes
     deg = 180.0 / math.pi
     last = terms.shape[1] - 1
@@ -159,6 +186,6 @@ def outcome_rows(v_start: int, v_stop: int, scoring: tuple[Any, ...], outcomes: 
 
 
 @jit
-def outcomes_batch(scoring: tuple[Any, ...], outcomes: tuple[np.ndarray, ...]) -> None:
+def outcomes_batch(rows: TaskRows, outcomes: tuple[np.ndarray, ...]) -> None:
     """``outcome_rows`` of every vehicle (the staged path; the batched INS kernels do it per block)."""
-    outcome_rows(0, outcomes[0].shape[0], scoring, outcomes)
+    outcome_rows(0, outcomes[0].shape[0], rows, outcomes)

@@ -16,6 +16,7 @@ whether a configuration can run here; the vector env falls back to one ``Inertia
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -40,7 +41,17 @@ from fin_env.sensing.sensor_rows import (
     reset_sensor_state,
 )
 
-__all__ = ["FIN_MODEL_SUBSTEPS", "BatchInertialNavigation", "navigation_row", "supports"]
+__all__ = [
+    "FIN_MODEL_SUBSTEPS",
+    "AttitudeRows",
+    "BatchInertialNavigation",
+    "FinModelRows",
+    "InsRows",
+    "NavigationRows",
+    "SensorRows",
+    "navigation_row",
+    "supports",
+]
 
 FIN_MODEL_SUBSTEPS = 8
 
@@ -131,6 +142,68 @@ def _navigation_rows(
             )
 
 
+class SensorRows(NamedTuple):
+    """The four sensors of N vehicles (``sensor_cycle``): packed parameters, stream state, keys, cycle aggregates."""
+
+    params: np.ndarray
+    state: np.ndarray
+    keys: np.ndarray
+    aggregates: np.ndarray
+
+
+class AttitudeRows(NamedTuple):
+    """The cycle-mode attitude EKF of N vehicles (``attitude_batch.attitude_row``)."""
+
+    noise_params: np.ndarray
+    n_samples: int
+    alignment: int
+    x: np.ndarray
+    p: np.ndarray
+    prev_half: np.ndarray
+    cycles: np.ndarray
+    attitude: np.ndarray
+    covariance: np.ndarray
+
+
+class FinModelRows(NamedTuple):
+    """The fin-model speed of N vehicles (``navigation.fin_model_speed_row``): nominal fin tables, surge model."""
+
+    tables: np.ndarray
+    composition: int
+    speed_grid: np.ndarray
+    surge_mass_kg: float
+    x_u: float
+    x_uu: float
+    ones: np.ndarray
+    speed: np.ndarray
+
+
+class NavigationRows(NamedTuple):
+    """Dead reckoning of N vehicles (``navigation.navigation_row``) and its position fixes."""
+
+    raw_attitude: bool
+    dr: np.ndarray
+    fix_noise: np.ndarray
+    fix_count: np.ndarray
+    depth_prev: np.ndarray
+    position: np.ndarray
+    variance: np.ndarray
+    next_fix_s: np.ndarray
+
+
+class InsRows(NamedTuple):
+    """Everything of the INS a compiled per-vehicle loop takes, in named groups (``BatchInertialNavigation.rows``).
+
+    Pass the groups, not this tuple of them, to a parallel kernel (``*rows``): numba's parallel loops take flat
+    tuples only.
+    """
+
+    sensors: SensorRows
+    attitude: AttitudeRows
+    fin_model: FinModelRows
+    navigation: NavigationRows
+
+
 class BatchInertialNavigation:
     """Sensors, attitude EKF, fin-model speed and dead reckoning of N vehicles, stepped once per fin cycle.
 
@@ -181,6 +254,43 @@ class BatchInertialNavigation:
         self._ones = np.ones((n, len(vehicle.fin_model.fins)))
         self._n_samples = 0
         self._rows_by_scale: dict[float, tuple[InsConfig, np.ndarray, np.ndarray]] = {}
+
+    def rows(self) -> InsRows:
+        """The arrays as named groups for compiled loops (build again after a reset changes the samples per cycle)."""
+        return InsRows(
+            SensorRows(self.sensor_params, self.sensor_state, self.keys, self.aggregates),
+            AttitudeRows(
+                self.noise_params,
+                self._n_samples,
+                self.alignment,
+                self.x,
+                self.p,
+                self.prev_half,
+                self.cycles,
+                self.attitude,
+                self.covariance,
+            ),
+            FinModelRows(
+                self.library.tables,
+                self.composition,
+                self.library.speed_grid,
+                self.surge_mass_kg,
+                self.vehicle.damping.X_u,
+                self.vehicle.damping.X_uu,
+                self._ones,
+                self.speed,
+            ),
+            NavigationRows(
+                self.raw_attitude,
+                self._dr,
+                self.fix_noise,
+                self.fix_count,
+                self.depth_prev,
+                self.position,
+                self.variance,
+                self.next_fix_s,
+            ),
+        )
 
     def _rows_for(self, noise_scale: float) -> tuple[InsConfig, np.ndarray, np.ndarray]:
         """The (scaled config, sensor params row, noise-policy row) of a sensor-noise scale, built once per scale."""
