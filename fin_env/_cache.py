@@ -15,7 +15,9 @@ each entry to a temporary file and renames it, so concurrent writers are safe.
 
 The cache root is ``$NUMBA_CACHE_DIR`` when set, else ``fin_env/__pycache__/numba`` in the installed tree (removed
 by ``make clean`` with the other ``__pycache__`` folders), else, when that is not writable, a ``fin-env-numba``
-folder under ``$XDG_CACHE_HOME`` (``~/.cache``). Functions of other packages keep numba's own locators.
+folder under ``$XDG_CACHE_HOME`` (``~/.cache``). Functions of other packages keep numba's own locators. The in-tree
+root keeps the folders of the ``KEEP_OTHER_TREES`` newest other hashes besides this tree's and removes older ones
+when a new one starts (``prune_other_trees``); a root named by ``$NUMBA_CACHE_DIR`` is never pruned.
 
 **Compiled ahead of time.** ``fin-env compile`` (run by ``make install``; ``agents.prebuild``) compiles the kernels
 that the envs, the native vector env, the controller and the paper table use into ``fin_env/_prebuilt/<source hash>``
@@ -43,6 +45,7 @@ __all__ = [
     "cache_dir",
     "install_cache_locator",
     "prebuilt_dir",
+    "prune_other_trees",
     "seed_from_prebuilt",
     "source_hash",
 ]
@@ -139,6 +142,30 @@ def seed_from_prebuilt(target: Path | None = None, source: Path | None = None) -
     return copied
 
 
+KEEP_OTHER_TREES = 3  # the in-tree cache keeps this many folders of other source hashes (the newest), besides ours
+
+
+def prune_other_trees(root: Path, current: str, keep: int = KEEP_OTHER_TREES) -> list[Path]:
+    """Remove the hash folders of ``root`` other than ``current`` and the ``keep`` most recently created ones.
+
+    Every edit of the sources starts a new folder (about 20 MB once the tests have run); this keeps the in-tree
+    cache from growing with each one. Folders another process is still using (a run started before an edit) lose
+    their files at worst, and that process compiles what it has not loaded yet. Errors are ignored.
+
+    Returns:
+        The folders removed.
+    """
+    try:
+        others = [p for p in root.iterdir() if p.is_dir() and p.name != current and len(p.name) == 16]
+        others.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+    except OSError:
+        return []
+    removed = others[keep:]
+    for folder in removed:
+        shutil.rmtree(folder, ignore_errors=True)
+    return removed
+
+
 def _ours(py_file: str) -> Path | None:
     """``py_file`` relative to the tree when it lies in one of ``SOURCE_ROOTS``, else None."""
     path = Path(py_file).resolve()
@@ -178,5 +205,8 @@ def install_cache_locator() -> None:
             return super().from_function(py_func, py_file)
 
     classes.insert(0, SourceHashCacheLocator)
+    root, fresh = _cache_root(), not (cache_dir() / _SEEDED).exists()
+    if fresh and root == _TREE / "fin_env" / "__pycache__" / "numba":  # never in a cache directory a user chose
+        prune_other_trees(root, _this_tree_hash())
     if os.environ.get("FIN_ENV_PREBUILT", "1") not in ("0", "false", "no") and _writable(cache_dir()):
         seed_from_prebuilt()

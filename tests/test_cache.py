@@ -102,3 +102,20 @@ def test_a_cache_seeded_from_prebuilt_machine_code_loads_it_instead_of_compiling
     seeded = run(tmp_path / "seeded", str(tmp_path / "built"))
     assert seeded["compiled"] == {}  # ...unless seeded: loaded, the same machine code's answer
     assert seeded["x"] == built["x"] == unseeded["x"]
+
+
+def test_the_in_tree_cache_keeps_the_newest_folders_of_other_trees_and_removes_the_rest(tmp_path: Path) -> None:
+    import os
+
+    names = [f"{i:016x}" for i in range(6)]
+    for age, name in enumerate(names):  # names[0] the newest
+        folder = tmp_path / name / "fin_env"
+        folder.mkdir(parents=True)
+        (folder / "kernel.nbi").write_bytes(b"x")
+        os.utime(tmp_path / name, (1e9 - age * 100, 1e9 - age * 100))
+    (tmp_path / "not-a-hash").mkdir()
+    current = names[5]  # the oldest folder is this tree's: never removed
+    removed = _cache.prune_other_trees(tmp_path, current, keep=2)
+    assert sorted(p.name for p in removed) == sorted(names[2:5])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([names[0], names[1], current, "not-a-hash"])
+    assert _cache.prune_other_trees(tmp_path, current, keep=2) == []
