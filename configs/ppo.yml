@@ -33,6 +33,34 @@ faults_wide: &faults_wide          # the same with longer delays and a dead fin 
   - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
   - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.1}
 
+faults_turn: &faults_turn          # faults_wide with stuck fins three times as often (Turn: the stuck-at-half-thrust
+                                   # cell was the one it failed with faults_wide, success 0 against the controller's 0.2)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.35}
+  - {kind: dead_fin, fin: random, probability: 0.02}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.04}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.08}
+  - {kind: actuator_delay, cycles: 1, probability: 0.12}
+  - {kind: actuator_delay, cycles: 2, probability: 0.04}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.08}
+  - {kind: drag_scale, scale: {uniform: [0.8, 2.0]}, probability: 0.1}
+  - {kind: mass_error, mass_scale: {uniform: [0.9, 1.1]}, buoyancy_offset_n: {uniform: [-0.1, 0.1]}, probability: 0.08}
+  - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
+  - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.1}
+
+faults_hover: &faults_hover        # faults_wide with dead fins 7.5 times and stuck fins 1.5 times as often, more sensor
+                                   # noise (Hover: 12 of 19 cells, 10 strictly better, against 11 and 2 with faults_wide)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.35}
+  - {kind: dead_fin, fin: random, probability: 0.15}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.03}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.03}
+  - {kind: actuator_delay, cycles: 1, probability: 0.12}
+  - {kind: actuator_delay, cycles: 2, probability: 0.04}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.08}
+  - {kind: drag_scale, scale: {uniform: [0.8, 2.0]}, probability: 0.1}
+  - {kind: mass_error, mass_scale: {uniform: [0.9, 1.1]}, buoyancy_offset_n: {uniform: [-0.1, 0.1]}, probability: 0.08}
+  - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
+  - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.12}
+
 default: &default
   n_envs: 16
   n_timesteps: !!float 8e5         # more steps drifted away from the controller on Straight (2 M: 15 of 19 cells)
@@ -69,7 +97,7 @@ FinUUV-Turn-v0:                    # the bundled ppo-turn
   n_timesteps: !!float 2e6
   env_kwargs:
     reward_weights: {attitude: 1.0, action_rate: 0.5}
-    degradation: *faults_wide
+    degradation: *faults_turn
 
 FinUUV-Climb-v0:                   # the bundled ppo-climb
   <<: *default
@@ -82,10 +110,14 @@ FinUUV-Hover-v0:                   # the bundled ppo-hover (no native vector env
   <<: *default
   n_envs: 8
   n_steps: 512
+  n_timesteps: !!float 1.6e6
+  vec_env_wrapper:                 # a narrower dead zone and a lighter penalty: with the default's the learner stayed
+                                   # in the dead zone on a weak fin (0 of 3 weak-fin cells strictly better)
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.1, deadzone: 0.04}
   env_kwargs:
     # heading at the default 0.5 and a residual penalty of 0.5: heading 0.03-0.8 deg worse than the controller's
     reward_weights: {heading: 3.0, action_rate: 0.5}
-    degradation: *faults_wide
+    degradation: *faults_hover
 
 FinUUV-Waypoint-v0:                # the bundled ppo-waypoint (DummyVecEnv)
   <<: *default

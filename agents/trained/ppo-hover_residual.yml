@@ -1,3 +1,3 @@
-deadzone: 0.08
+deadzone: 0.04
 env: FinUUV-Hover-v0
 scale: 0.3
