@@ -1,8 +1,8 @@
 """N vehicles of one design, stepped one fin cycle at a time in one compiled call, in parallel over vehicles.
 
-``step_cycles_batch`` and ``integrate_cycles_batch`` run, for each vehicle ``v`` in a ``prange`` loop, exactly the
-single-vehicle path of ``Plant`` (``kernel.command_and_integrate`` on row ``v`` of every array), so they reproduce a
-``Plant`` given the same parameters and commands to the last bit. ``BatchPlant.step_cycle`` with N > 1 runs the
+``integrate_cycles_batch`` runs, for each vehicle ``v`` in a ``prange`` loop, exactly the single-vehicle path of
+``Plant`` (``kernel.rk4_cycle`` on row ``v`` of every array), so it reproduces a ``Plant`` given the same parameters
+and tables to the last bit. ``BatchPlant.step_cycle`` with N > 1 runs the
 SIMD kernel ``lanes.lane_cycles`` instead (``lanes.LANES`` vehicles per vector block, blocks in parallel): about
 2–3× the vehicle cycles per second, equal to ``Plant`` to rounding (fused multiply-adds; the tests hold it to 1e-9
 over a 15 s run and observe about 1e-14). With N = 1 it runs ``Plant``'s kernel on the calling thread (bit-identical).
@@ -27,13 +27,7 @@ import numpy as np
 from fin_env._compile import jit, launch_parallel_threads, prange
 from fin_env.config import VehicleConfig
 from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, command_table_row
-from fin_env.dynamics.kernel import (
-    WORK_ROWS,
-    command_and_integrate,
-    mass_matrices_are_diagonal,
-    phase_basis_table,
-    rk4_cycle,
-)
+from fin_env.dynamics.kernel import command_and_integrate, mass_matrices_are_diagonal, phase_basis_table, rk4_cycle
 from fin_env.dynamics.lanes import LANE_SHAPES, LANES, lane_cycles
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, STATE_DIM, PlantModifiers, pack_params
 from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
@@ -44,7 +38,6 @@ __all__ = [
     "euler_angles",
     "integrate_cycles_batch",
     "place_vehicles",
-    "step_cycles_batch",
 ]
 
 
@@ -100,53 +93,9 @@ def integrate_cycles_batch(
             raise ValueError("integrate_cycles_batch: every vehicle must have the same fin cycle duration")
     basis = np.empty((n_sub, 3, tables.shape[4]))
     phase_basis_table(params[0, P_CYCLE], n_sub, basis)
-    work = np.empty((n, WORK_ROWS, STATE_DIM))
     for v in prange(n):
         diagonal = mass_matrices_are_diagonal(params[v])
-        rk4_cycle(states[v], params[v], tables[v], speed_grid, basis, diagonal, record_x[v], record_xdot[v], work[v])
-
-
-@jit(parallel=True)
-def step_cycles_batch(
-    library: np.ndarray,
-    thrust_membership: np.ndarray,
-    lift_membership: np.ndarray,
-    bias_rad: np.ndarray,
-    efficiency: np.ndarray,
-    composition: int,
-    tables: np.ndarray,
-    states: np.ndarray,
-    params: np.ndarray,
-    speed_grid: np.ndarray,
-    basis: np.ndarray,
-    diagonal: np.ndarray,
-    record_x: np.ndarray,
-    record_xdot: np.ndarray,
-    work: np.ndarray,
-) -> None:
-    """``kernel.command_and_integrate`` for every vehicle ``v`` on row ``v`` of every per-vehicle array, in parallel.
-
-    ``library``, ``composition``, ``speed_grid`` and ``basis`` are shared; ``diagonal`` is the (N,) boolean array of
-    ``kernel.mass_matrices_are_diagonal`` per vehicle and ``work`` is (N, ``kernel.WORK_ROWS``, 13) scratch.
-    """
-    for v in prange(states.shape[0]):
-        command_and_integrate(
-            library,
-            thrust_membership[v],
-            lift_membership[v],
-            bias_rad[v],
-            efficiency[v],
-            composition,
-            tables[v],
-            states[v],
-            params[v],
-            speed_grid,
-            basis,
-            diagonal[v],
-            record_x[v],
-            record_xdot[v],
-            work[v],
-        )
+        rk4_cycle(states[v], params[v], tables[v], speed_grid, basis, diagonal, record_x[v], record_xdot[v])
 
 
 @jit
@@ -236,7 +185,6 @@ class BatchPlant:
         self.record_x = np.zeros((n_vehicles, self.n_sub, STATE_DIM))
         self.record_xdot = np.zeros((n_vehicles, self.n_sub, STATE_DIM))
         self._last_lane_arguments: tuple[Any, ...] | None = None  # lane_arguments' last arrays and tuple
-        self._work = np.zeros((n_vehicles, WORK_ROWS, STATE_DIM))
         self.time_s = np.zeros(n_vehicles)
         self.reset()
 
@@ -358,7 +306,6 @@ class BatchPlant:
                 bool(self._diagonal[0]),
                 self.record_x[0],
                 self.record_xdot[0],
-                self._work[0],
             )
         else:  # the SIMD kernel: LANES vehicles per vector block, blocks in parallel
             lane_cycles(self._lane_arguments(thrust, lift, bias, eta))

@@ -12,8 +12,8 @@ breakpoints on the grid); a user's CSV set is fitted by its first harmonics.
 Because forces superpose linearly in the memberships (docs/model.md §4.2 "Blending"), and the bias rotation β and the
 thrust efficiency η are constant over a cycle, a fin's whole cycle command collapses into one blended, rotated, scaled
 coefficient table, built once per cycle (``build_command_table``). The substep only interpolates in the fin's local
-inflow speed and sums the harmonics, inside the plant's derivative (``kernel.tabulated_derivative``, and its SIMD
-lanes in ``lane_derivative``, held to it bit for bit).
+inflow speed and sums the harmonics, inside the plant's one derivative (``lane_derivative``: ``phase_forces`` sums the
+series on each speed-grid point, ``lane_derivative`` interpolates in the fin's inflow speed and applies the force).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The plant's derivative at any time into a fin cycle, and one fin cycle of the plant's RK4.
 
-The plant has one derivative, ``kernel.tabulated_derivative`` (hull, tails, restoring forces and fins; the SIMD
-lanes of ``lane_derivative`` are held to it bit for bit). ``state_derivative`` evaluates it at any time into the
+The plant has one derivative, ``lane_derivative.lane_derivative`` (hull, tails, restoring forces and fins; one vehicle
+is a block of one lane, ``lane_derivative.vehicle_derivative``). ``state_derivative`` evaluates it at any time into the
 cycle, with the harmonic basis of that one phase, for integrators other than the plant's own: the tests hold the
 plant's RK4 to scipy's ``solve_ivp`` over it, and a textbook RK4 loop over it to the plant's substep record.
 ``integrate_cycle`` is that RK4 (``kernel.rk4_cycle``) with its phase basis tabulated per call; ``Plant`` calls
@@ -19,14 +19,9 @@ import numpy as np
 
 from fin_env._compile import jit
 from fin_env.dynamics.fins import harmonic_basis
-from fin_env.dynamics.kernel import (
-    WORK_ROWS,
-    mass_matrices_are_diagonal,
-    phase_basis_table,
-    rk4_cycle,
-    tabulated_derivative,
-)
-from fin_env.dynamics.packing import P_CYCLE, STATE_DIM
+from fin_env.dynamics.kernel import mass_matrices_are_diagonal, phase_basis_table, rk4_cycle
+from fin_env.dynamics.lane_derivative import vehicle_derivative
+from fin_env.dynamics.packing import P_CYCLE
 
 __all__ = ["integrate_cycle", "state_derivative"]
 
@@ -43,16 +38,12 @@ def state_derivative(
 ) -> None:
     """ẋ of the full plant at time ``t_in_cycle`` into the current fin cycle, into ``xdot``.
 
-    ``kernel.tabulated_derivative`` at the phase ``t_in_cycle / cycle``; ``scratch`` is a work vector of length
-    ≥ n_coef (the harmonic basis of that phase; no allocation here).
+    ``lane_derivative.vehicle_derivative`` at the phase ``t_in_cycle / cycle``; ``scratch`` is a work vector of
+    length ≥ n_coef (the harmonic basis of that phase).
     """
-    n_coef = table.shape[3]
-    basis = scratch[:n_coef].reshape((1, 1, n_coef))
-    harmonic_basis(t_in_cycle / params[P_CYCLE], basis[0, 0])
-    diagonal = mass_matrices_are_diagonal(params)
-    src = x.reshape((1, STATE_DIM))
-    dst = xdot.reshape((1, STATE_DIM))
-    tabulated_derivative(src, 0, params, table, speed_grid, basis, 0, 0, diagonal, dst, 0)
+    basis = scratch[: table.shape[3]]
+    harmonic_basis(t_in_cycle / params[P_CYCLE], basis)
+    vehicle_derivative(x, params, table, speed_grid, basis, mass_matrices_are_diagonal(params), xdot)
 
 
 @jit
@@ -80,5 +71,4 @@ def integrate_cycle(
     """
     basis = np.empty((n_sub, 3, table.shape[3]))
     phase_basis_table(params[P_CYCLE], n_sub, basis)
-    work = np.empty((WORK_ROWS, STATE_DIM))
-    rk4_cycle(x, params, table, speed_grid, basis, mass_matrices_are_diagonal(params), record_x, record_xdot, work)
+    rk4_cycle(x, params, table, speed_grid, basis, mass_matrices_are_diagonal(params), record_x, record_xdot)

@@ -1,9 +1,17 @@
-"""ẋ of a block of vehicles, one per SIMD lane: the plant derivative and the fin forces of ``lanes``' kernel.
+"""The plant's one derivative ẋ, for a block of vehicles one per SIMD lane; a single vehicle is a block of one lane.
 
-``lane_derivative`` evaluates ``kernel.tabulated_derivative``'s expressions for every lane of a block (the lane
-layout and what makes it vectorise are in the docstring of ``fin_env.dynamics.lanes``); ``phase_forces`` sums each
-lane's fin force series at the RK4 stage times on every speed-grid point. Both are compiled with fused multiply-add
-allowed (``jit_contract``). ``LANES`` and ``NARROW_LANES`` are the block widths (re-exported by ``lanes``).
+``lane_derivative`` is the Fossen rigid body (Coriolis with the Munk scale, damping, restoring forces), the tails and
+every fin's force, for every lane of a block (the lane layout and what makes it vectorise are in the docstring of
+``fin_env.dynamics.lanes``); ``phase_forces`` sums each lane's fin force series at the RK4 stage times on every
+speed-grid point, and ``lane_derivative`` interpolates those in each fin's local inflow speed. That is the fin force
+model's one home. ``vehicle_derivative`` is ẋ of one vehicle at any phase of its cycle (a block of one lane, its sizes
+read at run time), for ``integrate.state_derivative``. Both are compiled with fused multiply-add allowed
+(``jit_contract``). ``LANES`` and ``NARROW_LANES`` are the block widths (re-exported by ``lanes``).
+
+The block's sizes (fins, speed-grid points, harmonic coefficients) come in ``dims``: for the vectorised blocks three
+tuples of zeros of those lengths (numba types a tuple by its length, so the sizes are compile-time constants and the
+loops unroll); for a block of one lane three ``range`` objects of those lengths (one compiled specialisation for every
+design: a single vehicle has no lanes to vectorise).
 """
 
 from __future__ import annotations
@@ -40,10 +48,20 @@ from fin_env.dynamics.packing import (
 )
 from fin_env.dynamics.rigid_body import gravity_direction_body, quaternion_rate, rotate_body_to_ned, rotate_ned_to_body
 
-__all__ = ["LANES", "NARROW_LANES", "jit_contract", "jit_contract_inline", "lane_derivative", "phase_forces"]
+__all__ = [
+    "LANES",
+    "NARROW_LANES",
+    "ONE_LANE",
+    "jit_contract",
+    "jit_contract_inline",
+    "lane_derivative",
+    "phase_forces",
+    "vehicle_derivative",
+]
 
 LANES = 16  # vehicles per block: one lane each (4 AVX2 / 2 AVX-512 vectors of float64)
 NARROW_LANES = 8  # a block of at most this many vehicles runs a kernel of this many lanes (half the work)
+ONE_LANE = (0,)  # the ``lanes`` argument of a block of one vehicle
 
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -112,7 +130,7 @@ def lane_derivative(
 ) -> None:
     """ẋ of the (13, L) block state ``src`` at the phase of ``ph[stage]``, into ``k[rk_stage]`` (13·L,).
 
-    Lane ln equals ``kernel.tabulated_derivative`` of vehicle ln (same expressions, same order). The stage's rows
+    Lane ln is the derivative of vehicle ln, whatever the block's width. The stage's rows
     of ``ph`` and ``k`` are indexed here rather than passed as views: a view costs two atomic reference-count
     updates, which stall the vector code around them (the plant ×0.94 without these and the per-vehicle table views).
 
@@ -127,7 +145,8 @@ def lane_derivative(
         still: every lane's water current is zero (ν_r = ν, the current's rotation skipped, as ``kernel`` does).
         dims: three tuples of zeros whose lengths are (n_fins, n_U, n_coef): numba types a tuple by its length, so
             the compiled code sees the sizes as constants and unrolls the loops over fins, grid points and
-            coefficients (which would otherwise stop the lane loop from vectorising).
+            coefficients (which would otherwise stop the lane loop from vectorising); or, in a block of one lane,
+            three ``range`` objects of those lengths (sizes at run time).
         lanes: a tuple of zeros whose length is the block's lane count L (``lanes._WIDE`` or ``lanes._NARROW``).
         hw: (7·L,) scratch: the wrench τ (6, L) and u_r (L,) between the hull, fin and output loops.
         k: (4, 13·L) the stage derivatives; row ``rk_stage`` receives ẋ, lane last.
@@ -157,7 +176,7 @@ def lane_derivative(
                 q0, q1, q2, q3, lp[P_CURRENT * L + ln], lp[(P_CURRENT + 1) * L + ln], lp[(P_CURRENT + 2) * L + ln]
             )
             ur, vr, wr = u - cu, v - cv, w - cw
-        # −C_RB(ν)ν and −C_A(ν_r)ν_r (Fossen m2c, Munk block × k_munk), as kernel._coriolis
+        # −C_RB(ν)ν and −C_A(ν_r)ν_r (Fossen m2c, the added-mass block × k_munk)
         if diagonal:
             a1x = lp[P_MRB * L + ln] * u
             a1y = lp[(P_MRB + 7) * L + ln] * v
@@ -217,7 +236,7 @@ def lane_derivative(
         t3 += ry * fz - rz * fy
         t4 += rz * fx - rx * fz
         t5 += rx * fy - ry * fx
-        # tails (a zero area adds ±0), as kernel._tail
+        # tails: lift ½ρS·CL_α·|u_r|·v⊥ + cross-flow drag ½ρ·C_D·S·v⊥|v⊥| (a zero area adds ±0)
         rho = lp[P_RHO * L + ln]
         cla = lp[P_CLA * L + ln]
         cdc = lp[P_CDC * L + ln]
@@ -262,7 +281,7 @@ def lane_derivative(
             # the reference's segment [i0, i1] and fraction, by comparisons
             i0 = 0
             g_lo = grid[0]
-            g_hi = grid[1]
+            g_hi = grid[min(1, n_u - 1)]  # a one-speed set: the clamps below decide
             for j in range(1, n_u - 1):
                 if grid[j] < inflow:
                     i0 = j
@@ -365,3 +384,41 @@ def phase_forces(
                 for k in range(n_coef):
                     acc += lt[(row * n_coef + k) * L + ln] * basis[s, stage, k]
                 ph[stage, row * L + ln] = acc
+
+
+@jit_contract
+def vehicle_derivative(
+    x: np.ndarray,
+    params: np.ndarray,
+    table: np.ndarray,
+    speed_grid: np.ndarray,
+    basis: np.ndarray,
+    diagonal: bool,
+    xdot: np.ndarray,
+) -> None:
+    """ẋ of one vehicle, the state ``x`` (13,), at the phase whose harmonic basis is ``basis`` (n_coef,), into ``xdot``.
+
+    ``lane_derivative`` on a block of one lane (``phase_forces`` first, at that one phase).
+
+    Args:
+        x: the state (13,).
+        params: packed parameters (P,).
+        table: the cycle's fin force table (n_fins, n_U, 2, n_coef), C-contiguous.
+        speed_grid: the kinematics library's inflow-speed grid (n_U,).
+        basis: ``fins.harmonic_basis`` of the phase (n_coef,).
+        diagonal: ``kernel.mass_matrices_are_diagonal(params)``.
+        xdot: (13,) out.
+    """
+    n_fins, n_u, n_coef = table.shape[0], table.shape[1], table.shape[3]
+    dims = (range(n_fins), range(n_u), range(n_coef))
+    still = params[P_CURRENT] == 0.0 and params[P_CURRENT + 1] == 0.0 and params[P_CURRENT + 2] == 0.0
+    stage_basis = np.empty((1, 3, n_coef))
+    for stage in range(3):
+        for c in range(n_coef):
+            stage_basis[0, stage, c] = basis[c]
+    ph = np.empty((3, n_fins * n_u * 2))
+    phase_forces(table.reshape(n_fins * n_u * 2 * n_coef), stage_basis, 0, dims, ONE_LANE, ph)
+    k = np.empty((4, x.shape[0]))
+    lane_derivative(x, params, ph, 0, speed_grid, diagonal, still, dims, ONE_LANE, np.empty(7), k, 0, 1)
+    for i in range(x.shape[0]):
+        xdot[i] = k[0, i]

@@ -1,31 +1,32 @@
-"""The batched RK4 fin cycle across vehicles: the arithmetic of ``kernel``, laid out so the compiler vectorises it.
+"""The plant's RK4 fin cycle, for a block of vehicles one per SIMD lane; a single vehicle is a block of one lane.
 
-``kernel.tabulated_derivative`` evaluates ẋ of one vehicle with every intermediate in a scalar register; here the
-same expressions run for a block of ``LANES`` vehicles at once, one vehicle per SIMD lane. Every per-vehicle number
+The plant's derivative (``lane_derivative``) runs for a block of ``LANES`` vehicles at once, one vehicle per SIMD
+lane; ``vehicle_cycle`` runs it for one vehicle (``Plant``, ``kernel.rk4_cycle``). Every per-vehicle number
 (state, stage derivatives, packed parameters, fin force tables) is transposed once per cycle into a structure of
 arrays whose innermost (fastest) index is the lane, and ẋ is one loop over the lanes with no inner loop of unknown
 length and no branch, so LLVM turns it into vector instructions (AVX2/AVX-512 on x86). What it takes:
 
 - The loop bounds inside the lane loop (fins, speed-grid points, harmonic coefficients) are compile-time constants:
-  the kernel is specialised on (n_fins, n_U, n_coef) (``static_dims``), and LLVM unrolls those loops.
+  the kernel is specialised on (n_fins, n_U, n_coef) (``LANE_SHAPES``, passed as tuples of those lengths), and LLVM
+  unrolls those loops.
 - Branches become arithmetic that gives the same numbers, or one flag per block. A block whose vehicles are all in
-  still water skips the current's rotation, as the reference does; in a block with any current every lane rotates
-  its own (a zero current subtracts ±0, which leaves ν unchanged). A tail of zero area is always evaluated (it adds
-  ±0). The speed-grid interpolation picks its segment by comparisons and weights each grid point (1 − f at the
-  segment's start, f at its end, 0 elsewhere): adding the zero-weighted points adds ±0, so the sum equals the
-  reference's (1 − f)·T[i0] + f·T[i1].
-- ``diagonal`` mass matrices are a flag per block, as in ``kernel``; a block with any dense vehicle takes the dense
+  still water skips the current's rotation (ν_r = ν exactly); in a block with any current every lane rotates its own
+  (a zero current subtracts ±0, which leaves ν unchanged). A tail of zero area is always evaluated (it adds ±0). The
+  speed-grid interpolation picks its segment by comparisons and weights each grid point (1 − f at the segment's
+  start, f at its end, 0 elsewhere): adding the zero-weighted points adds ±0, so the sum is (1 − f)·T[i0] + f·T[i1].
+- ``diagonal`` mass matrices are a flag per block (every vehicle ``pack_params`` builds: the origin is at the CG and
+  the added mass is diagonal, so the products skip their zero terms); a block with any dense vehicle takes the dense
   products, which equal the diagonal ones on a diagonal vehicle (the skipped terms are ±0).
-- One reassociation: a fin's force is its harmonic series summed at each speed-grid point and then interpolated in
-  inflow speed (``phase_forces``, once per substep and stage time for all four RK4 stages), where ``kernel``
-  interpolates each coefficient and then sums the series; the interpolation is linear, so the two are the same sum
-  in another order (1.06× the speed of the two-fin block, 1.11× the four-fin one, measured). Every other sum is
-  accumulated in ``kernel``'s order. Fused multiply-add is allowed (``jit_contract``), so products and sums round
-  once where the scalar kernel rounds twice.
+- A fin's force is its harmonic series summed at each speed-grid point and then interpolated in inflow speed
+  (``phase_forces``, once per substep and stage time for all four RK4 stages): 1.06× the speed of interpolating each
+  coefficient first in the two-fin block, 1.11× in the four-fin one (measured). Fused multiply-add is allowed
+  (``jit_contract``).
 
-So for finite states vehicle v of ``lane_cycles`` equals ``kernel.command_and_integrate`` on the same inputs up to
-roundings (about 1e-16 relative per operation; 15 s of 33 varied vehicles stayed within 1.3e-14 of ``Plant``); the
-tests hold it to 1e-9 against ``Plant``.
+A block of one vehicle (``vehicle_cycle``) reads its sizes at run time (one compiled specialisation for any design);
+a wider block of a design outside ``LANE_SHAPES`` runs its vehicles as blocks of one lane (the same numbers, without
+the vector speed). Every lane computes exactly what a block of one lane computes for that vehicle, up to the
+roundings the vectoriser's fused multiply-adds may place differently (15 s of 33 varied vehicles stayed within
+1.3e-14 of ``Plant``; the tests hold it to 1e-9).
 
 Layout of a block's work arrays (flat, row-major, the lane last): state ``x`` and stage input (13, L), stage
 derivatives (4, 13, L), lane parameters (P, L), lane fin tables (n_fins, n_U, 2, n_coef, L). A block whose
@@ -45,8 +46,14 @@ import numpy as np
 
 from fin_env._compile import jit, prange
 from fin_env.dynamics.fins import command_table_row
-from fin_env.dynamics.kernel import WORK_ROWS, mass_matrices_are_diagonal, rk4_cycle
-from fin_env.dynamics.lane_derivative import LANES, NARROW_LANES, jit_contract, lane_derivative, phase_forces
+from fin_env.dynamics.lane_derivative import (
+    LANES,
+    NARROW_LANES,
+    ONE_LANE,
+    jit_contract,
+    lane_derivative,
+    phase_forces,
+)
 from fin_env.dynamics.packing import I_QUAT, P_CURRENT, P_CYCLE, STATE_DIM
 
 __all__ = [
@@ -59,10 +66,11 @@ __all__ = [
     "lane_record_shape",
     "n_lane_blocks",
     "new_lane_record",
+    "vehicle_cycle",
 ]
 
-# (n_fins, n_U, n_coef) of the fin tables the lane kernel is compiled for (the bundled two- and four-fin designs);
-# any other design runs the scalar ``kernel.rk4_cycle`` per vehicle inside the same parallel loop
+# (n_fins, n_U, n_coef) of the fin tables the vectorised blocks are compiled for (the bundled two- and four-fin
+# designs); any other design runs its vehicles as blocks of one lane (``vehicle_cycle``) inside the same parallel loop
 LANE_SHAPES = ((2, 3, 5), (4, 3, 5))
 
 # the lane counts as tuples of that length: numba types a tuple by its length, so ``len(lanes)`` is a
@@ -87,7 +95,10 @@ def _block_rk4(
     record_xdot: np.ndarray,
     lane_record: np.ndarray,
 ) -> None:
-    """One fin cycle of the vehicles ``v0 .. v0 + n_valid − 1`` (a block of ``len(lanes)`` lanes), as ``rk4_cycle``.
+    """One RK4 fin cycle of the vehicles ``v0 .. v0 + n_valid − 1`` (a block of ``len(lanes)`` lanes).
+
+    The classic RK4 over ``lane_derivative``, the quaternion renormalised after each substep; the record of each
+    substep is its starting state and that state's derivative (the first stage).
 
     ``dims`` as in ``lane_derivative``; ``diagonal``: every vehicle of the block has diagonal mass matrices. A block
     whose vehicles are all in still water skips the current's rotation (``lane_derivative``'s ``still``).
@@ -195,11 +206,11 @@ def _block_cycle(
     record_xdot: np.ndarray,
     lane_record: np.ndarray,
 ) -> None:
-    """``_block_rk4`` specialised on the table shape (``LANE_SHAPES``) and the lane width, else the scalar kernel.
+    """``_block_rk4`` specialised on the table shape (``LANE_SHAPES``) and the lane width, else one lane per vehicle.
 
     A block of at most ``NARROW_LANES`` vehicles (a small batch, or the last block of a large one) runs the narrow
     kernel: about 0.85× the time of a wide block with the same vehicles (measured at 8 vehicles). The record goes
-    where ``_block_rk4`` puts it (the scalar kernel writes ``record_x`` and ``record_xdot``, copied into a
+    where ``_block_rk4`` puts it (blocks of one lane write ``record_x`` and ``record_xdot``, copied into a
     non-empty ``lane_record``).
     """
     # literal tuples: compile-time sizes inside (one specialisation per table shape and lane width)
@@ -215,24 +226,60 @@ def _block_cycle(
         else:
             _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _WIDE, record_x, record_xdot, lane_record)
     else:
-        work = np.empty((WORK_ROWS, STATE_DIM))
         for v in range(v0, v0 + n_valid):
-            rk4_cycle(
-                states[v],
-                params[v],
-                tables[v],
-                grid,
-                basis,
-                mass_matrices_are_diagonal(params[v]),
-                record_x[v],
-                record_xdot[v],
-                work,
-            )
+            vehicle_cycle(states[v], params[v], tables[v], grid, basis, diagonal, record_x[v], record_xdot[v])
             if lane_record.shape[0] > 0:  # into the lane layout of ``lane_block``
                 for s in range(basis.shape[0]):
                     for i in range(STATE_DIM):
                         lane_record[0, s, i * LANES + v - v0] = record_x[v, s, i]
                         lane_record[1, s, i * LANES + v - v0] = record_xdot[v, s, i]
+
+
+@jit
+def vehicle_cycle(
+    x: np.ndarray,
+    params: np.ndarray,
+    table: np.ndarray,
+    grid: np.ndarray,
+    basis: np.ndarray,
+    diagonal: bool,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+) -> None:
+    """Advance one vehicle's state ``x`` (13,) in place through one fin cycle: ``_block_rk4`` on a block of one lane.
+
+    Args:
+        x: state (13,), advanced in place.
+        params: packed parameters (P,).
+        table: the cycle's fin force table (n_fins, n_U, 2, n_coef).
+        grid: the kinematics library's inflow-speed grid.
+        basis: ``kernel.phase_basis_table`` of the cycle, (n_sub, 3, n_coef); fixes n_sub.
+        diagonal: ``kernel.mass_matrices_are_diagonal(params)`` (False is always correct, and slower).
+        record_x: (≥ n_sub, 13) out: the state at the start of each substep.
+        record_xdot: (≥ n_sub, 13) out: its derivative.
+    """
+    args = (
+        x.reshape((1, x.shape[0])),
+        params.reshape((1, params.shape[0])),
+        table.reshape((1, table.shape[0], table.shape[1], table.shape[2], table.shape[3])),
+        grid,
+        basis,
+        0,
+        1,
+        diagonal,
+    )
+    records = (
+        record_x.reshape((1, record_x.shape[0], record_x.shape[1])),
+        record_xdot.reshape((1, record_xdot.shape[0], record_xdot.shape[1])),
+        np.empty((0, 0, 0)),
+    )
+    n_fins, n_u, n_coef = table.shape[0], table.shape[1], table.shape[3]
+    if n_u == 3 and n_coef == 5 and n_fins == 2:
+        _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), ONE_LANE, *records)
+    elif n_u == 3 and n_coef == 5 and n_fins == 4:
+        _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), ONE_LANE, *records)
+    else:
+        _block_rk4(*args, (range(n_fins), range(n_u), range(n_coef)), ONE_LANE, *records)
 
 
 @jit
@@ -251,7 +298,7 @@ def lane_cycles(plant: tuple[Any, ...]) -> None:
     """``kernel.command_and_integrate`` for every vehicle, ``LANES`` vehicles per SIMD block, blocks in parallel.
 
     ``plant`` is the tuple ``lane_block`` takes (``BatchPlant.lane_arguments``). Every per-vehicle array has the
-    vehicle first, as in ``batch.step_cycles_batch``; the results equal that kernel's (see the module docstring).
+    vehicle first, as in ``batch.integrate_cycles_batch``; the results equal ``Plant``'s (see the module docstring).
     """
     per_vehicle = np.empty((0, 0, 0))  # no lane record: each block writes the plant's record_x and record_xdot
     for b in prange(n_lane_blocks(plant[7].shape[0])):  # plant[7]: the (N, 13) states
@@ -318,7 +365,7 @@ def lane_block(b: int, plant: tuple[Any, ...], lane_record: np.ndarray) -> tuple
         n_fins: ``tables.shape[1]``.
         n_u: ``tables.shape[2]``.
         n_coef: ``tables.shape[4]``; a (n_fins, n_u, n_coef) in ``LANE_SHAPES`` runs the lane kernel, any other
-            the scalar ``kernel.rk4_cycle`` per vehicle (bit-identical to ``Plant``, slower).
+            blocks of one lane, one per vehicle (``vehicle_cycle``: bit-identical to ``Plant``, slower).
 
     Returns:
         (first vehicle, number of vehicles) of the block.

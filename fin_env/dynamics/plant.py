@@ -11,7 +11,7 @@ import numpy as np
 
 from fin_env.config import VehicleConfig
 from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary
-from fin_env.dynamics.kernel import WORK_ROWS, command_and_integrate, mass_matrices_are_diagonal, phase_basis_table
+from fin_env.dynamics.kernel import command_and_integrate, mass_matrices_are_diagonal, phase_basis_table
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, STATE_DIM, PlantModifiers, pack_params
 from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
 
@@ -48,7 +48,6 @@ class Plant:
         self.state = np.zeros(STATE_DIM)
         self.record_x = np.zeros((self.n_sub, STATE_DIM))
         self.record_xdot = np.zeros((self.n_sub, STATE_DIM))
-        self._work = np.zeros((WORK_ROWS, STATE_DIM))
         self.time_s = 0.0
         self.reset()
 
@@ -118,7 +117,6 @@ class Plant:
             self._diagonal,
             self.record_x,
             self.record_xdot,
-            self._work,
         )
         self.time_s += self.cycle_s
 

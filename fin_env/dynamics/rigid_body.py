@@ -2,7 +2,7 @@
 
 The kinematics live here: rotations, the quaternion rate, Euler angles, gravity and specific force, scalar
 arithmetic over the flat state laid out in ``packing``, compiled by numba (see ``fin_env._compile``). The wrench
-(Coriolis, damping, restoring, tails and fins) has one home, the plant's derivative ``kernel.tabulated_derivative``.
+(Coriolis, damping, restoring, tails and fins) has one home, the plant's derivative ``lane_derivative.lane_derivative``.
 Attitude is a unit quaternion (scalar first, body to NED), so nothing is singular at θ = ±90°. Euler angles are
 derived only for output.
 
