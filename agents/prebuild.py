@@ -67,8 +67,8 @@ for env_id in ENV_IDS:
         for _ in range(80):  # past every task's episode end (75 cycles at most): the autoreset path too
             venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
         venv.close()
-# the other two paths (their kernels dispatch on the task code at run time: one task compiles them): one env with the
-# batched INS, and the staged path of the truth observation and of the per-vehicle INS
+# one env (the fused step's block of one lane), and the staged path of the truth observation and of the per-vehicle
+# INS (their kernels dispatch on the task code at run time: one task compiles them)
 for n, kwargs in ((1, {}), (3, {"obs_mode": "truth"}), (2, {"sensors": {"ekf": {"mode": "sensor_rate"}}})):
     venv = gym.make_vec(ENV_IDS[0], num_envs=n, **kwargs)
     venv.reset(seed=0)
@@ -98,7 +98,7 @@ from fin_env.dynamics.plant import Plant
 for name in ("two_fin", "four_fin"):
     vehicle = load_vehicle(name)
     nf = Plant(vehicle).n_fins
-    for n in (1, 3, 35, 256):  # the scalar kernel, a narrow lane block, wide and narrow blocks, many blocks
+    for n in (1, 3, 35, 256):  # one lane, a narrow lane block, wide and narrow blocks, many blocks
         batch = BatchPlant(vehicle, n)
         batch.reset()
         ones = np.ones((n, nf))

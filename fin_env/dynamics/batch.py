@@ -174,7 +174,8 @@ class BatchPlant:
             warnings.warn(
                 f"BatchPlant: fin tables of {shape[0]} fins × {shape[1]} speed-grid points × {shape[2]} harmonic "
                 f"coefficients are not among the SIMD kernel's shapes {LANE_SHAPES} (lanes.LANE_SHAPES): the "
-                f"{n_vehicles} vehicles run the per-vehicle kernel, same results, several times slower",
+                f"{n_vehicles} vehicles run as blocks of one lane (Plant's numbers, without the SIMD speed: several "
+                "times slower)",
                 RuntimeWarning,
                 stacklevel=2,
             )
@@ -290,7 +291,7 @@ class BatchPlant:
             efficiency: per-fin thrust efficiency η ≥ 0 multiplying all of that fin's forces.
         """
         thrust, lift, bias, eta = self._commands(thrust_membership, lift_membership, bias_rad, efficiency)
-        if self.n_vehicles == 1:  # the same per-vehicle kernel, without launching threads
+        if self.n_vehicles == 1:  # Plant's call (a block of one lane), without launching threads
             command_and_integrate(
                 self.library.tables,
                 thrust[0],

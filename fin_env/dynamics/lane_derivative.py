@@ -70,9 +70,9 @@ F = TypeVar("F", bound=Callable[..., Any])
 def jit_contract(func: F) -> F:
     """``_compile.jit`` with fused multiply-add allowed (numba ``fastmath={"contract"}``), for the lane arithmetic.
 
-    FMA halves the time of the lane derivative; it rounds a·b + c once instead of twice, so the results differ from
-    the scalar kernel's in the last bits (the tests hold vehicles to 1e-9 against ``Plant``). The Python reference
-    (``FIN_ENV_JIT=0``) rounds twice, as the scalar kernel does.
+    FMA halves the time of the lane derivative; it rounds a·b + c once instead of twice, and the vectoriser may place
+    those roundings differently in a wide block than in a block of one lane (the tests hold the batch's vehicles to
+    1e-9 against ``Plant``). The Python reference (``FIN_ENV_JIT=0``) rounds twice.
     """
     return _contracted(func, False)
 

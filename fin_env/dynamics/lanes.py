@@ -208,6 +208,8 @@ def _block_cycle(
 ) -> None:
     """``_block_rk4`` specialised on the table shape (``LANE_SHAPES``) and the lane width, else one lane per vehicle.
 
+    A block of one vehicle (a vector env of one, or the last vehicle of a batch) runs one lane (``_one_lane``).
+
     A block of at most ``NARROW_LANES`` vehicles (a small batch, or the last block of a large one) runs the narrow
     kernel: about 0.85× the time of a wide block with the same vehicles (measured at 8 vehicles). The record goes
     where ``_block_rk4`` puts it (blocks of one lane write ``record_x`` and ``record_xdot``, copied into a
@@ -215,7 +217,9 @@ def _block_cycle(
     """
     # literal tuples: compile-time sizes inside (one specialisation per table shape and lane width)
     args = (states, params, tables, grid, basis, v0, n_valid, diagonal)
-    if n_u == 3 and n_coef == 5 and n_fins == 2:
+    if n_valid == 1:
+        _one_lane(states, params, tables, grid, basis, v0, diagonal, record_x, record_xdot, lane_record)
+    elif n_u == 3 and n_coef == 5 and n_fins == 2:
         if n_valid <= NARROW_LANES:
             _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _NARROW, record_x, record_xdot, lane_record)
         else:
@@ -226,13 +230,42 @@ def _block_cycle(
         else:
             _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), _WIDE, record_x, record_xdot, lane_record)
     else:
+        no_lane_record = np.empty((0, 0, 0))
         for v in range(v0, v0 + n_valid):
-            vehicle_cycle(states[v], params[v], tables[v], grid, basis, diagonal, record_x[v], record_xdot[v])
+            _one_lane(states, params, tables, grid, basis, v, diagonal, record_x, record_xdot, no_lane_record)
             if lane_record.shape[0] > 0:  # into the lane layout of ``lane_block``
                 for s in range(basis.shape[0]):
                     for i in range(STATE_DIM):
                         lane_record[0, s, i * LANES + v - v0] = record_x[v, s, i]
                         lane_record[1, s, i * LANES + v - v0] = record_xdot[v, s, i]
+
+
+@jit
+def _one_lane(
+    states: np.ndarray,
+    params: np.ndarray,
+    tables: np.ndarray,
+    grid: np.ndarray,
+    basis: np.ndarray,
+    v: int,
+    diagonal: bool,
+    record_x: np.ndarray,
+    record_xdot: np.ndarray,
+    lane_record: np.ndarray,
+) -> None:
+    """Vehicle ``v`` as a block of one lane: the sizes of ``LANE_SHAPES`` as constants, any other read at run time.
+
+    ``lane_record`` as in ``_block_rk4`` (the vehicle is lane 0).
+    """
+    n_fins, n_u, n_coef = tables.shape[1], tables.shape[2], tables.shape[4]
+    args = (states, params, tables, grid, basis, v, 1, diagonal)
+    if n_u == 3 and n_coef == 5 and n_fins == 2:
+        _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), ONE_LANE, record_x, record_xdot, lane_record)
+    elif n_u == 3 and n_coef == 5 and n_fins == 4:
+        _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), ONE_LANE, record_x, record_xdot, lane_record)
+    else:
+        dims = (range(n_fins), range(n_u), range(n_coef))
+        _block_rk4(*args, dims, ONE_LANE, record_x, record_xdot, lane_record)
 
 
 @jit
@@ -258,28 +291,18 @@ def vehicle_cycle(
         record_x: (≥ n_sub, 13) out: the state at the start of each substep.
         record_xdot: (≥ n_sub, 13) out: its derivative.
     """
-    args = (
+    _one_lane(
         x.reshape((1, x.shape[0])),
         params.reshape((1, params.shape[0])),
         table.reshape((1, table.shape[0], table.shape[1], table.shape[2], table.shape[3])),
         grid,
         basis,
         0,
-        1,
         diagonal,
-    )
-    records = (
         record_x.reshape((1, record_x.shape[0], record_x.shape[1])),
         record_xdot.reshape((1, record_xdot.shape[0], record_xdot.shape[1])),
         np.empty((0, 0, 0)),
     )
-    n_fins, n_u, n_coef = table.shape[0], table.shape[1], table.shape[3]
-    if n_u == 3 and n_coef == 5 and n_fins == 2:
-        _block_rk4(*args, ((0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), ONE_LANE, *records)
-    elif n_u == 3 and n_coef == 5 and n_fins == 4:
-        _block_rk4(*args, ((0, 0, 0, 0), (0, 0, 0), (0, 0, 0, 0, 0)), ONE_LANE, *records)
-    else:
-        _block_rk4(*args, (range(n_fins), range(n_u), range(n_coef)), ONE_LANE, *records)
 
 
 @jit

@@ -48,7 +48,7 @@ from fin_env.envs.rows import (
 from fin_env.envs.spaces import Obs, check_action_finite
 from fin_env.envs.task_kernels import task_step_batch
 from fin_env.envs.vector_commands import Actuation, command_row, commands_batch
-from fin_env.envs.vector_fused import PlantRows, PostPlant, cycle_batch, lane_scratch, post_plant_batch
+from fin_env.envs.vector_fused import PlantRows, PostPlant, cycle_batch, lane_scratch
 from fin_env.envs.vector_info import (
     NAV_INFO_COLUMNS,
     DegradationInfo,
@@ -349,7 +349,7 @@ class FinUUVVectorEnv(VectorEnv):
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         a = np.ascontiguousarray(a)
-        fused = isinstance(self._ins, BatchInertialNavigation) and self.num_envs > 1
+        fused = isinstance(self._ins, BatchInertialNavigation)
         if not fused:
             first_bad = commands_batch(a, self._bad, self._commands)
             if first_bad >= 0:
@@ -378,9 +378,6 @@ class FinUUVVectorEnv(VectorEnv):
         self._steps += 1
         np.multiply(self._command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
         self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
-        if isinstance(self._ins, BatchInertialNavigation):
-            n_failed, n_done = post_plant_batch(outcomes, *self._post_plant())
-            return outcomes, n_failed, n_done
         self._post_plant_staged(skip)
         n_failed, n_done = self._outcomes_staged(outcomes)
         self._prev_action[:] = self._applied
@@ -432,7 +429,7 @@ class FinUUVVectorEnv(VectorEnv):
         return self._post_args
 
     def _post_plant_staged(self, skip: np.ndarray) -> None:
-        """The same stages as ``post_plant_batch``, one batched call each (truth observation, per-vehicle INS)."""
+        """``vector_fused.post_plant_rows``' stages, one batched call each (truth observation, per-vehicle INS)."""
         after_plant_batch(
             self.plant.states,
             self.plant.record_x,

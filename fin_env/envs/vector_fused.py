@@ -2,9 +2,9 @@
 
 ``post_plant_rows`` is everything after the plant for a range of vehicles (sensors, attitude EKF, fin-model speed,
 dead reckoning, the task's reward terms, the error integrals, the outcome and the observation), with the row kernels
-of the staged path in the same order. ``post_plant_batch`` runs it in chunks after a batched plant cycle;
-``cycle_batch`` runs each ``lanes.LANES`` block's commands, plant cycle and ``post_plant_rows`` while its substep
-record is still in cache, with per-thread work arrays from ``lane_scratch``.
+of the staged path in the same order. ``cycle_batch`` (every vector env with the batched INS, of any number of envs)
+runs each ``lanes.LANES`` block's commands, plant cycle and ``post_plant_rows`` while its substep record is still in
+cache, with per-thread work arrays from ``lane_scratch``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from fin_env.sensing.navigation import fin_model_speed_row
 from fin_env.sensing.sensor_cycle import sense_row, sense_scratch, sense_truth_row
 from fin_env.sensing.sensor_truth import N_TRUTH, lane_substep_truth
 
-__all__ = ["PlantRows", "PostPlant", "cycle_batch", "lane_scratch", "post_plant_batch", "post_plant_rows"]
+__all__ = ["PlantRows", "PostPlant", "cycle_batch", "lane_scratch", "post_plant_rows"]
 
 
 class PlantRows(NamedTuple):
@@ -61,7 +61,7 @@ class PlantRows(NamedTuple):
 class PostPlant(NamedTuple):
     """Everything after the plant, in named groups.
 
-    The arguments ``post_plant_rows``, ``post_plant_batch`` and ``cycle_batch`` end with, one by one: numba's
+    The arguments ``post_plant_rows`` and ``cycle_batch`` end with, one by one: numba's
     parallel loops take flat groups, not a group of groups.
     """
 
@@ -233,37 +233,6 @@ def post_plant_rows(
 
 
 @jit(parallel=True)
-def post_plant_batch(
-    outcomes: tuple[Any, ...],
-    plant: PlantRows,
-    sensors: SensorRows,
-    ekf: AttitudeRows,
-    fin_model: FinModelRows,
-    dead_reckoning: NavigationRows,
-    rows: TaskRows,
-) -> tuple[int, int]:
-    """``post_plant_rows`` over every vehicle, in chunks, in one parallel loop (one thread wake-up).
-
-    ``outcomes`` and the groups as ``post_plant_rows`` takes them (``*FinUUVVectorEnv._post_plant()``), the substep
-    records the plant's. The truth observation and the per-vehicle INS take the staged path.
-    """
-    n_veh = plant.states.shape[0]
-    record_x, record_xdot = plant.record_x, plant.record_xdot
-    n_failed = 0
-    n_done = 0
-    for chunk in prange((n_veh + _CHUNK - 1) // _CHUNK):
-        v0, v1 = chunk * _CHUNK, min(n_veh, (chunk + 1) * _CHUNK)
-        per_vehicle = np.empty((0, 0, 0))  # no lane record: the sensors take their truth from the plant's record
-        failed, done = post_plant_rows(
-            v0, v1, outcomes, record_x[v0:v1], record_xdot[v0:v1], per_vehicle, per_vehicle,
-            plant, sensors, ekf, fin_model, dead_reckoning, rows,
-        )  # fmt: skip
-        n_failed += failed
-        n_done += done
-    return n_failed, n_done
-
-
-@jit(parallel=True)
 def cycle_batch(
     actions: np.ndarray,
     commands: Actuation,
@@ -282,7 +251,7 @@ def cycle_batch(
     ``commands``: each row's step count and clock (the plant's ``time_s``) advance and its action becomes its fin
     commands (``command_rows``: ``actuators.actuate``); ``plant`` is ``lanes.lane_cycles``'s arguments
     (``BatchPlant.lane_arguments``, whose command arrays are ``commands``' thrust, lift and bias); ``outcomes`` and
-    the ``PostPlant`` groups as for ``post_plant_batch`` (``post_plant``: its ``PlantRows``). Each block of
+    the ``PostPlant`` groups (``post_plant``: its ``PlantRows``). Each block of
     ``lanes.LANES`` vehicles is commanded, integrated (``lanes.lane_block``) and then sensed, filtered and scored
     while its substep record is still in cache. The record stays in the block's lane layout
     (``lanes.new_lane_record``): the plant's ``record_x`` and ``record_xdot`` are not written by this kernel.
@@ -322,6 +291,3 @@ def lane_scratch(n_sub: int) -> tuple[np.ndarray, np.ndarray]:
     """
     n = max_threads()
     return np.empty((n, *lane_record_shape(n_sub))), np.empty((n, LANES, n_sub, N_TRUTH))
-
-
-_CHUNK = 16  # vehicles per parallel task (one scratch allocation each)

@@ -4,9 +4,10 @@ Oracles: ``rk4_textbook`` (the classic RK4 written out here, in NumPy, over the 
 ``state_derivative``; the derivative itself is held to solve_ivp, conservation laws and hydrostatics in
 ``test_plant_physics.py``),
 N independent ``Plant`` objects, and kinetic-energy conservation in an ideal fluid for the non-diagonal mass-matrix
-path. Every comparison of the scalar paths is held to 1e-12 (they are written to agree bit for bit). The SIMD path of
-``BatchPlant.step_cycle`` (``lanes.lane_cycles``, N > 1) uses fused multiply-adds, so it is held to ``SIMD_TOL`` =
-1e-9 against ``Plant`` over 15 s runs (observed about 1e-14).
+path. Every comparison of the one-vehicle paths (blocks of one lane) is held to 1e-12 (they run the same compiled
+arithmetic; the textbook loop rounds its RK4 sums its own way). The SIMD path of ``BatchPlant.step_cycle``
+(``lanes.lane_cycles``, N > 1) may place its fused multiply-adds differently, so it is held to ``SIMD_TOL`` = 1e-9
+against ``Plant`` over 15 s runs (observed about 1e-14).
 """
 
 from __future__ import annotations
@@ -484,10 +485,10 @@ def test_simd_batch_with_the_tails_off_the_centreline_matches_plants(rng: np.ran
     assert assert_batch_tracks_plants(batch, singles, rng, seconds=6.0) <= SIMD_TOL
 
 
-def test_batch_of_a_design_outside_the_lane_shapes_runs_the_scalar_kernel(
+def test_batch_of_a_design_outside_the_lane_shapes_runs_blocks_of_one_lane(
     tmp_path: Path, rng: np.random.Generator
 ) -> None:
-    """A CSV set with 4 harmonics on five speeds is not a lane shape: the batch falls back to Plant's kernel exactly."""
+    """A CSV set with 4 harmonics on five speeds is not a lane shape: the batch runs Plant's block of one lane."""
     vehicle = csv_vehicle(tmp_path)
     modifiers = varied_modifiers(5)
     with pytest.warns(
@@ -509,12 +510,12 @@ def test_lane_record_is_the_plant_record_in_the_lane_layout_bit_for_bit(
 ) -> None:
     """``lane_block`` with a lane record (the vector env's fused kernel) moves the vehicles exactly as with the
     plant's record, and ``lane_record_rows`` reads back exactly the plant's record: a wide and a narrow block of a
-    lane shape, and the scalar kernel of a design outside the lane shapes. ``lane_substep_truth`` of the block then
+    lane shape, and the blocks of one lane of a design outside the lane shapes. ``lane_substep_truth`` of the block then
     equals the sensors' ``substep_truth`` of each vehicle's record, bit for bit."""
     vehicle = csv_vehicle(tmp_path) if design == "csv" else load_vehicle(design)
     n = LANES + NARROW_LANES - 3 if design != "csv" else 5
     modifiers = varied_modifiers(n)
-    with warnings.catch_warnings():  # the csv design's batches warn that they run the per-vehicle kernel
+    with warnings.catch_warnings():  # the csv design's batches warn that they run blocks of one lane
         warnings.simplefilter("ignore" if design == "csv" else "error", RuntimeWarning)
         per_vehicle, in_lanes = BatchPlant(vehicle, n, modifiers), BatchPlant(vehicle, n, modifiers)
     for i in range(n):
@@ -543,7 +544,7 @@ def test_lane_record_is_the_plant_record_in_the_lane_layout_bit_for_bit(
                 )
                 assert np.array_equal(truth[ln, :, : T_Z + 1], truth_ref[:, : T_Z + 1])
         assert np.array_equal(in_lanes.states, per_vehicle.states)
-        if design != "csv":  # the lane kernel left the plant's record alone (the scalar kernel writes it)
+        if design != "csv":  # the lane kernel left the plant's record alone (blocks of one lane write it)
             assert np.array_equal(in_lanes.record_x, before_x) and np.array_equal(in_lanes.record_xdot, before_xdot)
     assert np.ptp(per_vehicle.states[:, I_NU]) > 0.0
 
