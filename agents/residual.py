@@ -8,6 +8,11 @@ deployment uses ``ResidualPolicy``, a ``PolicyPredictor`` that combines the trai
 with a fresh controller, so it plugs into ``evaluate_policy`` like any other policy. With ``a_rl = 0`` it *is* the
 controller, which gives the learner the controller's nominal performance to start from and leaves it free to learn
 what the controller lacks (e.g. compensating a weak fin the vehicle's speed estimate does not know about).
+
+A residual can give the learner a memory (``Residual.history``): its observation is the env's followed by the
+``history`` observations before it in the episode (``ObservationHistory``; the controller still sees the current one
+alone). A fault the current observation cannot show, such as an actuator delay (a command acts cycles after it is
+issued), shows in how the vehicle answered the commands of the cycles before.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 from baselines.membership import MembershipController
 
 __all__ = [
+    "MAX_HISTORY",
+    "ObservationHistory",
     "Residual",
     "ResidualActionWrapper",
     "ResidualPolicy",
@@ -34,6 +41,7 @@ __all__ = [
 ]
 
 FIELDS_PER_FIN = 3  # thrust membership, lift membership, bias: the env's action layout, fin by fin
+MAX_HISTORY = 8  # earlier observations a residual's learner may see
 
 
 def check_scale(scale: float) -> float:
@@ -87,16 +95,21 @@ class Residual:
         scale: the residual's authority, in (0, 2]: a learner's action moves each command by at most ``scale``.
         common_mode: one (thrust, lift, bias) correction for every fin (see ``spread``).
         deadzone: in [0, 1): the learner's actions of at most this magnitude correct nothing.
+        history: in [0, ``MAX_HISTORY``]: the earlier observations of the episode the learner sees after the current
+            one (``ObservationHistory``); 0: the current one alone.
     """
 
     scale: float = 0.3
     common_mode: bool = False
     deadzone: float = 0.0
+    history: int = 0
 
     def __post_init__(self) -> None:
         check_scale(self.scale)
         if not 0.0 <= self.deadzone < 1.0:
             raise ValueError(f"residual deadzone = {self.deadzone!r} must be in [0, 1)")
+        if isinstance(self.history, bool) or not isinstance(self.history, int) or not 0 <= self.history <= MAX_HISTORY:
+            raise ValueError(f"residual history = {self.history!r} must be an integer in [0, {MAX_HISTORY}]")
 
     def command(self, base: np.ndarray, action: np.ndarray) -> np.ndarray:
         """The fin commands (float32, like ``base``) for the controller's ``base`` and the learner's ``action``."""
@@ -110,7 +123,72 @@ class Residual:
             out["common_mode"] = True
         if self.deadzone:
             out["deadzone"] = float(self.deadzone)
+        if self.history:
+            out["history"] = int(self.history)
         return out
+
+
+class ObservationHistory:
+    """The learner's memory: each row's observation followed by the ``depth`` before it in its episode, newest first.
+
+    A row that starts an episode has no earlier observations: its first one stands in for them (the vehicle at rest
+    before its first cycle). ``learner`` gives the learner's observation of the current ones; ``advance`` moves the
+    window one cycle on (the observations just seen become the newest earlier ones). With ``depth`` 0 the learner's
+    observation is the env's, unchanged.
+
+    Args:
+        depth: earlier observations per row (``Residual.history``).
+    """
+
+    def __init__(self, depth: int) -> None:
+        self.depth = int(depth)
+        self._frames: np.ndarray | None = None  # (rows, depth, obs_dim), newest first
+        self._last: np.ndarray | None = None  # the observations ``learner`` saw last
+
+    def space(self, space: gym.spaces.Space[Any]) -> gym.spaces.Box:
+        """The learner's observation space for the env's ``space`` (a Box): its bounds ``1 + depth`` times over."""
+        if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+            raise TypeError(f"an observation history needs a flat Box observation space, got {space}")
+        if not self.depth:
+            return space
+        reps = self.depth + 1
+        return gym.spaces.Box(np.tile(space.low, reps), np.tile(space.high, reps), dtype=space.dtype)
+
+    def learner(self, obs: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
+        """The learner's observations for the rows' current ``obs`` (rows, obs_dim).
+
+        ``episode_start``: the rows whose episode starts at ``obs`` (None: every row, as at a reset). Rows whose
+        episode goes on see the observations ``learner`` was given before, after ``advance``.
+        """
+        obs = np.asarray(obs, dtype=np.float32)
+        if not self.depth:
+            return obs
+        frames = self._frames
+        if frames is None or frames.shape[0] != obs.shape[0] or frames.shape[2] != obs.shape[1]:
+            frames = self._frames = np.empty((obs.shape[0], self.depth, obs.shape[1]), dtype=np.float32)
+            episode_start = None
+        starting = np.ones(obs.shape[0], dtype=bool) if episode_start is None else np.asarray(episode_start, bool)
+        frames[starting] = obs[starting, None, :]
+        self._last = obs.copy()
+        return np.concatenate([obs, frames.reshape(obs.shape[0], -1)], axis=1)
+
+    def final(self, obs: np.ndarray, row: int) -> np.ndarray:
+        """The learner's view of row ``row``'s last observation ``obs`` of an episode.
+
+        Call it after ``advance`` and before the next episode's ``learner``: what a value function bootstraps from
+        at a truncation.
+        """
+        obs = np.asarray(obs, dtype=np.float32)
+        if not self.depth or self._frames is None:
+            return obs
+        return np.concatenate([obs, self._frames[row].reshape(-1)])
+
+    def advance(self) -> None:
+        """One cycle on: the observations ``learner`` saw last become the newest earlier ones."""
+        if not self.depth or self._frames is None or self._last is None:
+            return
+        self._frames[:, 1:] = self._frames[:, :-1].copy()
+        self._frames[:, 0] = self._last
 
 
 class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
@@ -121,6 +199,8 @@ class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.n
         scale: the residual's authority; the learner's [-1, 1] action moves each command by at most ``scale``.
         common_mode: the learner gives one (thrust, lift, bias) correction for every fin (see ``spread``).
         deadzone: the learner's actions of at most this magnitude correct nothing (see ``Residual``).
+        history: earlier observations the learner sees after the current one (see ``Residual``); the wrapper's
+            observations are the learner's.
     """
 
     def __init__(
@@ -129,11 +209,14 @@ class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.n
         scale: float = 0.3,
         common_mode: bool = False,
         deadzone: float = 0.0,
+        history: int = 0,
     ) -> None:
         super().__init__(env)
-        self.residual = Residual(scale, bool(common_mode), float(deadzone))
+        self.residual = Residual(scale, bool(common_mode), float(deadzone), history)
         self.scale = self.residual.scale
         self.action_space = residual_space(env.action_space, self.residual.common_mode)
+        self.memory = ObservationHistory(self.residual.history)
+        self.observation_space = self.memory.space(env.observation_space)
         self.controller = MembershipController(env.unwrapped.vehicle)  # type: ignore[attr-defined]
         self._obs = np.zeros(env.observation_space.shape or (0,), dtype=np.float32)
         self._start = True
@@ -142,7 +225,7 @@ class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.n
         """Reset the env and the controller's integrators."""
         obs, info = self.env.reset(**kwargs)
         self._obs, self._start = obs, True
-        return obs, info
+        return self.memory.learner(obs[None])[0], info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply the controller's action corrected by the learner's (``Residual.command``)."""
@@ -150,7 +233,8 @@ class ResidualActionWrapper(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.n
         self._start = False
         obs, reward, terminated, truncated, info = self.env.step(self.residual.command(base[0], action))
         self._obs = obs
-        return obs, float(reward), terminated, truncated, info
+        self.memory.advance()
+        return self.memory.learner(obs[None], np.array([False]))[0], float(reward), terminated, truncated, info
 
 
 class ResidualVecEnv(VecEnvWrapper):
@@ -167,6 +251,8 @@ class ResidualVecEnv(VecEnvWrapper):
             stays at zero (the controller) wherever a correction does not pay; reported as ``info["reward_residual"]``.
         common_mode: the learner gives one (thrust, lift, bias) correction for every fin (see ``spread``).
         deadzone: the learner's actions of at most this magnitude correct nothing (see ``Residual``).
+        history: earlier observations the learner sees after the current one (see ``Residual``); the wrapper's
+            observations are the learner's, a sub-env's terminal observation too.
     """
 
     def __init__(
@@ -176,9 +262,15 @@ class ResidualVecEnv(VecEnvWrapper):
         penalty: float = 0.0,
         common_mode: bool = False,
         deadzone: float = 0.0,
+        history: int = 0,
     ) -> None:
-        self.residual = Residual(scale, bool(common_mode), float(deadzone))
-        super().__init__(venv, action_space=residual_space(venv.action_space, self.residual.common_mode))
+        self.residual = Residual(scale, bool(common_mode), float(deadzone), history)
+        self.memory = ObservationHistory(self.residual.history)
+        super().__init__(
+            venv,
+            observation_space=self.memory.space(venv.observation_space),
+            action_space=residual_space(venv.action_space, self.residual.common_mode),
+        )
         self.scale = self.residual.scale
         if not 0.0 <= penalty <= 100.0:
             raise ValueError(f"residual penalty = {penalty!r} must be in [0, 100]")
@@ -192,7 +284,7 @@ class ResidualVecEnv(VecEnvWrapper):
         """Reset every sub-env; the controller starts every episode afresh."""
         obs = self.venv.reset()
         self._obs, self._start = np.asarray(obs), np.ones(self.num_envs, dtype=bool)
-        return obs
+        return self.memory.learner(self._obs) if self.memory.depth else obs
 
     def step_async(self, actions: np.ndarray) -> None:
         """Send the controller's actions corrected by the learner's (``Residual.command``) to the wrapped env."""
@@ -209,6 +301,12 @@ class ResidualVecEnv(VecEnvWrapper):
             rewards = rewards - self._cost
             for info, cost in zip(infos, self._cost.tolist(), strict=True):
                 info["reward_residual"] = -cost
+        if self.memory.depth:
+            self.memory.advance()
+            for row in np.flatnonzero(self._start).tolist():
+                if "terminal_observation" in infos[row]:
+                    infos[row]["terminal_observation"] = self.memory.final(infos[row]["terminal_observation"], row)
+            obs = self.memory.learner(self._obs, self._start)
         return obs, rewards, dones, infos
 
 
@@ -228,6 +326,7 @@ class ResidualPolicy:
         self.scale = self.residual.scale
         self.env_id = env_id
         self.controller = MembershipController(vehicle)
+        self.memory = ObservationHistory(self.residual.history)
         self.vec_normalize = None  # normalisation is applied inside predict
 
     def predict(
@@ -237,12 +336,22 @@ class ResidualPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """controller(obs) corrected by model(normalised obs) (``Residual.command``)."""
+        """controller(obs) corrected by model(normalised obs) (``Residual.command``).
+
+        With a ``history`` the policy remembers each row's earlier observations, as the controller remembers its
+        integrators: pass ``episode_start`` (None: every row goes on, after the first call).
+        """
         obs = np.asarray(observation, dtype=np.float32)
         batch = obs[None] if obs.ndim == 1 else obs
         base, _ = self.controller.predict(batch, episode_start=episode_start)
+        if self.memory.depth:
+            self.memory.advance()
+            starts = None if episode_start is None else np.asarray(episode_start, dtype=bool)
+            learner_obs = self.memory.learner(batch, starts if starts is not None else np.zeros(len(batch), bool))
+        else:
+            learner_obs = batch
         stats = getattr(self.model, "vec_normalize", None)
-        model_obs = stats.normalize_obs(batch) if stats is not None else batch
+        model_obs = stats.normalize_obs(learner_obs) if stats is not None else learner_obs
         learner, _ = self.model.predict(model_obs, deterministic=deterministic)
         action = self.residual.command(base, learner)
         return (action[0] if obs.ndim == 1 else action), state

@@ -276,7 +276,10 @@ def _residual_meta(env_id: str, params: Hyperparams) -> dict[str, Any] | None:
         if wrapper is not None and issubclass(wrapper, (ResidualActionWrapper, ResidualVecEnv)):
             defaults = inspect.signature(wrapper).parameters  # the wrapper's own defaults
             shape = Residual(
-                **{key: kwargs.get(key, defaults[key].default) for key in ("scale", "common_mode", "deadzone")}
+                **{
+                    key: kwargs.get(key, defaults[key].default)
+                    for key in ("scale", "common_mode", "deadzone", "history")
+                }
             )
             return {"env": env_id, **shape.meta()}
     return None

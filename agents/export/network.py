@@ -146,13 +146,19 @@ def unwrap_residual(policy: Any) -> tuple[Any, Residual | None, str | None]:
     """``(SB3 model, residual shape or None, env ID or None)`` of a loaded policy.
 
     Raises:
-        ConfigError: a common-mode residual (one correction for every fin), which the exporters do not lay out.
+        ConfigError: a common-mode residual (one correction for every fin), or one with an observation history,
+            which the exporters do not lay out.
     """
     from agents.residual import ResidualPolicy
 
     if isinstance(policy, ResidualPolicy):
         if policy.residual.common_mode:
             raise ConfigError("a common-mode residual cannot be exported yet (its one triple is spread over the fins)")
+        if policy.residual.history:
+            raise ConfigError(
+                f"a residual with a history of {policy.residual.history} observations cannot be exported yet (the "
+                "exported pipeline keeps no memory of earlier observations)"
+            )
         return policy.model, policy.residual, policy.env_id
     return policy, None, None
 

@@ -157,3 +157,77 @@ def test_deadzone_leaves_small_corrections_to_the_controller_and_keeps_full_auth
     assert shape.meta() == {"scale": 0.2, "deadzone": 0.25}
     with pytest.raises(ValueError, match="deadzone"):
         Residual(0.2, deadzone=1.0)
+
+
+class _RecordingModel:
+    """A zero residual that keeps every observation it is shown."""
+
+    vec_normalize = None
+
+    def __init__(self, n_actions: int) -> None:
+        self.n_actions, self.seen = n_actions, []
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        self.seen.append(np.array(obs))
+        return np.zeros((len(obs), self.n_actions), dtype=np.float32), None
+
+
+def test_history_shows_the_learner_its_earlier_observations_newest_first() -> None:
+    """A history of 2: the learner sees o_t, o_{t-1}, o_{t-2}; at an episode's start the first observation stands in
+    for the missing ones; the controller's commands are untouched (a zero residual is still the controller)."""
+    from agents.residual import ResidualVecEnv
+    from fin_env.envs.sb3 import make_sb3_vec_env
+
+    n = 2
+    plain = ResidualVecEnv(make_sb3_vec_env("FinUUV-Turn-v0", n, seed=4), scale=0.3)
+    remembering = ResidualVecEnv(make_sb3_vec_env("FinUUV-Turn-v0", n, seed=4), scale=0.3, history=2)
+    width = plain.observation_space.shape[0]
+    assert remembering.observation_space.shape == (3 * width,)
+    assert remembering.observation_space.contains(remembering.observation_space.sample())
+    raw = [plain.reset()]
+    seen = [remembering.reset()]
+    ends = [np.zeros(n, dtype=bool)]
+    for _ in range(60):  # Turn episodes end on success: a history restarts with its sub-env's episode
+        obs, _, dones, infos = plain.step(np.zeros((n, 6), dtype=np.float32))
+        learner, _, dones_r, infos_r = remembering.step(np.zeros((n, 6), dtype=np.float32))
+        assert np.array_equal(dones, dones_r)
+        raw.append(obs), seen.append(learner), ends.append(dones)
+        for row in np.flatnonzero(dones):
+            final = infos_r[row]["terminal_observation"]
+            assert final.shape == (3 * width,) and np.array_equal(final[:width], infos[row]["terminal_observation"])
+    assert any(e.any() for e in ends)
+    for t in range(len(raw)):
+        for row in range(n):
+            start = max(k for k in range(t + 1) if k == 0 or ends[k][row])  # the step its episode began
+            expected = [raw[max(t - lag, start)][row] for lag in range(3)]
+            np.testing.assert_array_equal(seen[t][row], np.concatenate(expected))
+
+
+def test_history_policy_sees_what_the_training_wrapper_showed() -> None:
+    from agents.residual import ResidualVecEnv
+    from fin_env.envs.sb3 import make_sb3_vec_env
+
+    venv = ResidualVecEnv(make_sb3_vec_env("FinUUV-Straight-v0", 1, seed=9), scale=0.3, history=3)
+    env = gym.make("FinUUV-Straight-v0")
+    model = _RecordingModel(6)
+    policy = ResidualPolicy(model, env.unwrapped.vehicle, Residual(0.3, history=3))
+    learner = venv.reset()
+    obs, _ = env.reset(seed=9)
+    for k in range(8):
+        action, _ = policy.predict(obs, episode_start=np.array([k == 0]))
+        np.testing.assert_array_equal(model.seen[-1][0], learner[0])
+        obs, *_ = env.step(action)
+        learner, *_ = venv.step(np.zeros((1, 6), dtype=np.float32))
+    assert Residual(0.3, history=3).meta() == {"scale": 0.3, "history": 3}
+    for bad in (-1, 9, 1.5, True):
+        with pytest.raises(ValueError, match="history"):
+            Residual(0.3, history=bad)  # type: ignore[arg-type]
+
+
+def test_a_residual_with_a_history_is_refused_by_the_exporters_by_name() -> None:
+    from agents.export.network import unwrap_residual
+    from fin_env.config import ConfigError
+
+    env = gym.make("FinUUV-Straight-v0")
+    with pytest.raises(ConfigError, match="history of 2 observations"):
+        unwrap_residual(ResidualPolicy(_ZeroModel(), env.unwrapped.vehicle, Residual(0.3, history=2)))

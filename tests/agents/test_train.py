@@ -10,7 +10,9 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
@@ -260,10 +262,14 @@ def test_critic_warmup_holds_the_actor_still_then_lets_it_learn() -> None:
         CriticWarmup(rollouts=-1)
 
 
+@pytest.mark.parametrize("history", [0, 2], ids=["memoryless", "history"])
 def test_residual_recipe_trains_on_the_native_env_and_deploys_as_a_residual_policy(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    history: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """The residual recipe end to end (train, resume-free reload, evaluate), without and with an observation history."""
     from agents.residual import ResidualPolicy
+
+    wrapper: dict[str, Any] = {"scale": 0.25, "penalty": 0.1, **({"history": history} if history else {})}
 
     conf = tmp_path / "ppo.yml"
     conf.write_text(
@@ -275,7 +281,7 @@ def test_residual_recipe_trains_on_the_native_env_and_deploys_as_a_residual_poli
                     "normalize": True,
                     "n_steps": 64,
                     "batch_size": 64,
-                    "vec_env_wrapper": [{"agents.residual.ResidualVecEnv": {"scale": 0.25, "penalty": 0.1}}],
+                    "vec_env_wrapper": [{"agents.residual.ResidualVecEnv": wrapper}],
                     "callback": [{"agents.callbacks.CriticWarmup": {"rollouts": 1}}],
                     "env_kwargs": {"degradation": [{"kind": "actuator_delay", "cycles": 1, "probability": 0.5}]},
                 }
@@ -285,10 +291,18 @@ def test_residual_recipe_trains_on_the_native_env_and_deploys_as_a_residual_poli
     argv = ["train", "--algo", "ppo", "--env", "FinUUV-Turn-v0", "-conf", str(conf), "-f", str(tmp_path / "logs")]
     assert main([*argv, "--eval-freq", "128", "--save-freq", "128", "--json"]) == 0
     run = Path(json.loads(capsys.readouterr().out)["run_dir"])
-    assert yaml.safe_load((run / "residual.yml").read_text()) == {"env": "FinUUV-Turn-v0", "scale": 0.25}
+    assert yaml.safe_load((run / "residual.yml").read_text()) == {
+        "env": "FinUUV-Turn-v0",
+        "scale": 0.25,
+        **({"history": history} if history else {}),
+    }
     assert yaml.safe_load((run / "result.yml").read_text())["timesteps"] >= 256
     policy = load_trained_policy(str(run / "FinUUV-Turn-v0.zip"))
     assert isinstance(policy, ResidualPolicy) and policy.scale == 0.25 and policy.model.vec_normalize is not None
+    assert policy.residual.history == history
+    assert (
+        policy.model.observation_space.shape[0] == (1 + history) * gym.make("FinUUV-Turn-v0").observation_space.shape[0]
+    )
     assert (
         main(["evaluate", "--policy", str(run / "FinUUV-Turn-v0.zip"), "--env", "FinUUV-Turn-v0", "--episodes", "1"])
         == 0
