@@ -60,30 +60,7 @@ def mass_matrices_are_diagonal(params: np.ndarray) -> bool:
     return True
 
 
-@jit
-def rk4_cycle(
-    x: np.ndarray,
-    params: np.ndarray,
-    table: np.ndarray,
-    speed_grid: np.ndarray,
-    basis: np.ndarray,
-    diagonal: bool,
-    record_x: np.ndarray,
-    record_xdot: np.ndarray,
-) -> None:
-    """Advance ``x`` in place through one fin cycle of RK4 substeps (``lanes.vehicle_cycle``).
-
-    Args:
-        x: state (13,), advanced in place.
-        params: packed parameters.
-        table: the cycle's fin force table.
-        speed_grid: the kinematics library's inflow-speed grid.
-        basis: ``phase_basis_table(params[P_CYCLE], n_sub, ...)``, shape (n_sub, 3, n_coef); fixes n_sub.
-        diagonal: ``mass_matrices_are_diagonal(params)``.
-        record_x: (n_sub, 13) out: the state at the start of each substep.
-        record_xdot: (n_sub, 13) out: its derivative.
-    """
-    vehicle_cycle(x, params, table, speed_grid, basis, diagonal, record_x, record_xdot)
+rk4_cycle = vehicle_cycle  # one vehicle's fin cycle of RK4 substeps: the plant's block of one lane
 
 
 @jit

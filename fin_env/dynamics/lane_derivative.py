@@ -16,7 +16,7 @@ design: a single vehicle has no lanes to vectorise).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar, cast
 
 import numpy as np
@@ -51,6 +51,7 @@ from fin_env.dynamics.rigid_body import gravity_direction_body, quaternion_rate,
 __all__ = [
     "LANES",
     "NARROW_LANES",
+    "Dims",
     "ONE_LANE",
     "jit_contract",
     "jit_contract_inline",
@@ -62,6 +63,8 @@ __all__ = [
 LANES = 16  # vehicles per block: one lane each (4 AVX2 / 2 AVX-512 vectors of float64)
 NARROW_LANES = 8  # a block of at most this many vehicles runs a kernel of this many lanes (half the work)
 ONE_LANE = (0,)  # the ``lanes`` argument of a block of one vehicle
+# a block's (fins, speed-grid points, harmonic coefficients) as lengths: tuples of zeros (compile-time) or ranges
+Dims = tuple[Sequence[int], Sequence[int], Sequence[int]]
 
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -121,7 +124,7 @@ def lane_derivative(
     grid: np.ndarray,
     diagonal: bool,
     still: bool,
-    dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
+    dims: Dims,
     lanes: tuple[int, ...],
     hw: np.ndarray,
     k: np.ndarray,
@@ -362,7 +365,7 @@ def phase_forces(
     lt: np.ndarray,
     basis: np.ndarray,
     s: int,
-    dims: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
+    dims: Dims,
     lanes: tuple[int, ...],
     ph: np.ndarray,
 ) -> None:
