@@ -102,7 +102,13 @@ class ParallelKernel:
     sandwiched by thread-count switches; the serial twin is a plain loop. It is compiled from a copy of the function
     named ``<name>__serial`` so that the two keep separate on-disk cache entries. Like a numba dispatcher, a
     ``ParallelKernel`` is called from Python, not from other compiled code.
+
+    The first call starts numba's thread pool (``launch_parallel_threads``): either twin may call ``thread_id``, which
+    reads the threading layer, and code loaded from the on-disk cache does not start it (a vector env of one vehicle,
+    whose plant starts no threads, crashed on its first step with a warm cache).
     """
+
+    _threads_launched = False  # one launch per process, for every kernel
 
     def __init__(self, func: Callable[..., Any], options: dict[str, Any]) -> None:
         self.py_func = func
@@ -119,6 +125,9 @@ class ParallelKernel:
 
     def __call__(self, *args: Any) -> Any:
         """Run the serial twin inside ``threads_for`` of a small batch, else the parallel kernel."""
+        if not ParallelKernel._threads_launched:
+            launch_parallel_threads()
+            ParallelKernel._threads_launched = True
         return (self.serial if _SERIAL.active else self.parallel)(*args)
 
 

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
 import fin_env  # noqa: F401
+from fin_env._compile import JIT_ENABLED
 from fin_env.config import ConfigError
 from fin_env.envs.hover import HoverEnv
 from fin_env.envs.vector import FinUUVVectorEnv
@@ -264,3 +268,23 @@ def test_sb3_adapter_infos_carry_every_info_key_of_the_vector_env_per_sub_env():
                 assert infos[i]["TimeLimit.truncated"] == bool(truncated[i] and not terminated[i])
         reasons |= {x.get("termination_reason") for x in infos} - {None}
     assert reasons == {"surfaced"}  # some vehicles failed, so the sparse key was exercised
+
+
+_ONE_ENV = """
+import numpy as np, gymnasium as gym, fin_env
+venv = gym.make_vec("FinUUV-Straight-v0", num_envs=1)
+venv.reset(seed=0)
+for _ in range(3):
+    venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
+print("stepped")
+"""
+
+
+@pytest.mark.skipif(not JIT_ENABLED, reason="the on-disk cache belongs to the compiled path")
+def test_a_vector_env_of_one_steps_on_kernels_loaded_from_the_cache() -> None:
+    """One env takes the fused step, whose kernel reads numba's threading layer; its plant starts no threads, and code
+    loaded from the on-disk cache does not start the layer either (this crashed with a segmentation fault). Run twice
+    in fresh processes of this session's cache: the second loads what the first (or an earlier test) compiled."""
+    for _ in range(2):
+        done = subprocess.run([sys.executable, "-c", _ONE_ENV], capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0 and done.stdout.strip() == "stepped", (done.returncode, done.stderr[-2000:])
