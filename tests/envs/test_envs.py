@@ -115,7 +115,9 @@ def test_action_rate_term_penalises_the_change_of_the_applied_action(env_id: str
     env = gym.make(env_id, reward_weights={"action_rate": 0.5})
     env.reset(seed=0)
     n = env.action_space.shape[0]
-    first = np.full(n, 0.5, dtype=np.float32)
+    # not constant: with a constant first action and a symmetric second one, (a − b)² and (a + b)² have equal means,
+    # and a sign flip in the term went unseen
+    first = np.linspace(0.1, 0.7, n).astype(np.float32)
     second = np.linspace(-2.0, 2.0, n).astype(np.float32)  # partly out of range: the clipped action counts
     _, reward, _, _, info = env.step(first)
     assert info["reward_action_rate"] == pytest.approx(-0.5 * np.mean(first.astype(float) ** 2))  # from a_{-1} = 0
@@ -308,3 +310,26 @@ def test_observation_modes_differ_only_by_the_estimate() -> None:
     assert abs(obs["ekf"][1] - obs["truth"][1]) < np.radians(2.0)  # but the EKF pitch is close to the truth
     assert not np.allclose(obs["ekf"][:2], obs["raw_sensors"][:2])
     assert np.array_equal(obs["ekf"][14], obs["truth"][14])  # same task command
+
+
+def test_the_true_navigation_row_s_specific_force_is_the_cycle_mean_of_the_textbook_one() -> None:
+    """``rows.mean_specific_force`` against f_b = ν̇₁ + ω × ν₁ − Rᵀ(q)·[0, 0, g] written here with scipy's rotation,
+    averaged over a record of random states; the row's other columns are left alone."""
+    from scipy.spatial.transform import Rotation
+
+    from fin_env.dynamics.packing import I_NU, I_QUAT, STATE_DIM
+    from fin_env.envs.rows import N_NAV, NAV_ACCEL, mean_specific_force
+
+    rng = np.random.default_rng(3)
+    n_sub, gravity = 7, 9.81
+    record_x, record_xdot = rng.normal(size=(n_sub, STATE_DIM)), rng.normal(size=(n_sub, STATE_DIM))
+    quats = record_x[:, I_QUAT : I_QUAT + 4]
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
+    out = np.full(N_NAV, 7.0)
+    mean_specific_force(record_x, record_xdot, gravity, out)
+    body_to_ned = Rotation.from_quat(quats[:, [1, 2, 3, 0]])  # scipy: scalar last
+    nu1, omega = record_x[:, I_NU : I_NU + 3], record_x[:, I_NU + 3 : I_NU + 6]
+    textbook = record_xdot[:, I_NU : I_NU + 3] + np.cross(omega, nu1) - body_to_ned.inv().apply([0.0, 0.0, gravity])
+    np.testing.assert_allclose(out[NAV_ACCEL : NAV_ACCEL + 3], textbook.mean(axis=0), rtol=0, atol=1e-12)
+    others = np.delete(out, np.arange(NAV_ACCEL, NAV_ACCEL + 3))
+    assert np.all(others == 7.0)
