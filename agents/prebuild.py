@@ -67,9 +67,9 @@ for env_id in ENV_IDS:
         for _ in range(80):  # past every task's episode end (75 cycles at most): the autoreset path too
             venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
         venv.close()
-# one env (the fused step's block of one lane), and the staged path of the truth observation and of the per-vehicle
-# INS (their kernels dispatch on the task code at run time: one task compiles them)
-for n, kwargs in ((1, {}), (3, {"obs_mode": "truth"}), (2, {"sensors": {"ekf": {"mode": "sensor_rate"}}})):
+# one env (the fused step's block of one lane) and the truth observation (the fused step with other groups' types;
+# its kernels dispatch on the task code at run time: one task compiles them)
+for n, kwargs in ((1, {}), (3, {"obs_mode": "truth"})):
     venv = gym.make_vec(ENV_IDS[0], num_envs=n, **kwargs)
     venv.reset(seed=0)
     for _ in range(80):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 import time
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -235,10 +236,10 @@ def _training_env(
     if vec_env == "native" and params.env_wrapper is not None:
         raise ConfigError("--vec-env native: env_wrapper wraps single envs; use --vec-env dummy with it")
     venv: Any
+    native = None
     if vec_env == "native" or (vec_env == "auto" and has_native and params.env_wrapper is None):
-        from fin_env.envs.sb3 import make_sb3_vec_env
-
-        native = make_sb3_vec_env(env_id, n_envs or params.n_envs, seed=seed, env_kwargs=params.env_kwargs)
+        native = _native_vec_env(env_id, n_envs or params.n_envs, seed, params.env_kwargs, strict=vec_env == "native")
+    if native is not None:
         if run_dir is None:
             venv = VecMonitor(native)
         else:
@@ -250,6 +251,20 @@ def _training_env(
         venv = make_vec_env(env_id, n_envs=n_envs or params.n_envs, seed=seed, monitor_dir=monitor_dir, **vec_kwargs)
     wrapper, kwargs = resolve_wrapper(params.vec_env_wrapper)
     return venv if wrapper is None else wrapper(venv, **kwargs)
+
+
+def _native_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any], strict: bool) -> Any:
+    """The native SB3 vector env, or None (with a warning) for a configuration it does not run unless ``strict``."""
+    from fin_env.envs.sb3 import make_sb3_vec_env
+    from fin_env.envs.vector import NativeUnsupported
+
+    try:
+        return make_sb3_vec_env(env_id, n_envs, seed=seed, env_kwargs=env_kwargs)
+    except NativeUnsupported as error:
+        if strict:
+            raise ConfigError(f"--vec-env native: {error}") from error
+        warnings.warn(f"{error}; training on a DummyVecEnv of single envs", stacklevel=3)
+        return None
 
 
 def _configured_callbacks(spec: Any) -> list[Any]:

@@ -3,8 +3,8 @@
 Each task's reward terms (in the order of its ``default_reward_weights``) and its per-cycle success condition are
 written once here, over the flat rows of ``fin_env.envs.rows`` (true navigation row, command row, applied action).
 ``FinUUVEnv`` calls ``task_row`` on its one row (the task's kernels by task code) and then, for every task,
-``finish_step_row`` (the rest of the step's arithmetic); ``FinUUVVectorEnv`` calls ``task_step_batch``, which
-dispatches on the task code and loops the same kernels over every vehicle. Tasks with state beyond a success streak
+``finish_step_row`` (the rest of the step's arithmetic); ``FinUUVVectorEnv``'s fused step calls ``task_step_row``,
+which dispatches on the task code, for each vehicle. Tasks with state beyond a success streak
 (hover, waypoint) score in Python (their ``_score_task``) and have no native vector env.
 
 A status kernel returns the new success streak: ``streak + 1`` when the cycle meets the task's condition, else 0;
@@ -42,7 +42,6 @@ __all__ = [
     "finish_step_row",
     "straight_reward",
     "straight_status",
-    "task_step_batch",
     "task_row",
     "task_step_row",
     "turn_reward",
@@ -103,37 +102,6 @@ def climb_status(truth: np.ndarray, cmd: np.ndarray, streak: int) -> int:
     """Within 2° of the commanded pitch with less than 2° of roll."""
     ok = abs(cmd[CMD_PITCH] - truth[NAV_PITCH]) < 2.0 * DEG and abs(truth[NAV_ROLL]) < 2.0 * DEG
     return streak + 1 if ok else 0
-
-
-@jit
-def task_step_batch(
-    task: int,
-    truth: np.ndarray,
-    cmd: np.ndarray,
-    actions: np.ndarray,
-    weights: np.ndarray,
-    active: np.ndarray,
-    streak: np.ndarray,
-    terms: np.ndarray,
-) -> None:
-    """Reward terms (N, n_terms) and new streaks (N,) of every vehicle whose ``active`` flag is set (others: 0, kept).
-
-    Args:
-        task: ``TASK_STRAIGHT``, ``TASK_TURN`` or ``TASK_CLIMB``.
-        truth: (N, N_NAV) true navigation rows.
-        cmd: (N, N_CMD) command rows.
-        actions: (N, 3·n_fins) applied actions.
-        weights: (n_terms,) reward weights in term order.
-        active: (N,) bool; a vehicle that failed this cycle gets zero terms and keeps its streak.
-        streak: (N,) int64 success streaks, updated in place.
-        terms: (N, n_terms) out.
-    """
-    for v in range(truth.shape[0]):
-        if not active[v]:
-            for k in range(terms.shape[1]):
-                terms[v, k] = 0.0
-            continue
-        streak[v] = task_step_row(task, truth[v], cmd[v], actions[v], weights, streak[v], terms[v])
 
 
 @jit(inline=True)

@@ -19,12 +19,16 @@ a vehicle failed or succeeded); ``reset`` returns an empty info, and
 ``degradation(i)`` gives sub-env i's degradation of the episode as a single env's ``info["degradation"]``.
 
 This module holds the env (reset, step, infos); its compiled kernels live beside it: the actuator path in
-``vector_commands``, the per-stage kernels and the outcome of a step in ``vector_outcomes``, the fused step in
-``vector_fused``, and the per-vehicle INS for configurations the batched kernels do not cover in ``vector_ins``.
+``vector_commands``, the true rows at reset and the outcome of a step in ``vector_outcomes``, and the step itself (one
+compiled call: commands, plant, INS and scoring per block of vehicles) in ``vector_fused``. An INS configuration the
+batched INS does not run (the sensor-rate EKF, ``ekf.mode = "sensor_rate"``) has no native vector env:
+``FinUUVVectorEnv`` raises ``NativeUnsupported``, and the registered entry points warn once and return Gymnasium's
+``SyncVectorEnv`` of single envs instead.
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -34,7 +38,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from fin_env._compile import threads_for
-from fin_env.config import ConfigError
+from fin_env.config import ConfigError, InsConfig
 from fin_env.degradation import ActiveDegradation, nominal_degradation, parse_degradation, sample_degradation
 from fin_env.dynamics.batch import BatchPlant
 from fin_env.envs.actuators import ACTUATOR_COLUMNS, MAX_DELAY_CYCLES, actuator_table
@@ -46,8 +50,7 @@ from fin_env.envs.rows import (
     fill_observation_rows,
 )
 from fin_env.envs.spaces import Obs, check_action_finite
-from fin_env.envs.task_kernels import task_step_batch
-from fin_env.envs.vector_commands import Actuation, command_row, commands_batch
+from fin_env.envs.vector_commands import Actuation, command_row
 from fin_env.envs.vector_fused import PlantRows, PostPlant, cycle_batch, lane_scratch
 from fin_env.envs.vector_info import (
     NAV_INFO_COLUMNS,
@@ -56,19 +59,27 @@ from fin_env.envs.vector_info import (
     position_columns,
     termination_reasons,
 )
-from fin_env.envs.vector_ins import LoopINS
 from fin_env.envs.vector_outcomes import (
     INFO_COLUMNS,
     TaskRows,
-    after_plant_batch,
-    integrate_errors_batch,
-    outcomes_batch,
     truth_rows_at_rest,
 )
 from fin_env.seeding import ChildGenerators
 from fin_env.sensing.ins_batch import BatchInertialNavigation, supports
 
-__all__ = ["INFO_COLUMNS", "FinUUVVectorEnv", "command_row", "make_climb", "make_straight", "make_turn"]
+__all__ = [
+    "INFO_COLUMNS",
+    "FinUUVVectorEnv",
+    "NativeUnsupported",
+    "command_row",
+    "make_climb",
+    "make_straight",
+    "make_turn",
+]
+
+
+class NativeUnsupported(ConfigError):
+    """A configuration the native vector env does not run (Gymnasium's ``SyncVectorEnv`` of single envs does)."""
 
 
 class FinUUVVectorEnv(VectorEnv):
@@ -83,6 +94,7 @@ class FinUUVVectorEnv(VectorEnv):
             ``reward_weights``); ``action_mode`` must be ``continuous``.
 
     Raises:
+        NativeUnsupported: for an INS configuration the batched INS does not run (``ekf.mode = "sensor_rate"``).
         ConfigError: for a task without compiled kernels, a non-continuous action mode, or a bad argument.
     """
 
@@ -131,19 +143,22 @@ class FinUUVVectorEnv(VectorEnv):
         self.plant = BatchPlant(t.vehicle, n)
         self.cycle_s = self.plant.cycle_s
         self._gravity = t.vehicle.water.gravity_m_s2
-        self._ins: LoopINS | BatchInertialNavigation | None = None
-        if t.obs_mode != "truth":
+        self._truth_obs = t.obs_mode == "truth"
+        if self._truth_obs:  # no INS runs: one of no vehicle gives the fused step its groups (types only)
+            self._ins = BatchInertialNavigation(t.vehicle, InsConfig(), 0)
+        else:
             config = t._ins.config
+            if not supports(config):
+                t.close()
+                raise NativeUnsupported(
+                    f"sensors.ekf.mode = {config.ekf.mode!r}: the native vector env runs the cycle-mode EKF only "
+                    "(one predict/update per fin cycle); use gym.make_vec(..., vectorization_mode='sync') for it"
+                )
             raw = t.obs_mode == "raw_sensors"
-            batched = supports(config)
-            self._ins = (
-                BatchInertialNavigation(t.vehicle, config, n, raw, max_cycles=self.max_episode_steps)
-                if batched
-                else LoopINS(t, self.plant)
-            )
+            self._ins = BatchInertialNavigation(t.vehicle, config, n, raw, max_cycles=self.max_episode_steps)
         self._term_names = t._term_names
         self._weights = t._weights.copy()
-        assert self._term_names[-1] == "action_rate"  # the shared term outcomes_batch computes
+        assert self._term_names[-1] == "action_rate"  # the shared term outcome_rows computes
         self._rate_weight = float(t.reward_weights["action_rate"])
         self._error_decay = t._error_decay
         self._truth = np.zeros((n, N_NAV))
@@ -153,7 +168,6 @@ class FinUUVVectorEnv(VectorEnv):
         self._applied = np.zeros((n, 3 * nf))
         self._command = np.zeros((n, 3 * nf))
         self._prev_action = np.zeros((n, 3 * nf))
-        self._bad = np.zeros(n, dtype=np.int64)
         self._thrust, self._lift, self._bias = np.zeros((n, nf)), np.zeros((n, nf)), np.zeros((n, nf))
         self._efficiency = np.ones((n, nf))
         self._actuators = np.zeros((n, nf, ACTUATOR_COLUMNS))  # each row's actuator table (actuators.actuate)
@@ -175,7 +189,7 @@ class FinUUVVectorEnv(VectorEnv):
         self._post_args: PostPlant | None = None
         self._post_args_samples = -1
         self._lane_scratch = lane_scratch(self.plant.n_sub)  # cycle_batch's per-thread work arrays
-        self._commands = Actuation(  # the actuator side of the step (cycle_batch, commands_batch)
+        self._commands = Actuation(  # the actuator side of the step (cycle_batch)
             applied=self._applied,
             command=self._command,
             actuators=self._actuators,
@@ -292,10 +306,9 @@ class FinUUVVectorEnv(VectorEnv):
             self._delay[rows] = [d.delay_cycles for d in degradations]
             self.plant.set_modifiers([d.modifiers for d in degradations], indices=rows)
         self.plant.reset(np.array(positions, float), np.array(eulers, float), np.array(nus, float), indices=rows)
-        truth_rows_at_rest(
-            rows, self.plant.states, self.cycle_s, self._gravity, self._ins is None, self._truth, self._est
-        )
-        if self._ins is not None:
+        states = self.plant.states
+        truth_rows_at_rest(rows, states, self.cycle_s, self._gravity, self._truth_obs, self._truth, self._est)
+        if not self._truth_obs:
             scales = [d.sensor_noise_scale for d in degradations]
             self._ins.reset_rows(rows, episode_rngs, episode_rngs, scales, self.plant.states, self._est)
         self._queue[rows], self._queue_head[rows] = 0.0, 0
@@ -340,6 +353,9 @@ class FinUUVVectorEnv(VectorEnv):
     def _advance(self, actions: np.ndarray) -> tuple[tuple[np.ndarray, ...], int, int]:
         """Advance every sub-env one fin cycle (``_step`` without the info and the resets; ``SAME_STEP`` has none).
 
+        One compiled call (``vector_fused.cycle_batch``): per block of vehicles, the commands, the plant cycle, the
+        true rows, the INS (or the truth), the task's reward terms, the outcome and the observation.
+
         Returns:
             (rewards, terminated, truncated, success, ``INFO_COLUMNS``) of the step, the number of sub-envs that
             failed and the number whose episode ended. The reward terms are in ``self._terms``, the failure codes in
@@ -349,39 +365,21 @@ class FinUUVVectorEnv(VectorEnv):
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         a = np.ascontiguousarray(a)
-        fused = isinstance(self._ins, BatchInertialNavigation)
-        if not fused:
-            first_bad = commands_batch(a, self._bad, self._commands)
-            if first_bad >= 0:
-                check_action_finite(a[first_bad], int(self._bad[first_bad]))
-        skip = self._skip  # NEXT_STEP: the sub-envs this step resets instead of stepping (SAME_STEP: none, ever)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            skip[:] = self._needs_reset
+            self._skip[:] = self._needs_reset  # the sub-envs this step resets instead of stepping (SAME_STEP: none)
         n = self.num_envs
         rewards, success = np.empty(n), np.empty(n, dtype=np.bool_)
         terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
         columns = np.empty((n, len(INFO_COLUMNS)))
         outcomes = (rewards, terminated, truncated, success, columns)
-        # the batched INS kernels also score each vehicle, take its action as the previous one and fill its
-        # observation; the staged path does those three below
-        if fused:
-            # commands, plant and everything after it in one parallel loop over blocks of vehicles (the record in cache)
-            plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
-            post = self._post_plant()
-            n_failed, n_done = cycle_batch(
-                a, self._commands, plant_args, outcomes,
-                post.plant, post.sensors, post.ekf, post.fin_model, post.dead_reckoning, post.task, self._lane_scratch,
-            )  # fmt: skip
-            if n_failed < 0:  # a non-finite action, found before anything moved
-                self._raise_non_finite(a, n_done)
-            return outcomes, n_failed, n_done
-        self._steps += 1
-        np.multiply(self._command[:, 2::3], self.template.bias_limit_rad, out=self._issued_bias)
-        self.plant.step_cycle(self._thrust, self._lift, self._bias, self._efficiency)
-        self._post_plant_staged(skip)
-        n_failed, n_done = self._outcomes_staged(outcomes)
-        self._prev_action[:] = self._applied
-        fill_observation_batch(self._est, self._cmd, self._integrals, self._prev_action, self._obs)
+        plant_args = self.plant.lane_arguments(self._thrust, self._lift, self._bias, self._efficiency)
+        post = self._post_plant()
+        n_failed, n_done = cycle_batch(
+            a, self._commands, plant_args, outcomes,
+            post.plant, post.sensors, post.ekf, post.fin_model, post.dead_reckoning, post.task, self._lane_scratch,
+        )  # fmt: skip
+        if n_failed < 0:  # a non-finite action, found before anything moved
+            self._raise_non_finite(a, n_done)
         return outcomes, n_failed, n_done
 
     def _raise_non_finite(self, a: np.ndarray, row: int) -> None:
@@ -396,12 +394,6 @@ class FinUUVVectorEnv(VectorEnv):
         fill_observation_rows(rows, self._est, self._cmd, self._integrals, self._prev_action, self._obs)
         return rows, final_obs
 
-    def _outcomes_staged(self, outcomes: tuple[np.ndarray, ...]) -> tuple[int, int]:
-        """The staged path's ``outcome_rows`` of every vehicle; returns the numbers that failed and that are done."""
-        outcomes_batch(self._task_rows, outcomes)
-        _, terminated, truncated, _, _ = outcomes
-        return int(np.count_nonzero(self._failure)), int(np.count_nonzero(terminated | truncated))
-
     def _post_plant(self) -> PostPlant:
         """``post_plant_rows``'s groups (``post`` of the batch kernels), for this step.
 
@@ -410,7 +402,6 @@ class FinUUVVectorEnv(VectorEnv):
         samples per cycle change (a reset).
         """
         ins = self._ins
-        assert isinstance(ins, BatchInertialNavigation)
         if self._post_args is None or self._post_args_samples != ins._n_samples:
             plant = self.plant
             rows = PlantRows(
@@ -424,43 +415,11 @@ class FinUUVVectorEnv(VectorEnv):
                 thrust=self._thrust,
                 lift=self._lift,
                 issued_bias=self._issued_bias,
+                gravity=self._gravity,
+                truth_obs=self._truth_obs,
             )
             self._post_args, self._post_args_samples = PostPlant(rows, *ins.rows(), self._task_rows), ins._n_samples
         return self._post_args
-
-    def _post_plant_staged(self, skip: np.ndarray) -> None:
-        """``vector_fused.post_plant_rows``' stages, one batched call each (truth observation, per-vehicle INS)."""
-        after_plant_batch(
-            self.plant.states,
-            self.plant.record_x,
-            self.plant.record_xdot,
-            self.cycle_s,
-            self._gravity,
-            self._ins is None,
-            self.template.max_attitude_rad,
-            self.template.max_depth_m,
-            self._truth,
-            self._failure,
-        )
-        active = (self._failure == 0) & ~skip
-        if self._ins is None:
-            self._est[active] = self._truth[active]
-        else:
-            self._ins.update(
-                active,
-                self.plant.record_x,
-                self.plant.record_xdot,
-                self._thrust,
-                self._lift,
-                self._issued_bias,
-                self.plant.time_s,
-                self.plant.states,
-                self._est,
-            )
-        task_step_batch(
-            self._task_code, self._truth, self._cmd, self._applied, self._weights, active, self._streak, self._terms
-        )
-        integrate_errors_batch(self._est, self._cmd, self._error_decay, self.cycle_s, active, self._integrals)
 
     def _step_info(self, success: np.ndarray, columns: np.ndarray, terminated: np.ndarray) -> dict[str, Any]:
         """The step's info: the single env's step keys as arrays over sub-envs, with ``_key`` masks.
@@ -502,22 +461,34 @@ def _task_class(task: type[FinUUVEnv] | str) -> type[FinUUVEnv]:
     raise ConfigError(f"task = {task!r}: pass a FinUUV env class or ID")
 
 
-def make_straight(num_envs: int = 1, **kwargs: Any) -> FinUUVVectorEnv:
+def _native_or_sync(env_id: str, task: type[FinUUVEnv], num_envs: int, **kwargs: Any) -> VectorEnv:
+    """The native vector env of ``env_id``; for a configuration it does not run, one warning and a ``SyncVectorEnv``."""
+    try:
+        return FinUUVVectorEnv(task, num_envs=num_envs, **kwargs)
+    except NativeUnsupported as error:
+        warnings.warn(f"{error}; gym.make_vec returns a SyncVectorEnv of {env_id} envs instead", stacklevel=3)
+    autoreset = AutoresetMode(kwargs.pop("autoreset_mode", AutoresetMode.NEXT_STEP))
+    return gym.make_vec(
+        env_id, num_envs=num_envs, vectorization_mode="sync", vector_kwargs={"autoreset_mode": autoreset}, **kwargs
+    )
+
+
+def make_straight(num_envs: int = 1, **kwargs: Any) -> VectorEnv:
     """``vector_entry_point`` of FinUUV-Straight-v0."""
     from fin_env.envs.straight import StraightEnv
 
-    return FinUUVVectorEnv(StraightEnv, num_envs=num_envs, **kwargs)
+    return _native_or_sync("FinUUV-Straight-v0", StraightEnv, num_envs, **kwargs)
 
 
-def make_turn(num_envs: int = 1, **kwargs: Any) -> FinUUVVectorEnv:
+def make_turn(num_envs: int = 1, **kwargs: Any) -> VectorEnv:
     """``vector_entry_point`` of FinUUV-Turn-v0."""
     from fin_env.envs.turn import TurnEnv
 
-    return FinUUVVectorEnv(TurnEnv, num_envs=num_envs, **kwargs)
+    return _native_or_sync("FinUUV-Turn-v0", TurnEnv, num_envs, **kwargs)
 
 
-def make_climb(num_envs: int = 1, **kwargs: Any) -> FinUUVVectorEnv:
+def make_climb(num_envs: int = 1, **kwargs: Any) -> VectorEnv:
     """``vector_entry_point`` of FinUUV-Climb-v0."""
     from fin_env.envs.climb import ClimbEnv
 
-    return FinUUVVectorEnv(ClimbEnv, num_envs=num_envs, **kwargs)
+    return _native_or_sync("FinUUV-Climb-v0", ClimbEnv, num_envs, **kwargs)

@@ -1,8 +1,8 @@
 """The native vector env's actuator path: each vehicle's action to its fin commands (clip, then ``actuators.actuate``).
 
-``command_row`` is one row (also used by planners that model the actuators); ``commands_batch`` runs it over every
-vehicle (the staged path), ``command_rows`` over a block inside the fused kernel (``vector_fused.cycle_batch``),
-which first looks for a non-finite action (``first_non_finite_row``) so that nothing moves before the error.
+``command_row`` is one row (also used by planners that model the actuators); ``command_rows`` runs it over a block
+inside the fused kernel (``vector_fused.cycle_batch``), which first looks for a non-finite action
+(``first_non_finite_row``) so that nothing moves before the error.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ from fin_env._compile import jit, row_view
 from fin_env.envs.actuators import actuate
 from fin_env.envs.spaces import clip_action
 
-__all__ = ["Actuation", "command_row", "command_rows", "commands_batch", "first_non_finite_row"]
+__all__ = ["Actuation", "command_row", "command_rows", "first_non_finite_row"]
 
 
 class Actuation(NamedTuple):
-    """The actuator side of N vehicles' step (``commands_batch``, ``command_rows``, the fused ``cycle_batch``).
+    """The actuator side of N vehicles' step (``command_rows`` in the fused ``cycle_batch``).
 
     ``applied`` the clipped actions, ``command`` what acts at the fins this cycle, ``actuators`` / ``queue`` /
     ``delay`` / ``head`` each row's actuator table and commands in flight (``actuators.actuate``), ``thrust``,
@@ -78,23 +78,6 @@ def command_row(
         row_view(bias_rad, v),
     )
     return bad
-
-
-@jit
-def commands_batch(actions: np.ndarray, bad: np.ndarray, a: Actuation) -> int:
-    """``command_row`` of every vehicle (the staged path: the clock and issued bias are the caller's).
-
-    ``bad[v]`` is the first non-finite index of row v's action, or −1. Returns the first row with one, or −1.
-    """
-    first_bad = -1
-    for v in range(actions.shape[0]):
-        bad[v] = command_row(
-            v, actions, a.applied, a.command, a.actuators, a.queue, a.delay, a.head, a.bias_limit_rad, a.thrust, a.lift,
-            a.bias_rad,
-        )  # fmt: skip
-        if bad[v] >= 0 and first_bad < 0:
-            first_bad = v
-    return first_bad
 
 
 @jit

@@ -1,10 +1,10 @@
 """The native vector env's fused step: per block of vehicles, commands, plant, INS and scoring in one parallel loop.
 
 ``post_plant_rows`` is everything after the plant for a range of vehicles (sensors, attitude EKF, fin-model speed,
-dead reckoning, the task's reward terms, the error integrals, the outcome and the observation), with the row kernels
-of the staged path in the same order. ``cycle_batch`` (every vector env with the batched INS, of any number of envs)
+dead reckoning, the task's reward terms, the error integrals, the outcome and the observation), with the single env's
+row kernels in its order. ``cycle_batch`` (every native vector env, of any number of envs)
 runs each ``lanes.LANES`` block's commands, plant cycle and ``post_plant_rows`` while its substep record is still in
-cache, with per-thread work arrays from ``lane_scratch``.
+cache, with per-thread work arrays from ``lane_scratch``: the vector env's one step path, for every observation mode.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from fin_env.dynamics.lanes import LANES, lane_block, lane_record_rows, lane_rec
 from fin_env.envs.rows import (
     fill_observation_into,
     integrate_errors,
+    mean_specific_force,
     physical_failure,
     truth_row,
 )
@@ -44,6 +45,8 @@ class PlantRows(NamedTuple):
     """The plant side of N vehicles' step after the plant cycle: states, substep record, clock, limits, fin commands.
 
     ``thrust``, ``lift`` and ``issued_bias`` are the cycle's fin commands as dead reckoning's fin model takes them.
+    ``truth_obs``: the observation is the truth (``obs_mode="truth"``): the true row gets its cycle-mean specific
+    force (gravity ``gravity``) and is the estimate; no INS runs (its groups may then hold no vehicle).
     """
 
     states: np.ndarray
@@ -56,6 +59,8 @@ class PlantRows(NamedTuple):
     thrust: np.ndarray
     lift: np.ndarray
     issued_bias: np.ndarray
+    gravity: float
+    truth_obs: bool
 
 
 class PostPlant(NamedTuple):
@@ -98,10 +103,11 @@ def post_plant_rows(
     sensors compute theirs from its record.
 
     Per vehicle: the true row and failure code; unless it failed or is about to be reset (``skip``): sensors,
-    attitude EKF, fin-model speed and dead reckoning into its estimate row, the task's reward terms and streak, and
+    attitude EKF, fin-model speed and dead reckoning into its estimate row (with ``plant.truth_obs``: the true row,
+    with its specific force, is the estimate), the task's reward terms and streak, and
     the error integrals; then its reward, flags and info columns (``outcome_rows`` into ``outcomes`` = this step's
     rewards, terminated, truncated, success and ``INFO_COLUMNS`` arrays), ``applied`` as its previous action, and
-    its observation. The row kernels of the staged path (and of the single env), in the same order. One call per
+    its observation. The single env's row kernels, in its order. One call per
     block of vehicles, so the per-vehicle loop has no call boundary (numba prunes the array reference counting);
     the groups are unpacked once, before the loop (each unpacked array is one reference-count update).
 
@@ -111,6 +117,7 @@ def post_plant_rows(
     states, time_s, cycle_s = plant.states, plant.time_s, plant.cycle_s
     max_attitude_rad, max_depth_m = plant.max_attitude_rad, plant.max_depth_m
     thrust, lift, issued_bias = plant.thrust, plant.lift, plant.issued_bias
+    gravity, truth_obs = plant.gravity, plant.truth_obs
     sensor_params, sensor_state, keys, aggregates = sensors
     noise_params, n_samples, alignment, x, p, prev_half, cycles, attitude, covariance = ekf
     library, composition, speed_grid, surge_mass_kg, x_u, x_uu, ones, speed = fin_model
@@ -126,7 +133,7 @@ def post_plant_rows(
     truth_buf, buf, scratch = borrow(truth_own), borrow(buf_own), borrow(scratch_own)
     obs_buf, weights_buf, total_x = borrow(obs_own), borrow(weights_own), borrow(total_own)
     from_lanes = lane_record.shape[0] > 0
-    if from_lanes:
+    if from_lanes and not truth_obs:
         lane_substep_truth(lane_record, v_start, v_stop - v_start, sensor_params, substep_truth)
     _, terminated, truncated, _, _ = outcomes
     n_failed = 0
@@ -138,8 +145,14 @@ def post_plant_rows(
         applied_v, integrals_v = row_view(applied, v), row_view(integrals, v)
         rec_v = row_view(record_x, v - v_start)
         truth_row(state_v, rec_v, cycle_s, truth_v)
+        if truth_obs:
+            mean_specific_force(rec_v, row_view(record_xdot, v - v_start), gravity, truth_v)
         failure[v] = physical_failure(state_v, truth_v, max_attitude_rad, max_depth_m)
-        if failure[v] == 0 and not skip[v]:
+        active = failure[v] == 0 and not skip[v]
+        if active and truth_obs:
+            for i in range(est.shape[1]):
+                est_v[i] = truth_v[i]
+        elif active:
             if from_lanes:
                 sense_truth_row(
                     rec_v,
@@ -214,6 +227,7 @@ def post_plant_rows(
                 v,
                 est_v,
             )
+        if active:
             streak[v] = task_step_row(task, truth_v, cmd_v, applied_v, weights, streak[v], row_view(terms, v))
             integrate_errors(est_v, cmd_v, decay, cycle_s, integrals_v)
         else:

@@ -1,9 +1,8 @@
-"""The native vector env's batched stages around the INS, and the outcome of a step.
+"""The native vector env's rows around the fused step: the true rows at reset, and the outcome of a step.
 
-The true navigation rows of freshly reset vehicles (``truth_rows_at_rest``), the true rows and failure codes after
-the plant (``after_plant_batch``), the error integrals (``integrate_errors_batch``), and each vehicle's reward,
-flags and ``INFO_COLUMNS`` (``outcome_rows``, a single env's ``step`` return). The staged path calls them one batched
-call per stage; the fused kernels (``vector_fused``) call the row functions per block.
+The true navigation rows of freshly reset vehicles (``truth_rows_at_rest``) and each vehicle's reward, flags and
+``INFO_COLUMNS`` (``outcome_rows``, a single env's ``step`` return), which the fused step (``vector_fused``) calls per
+block of vehicles; ``TaskRows``, the task side of the step.
 """
 
 from __future__ import annotations
@@ -13,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fin_env._compile import jit, prange, row_view
+from fin_env._compile import jit, row_view
 from fin_env.envs.rewards import action_rate
 from fin_env.envs.rows import (
     CMD_HEADING,
@@ -22,9 +21,7 @@ from fin_env.envs.rows import (
     NAV_PITCH,
     NAV_ROLL,
     NAV_SPEED,
-    integrate_errors,
     mean_specific_force,
-    physical_failure,
     truth_row,
     wrap,
 )
@@ -32,10 +29,7 @@ from fin_env.envs.rows import (
 __all__ = [
     "INFO_COLUMNS",
     "TaskRows",
-    "after_plant_batch",
-    "integrate_errors_batch",
     "outcome_rows",
-    "outcomes_batch",
     "truth_rows_at_rest",
 ]
 
@@ -62,37 +56,6 @@ def truth_rows_at_rest(
         if truth_obs:
             mean_specific_force(held, zeros, gravity, truth[v])
             est[v, :] = truth[v]
-
-
-@jit(parallel=True)
-def after_plant_batch(
-    states: np.ndarray,
-    record_x: np.ndarray,
-    record_xdot: np.ndarray,
-    cycle_s: float,
-    gravity: float,
-    with_accel: bool,
-    max_attitude_rad: float,
-    max_depth_m: float,
-    truth: np.ndarray,
-    failure: np.ndarray,
-) -> None:
-    """True navigation rows (specific force only when the observation is the truth) and failure codes."""
-    for v in prange(states.shape[0]):
-        truth_row(states[v], record_x[v], cycle_s, truth[v])
-        if with_accel:
-            mean_specific_force(record_x[v], record_xdot[v], gravity, truth[v])
-        failure[v] = physical_failure(states[v], truth[v], max_attitude_rad, max_depth_m)
-
-
-@jit
-def integrate_errors_batch(
-    est: np.ndarray, cmd: np.ndarray, decay: float, cycle_s: float, active: np.ndarray, integrals: np.ndarray
-) -> None:
-    """The error integrals of the ``active`` vehicles (``rows.integrate_errors`` per row)."""
-    for v in range(est.shape[0]):
-        if active[v]:
-            integrate_errors(est[v], cmd[v], decay, cycle_s, integrals[v])
 
 
 INFO_COLUMNS = (
@@ -183,9 +146,3 @@ def outcome_rows(v_start: int, v_stop: int, rows: TaskRows, outcomes: tuple[np.n
         info[v, 3] = deg * truth[v, NAV_ROLL]
         info[v, 4] = deg * truth[v, NAV_PITCH]
         info[v, 5] = deg * math.hypot(est[v, NAV_ROLL] - truth[v, NAV_ROLL], est[v, NAV_PITCH] - truth[v, NAV_PITCH])
-
-
-@jit
-def outcomes_batch(rows: TaskRows, outcomes: tuple[np.ndarray, ...]) -> None:
-    """``outcome_rows`` of every vehicle (the staged path; the batched INS kernels do it per block)."""
-    outcome_rows(0, outcomes[0].shape[0], rows, outcomes)

@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from agents.policies import bundled_policies, checkpoint_vecnormalize_path, load_trained_policy
-from agents.train import LinearSchedule, _parse_dict_call, load_hyperparams, resolve_schedules
+from agents.train import LinearSchedule, _native_vec_env, _parse_dict_call, load_hyperparams, resolve_schedules
 from fin_env.cli import main
 from fin_env.config import ConfigError
 
@@ -358,3 +358,11 @@ def test_residual_meta_records_common_mode_and_the_loader_reads_it(tmp_path: Pat
     )
     meta = _residual_meta("FinUUV-Climb-v0", load_hyperparams("ppo", "FinUUV-Climb-v0", conf))
     assert meta == {"env": "FinUUV-Climb-v0", "scale": 0.2, "common_mode": True, "deadzone": 0.1}
+
+
+def test_auto_vec_env_trains_on_single_envs_where_the_native_env_does_not_run_and_native_says_why() -> None:
+    sensor_rate = {"sensors": {"ekf": {"mode": "sensor_rate"}}}
+    with pytest.warns(UserWarning, match="sensor_rate.*DummyVecEnv"):
+        assert _native_vec_env("FinUUV-Straight-v0", 2, 0, sensor_rate, strict=False) is None
+    with pytest.raises(ConfigError, match=r"--vec-env native: sensors\.ekf\.mode = 'sensor_rate'"):
+        _native_vec_env("FinUUV-Straight-v0", 2, 0, sensor_rate, strict=True)

@@ -14,7 +14,7 @@ import fin_env  # noqa: F401
 from fin_env._compile import JIT_ENABLED
 from fin_env.config import ConfigError
 from fin_env.envs.hover import HoverEnv
-from fin_env.envs.vector import FinUUVVectorEnv
+from fin_env.envs.vector import FinUUVVectorEnv, NativeUnsupported
 
 MIXED_DEGRADATION = [
     {"kind": "fin_efficiency", "fin": "random", "efficiency": {"uniform": [0.2, 1.0]}, "probability": 0.7},
@@ -106,17 +106,33 @@ def test_vector_env_reproduces_the_shared_action_rate_term():
     _assert_reproduces(result)
 
 
-def test_vector_env_reproduces_actuator_delay_and_the_per_vehicle_ins_fallback():
+def test_vector_env_reproduces_actuator_delay():
     delayed = [  # a stuck fin holds its command before the delay: the two together in some rows
         {"kind": "actuator_delay", "cycles": 2, "probability": 0.5},
         {"kind": "stuck_fin", "fin": "random", "thrust": 0.5, "bias": -0.3, "probability": 0.5},
     ]
     _assert_reproduces(_rollout_pair("FinUUV-Straight-v0", n=3, steps=12, degradation=delayed))
+
+
+def test_the_sensor_rate_ekf_has_no_native_env_and_make_vec_warns_once_and_returns_single_envs():
     sensor_rate = {"ekf": {"mode": "sensor_rate"}}
-    venv = gym.make_vec("FinUUV-Straight-v0", num_envs=2, sensors=sensor_rate)
-    assert type(venv.unwrapped._ins).__name__ == "LoopINS"
+    with pytest.raises(NativeUnsupported, match=r"sensors\.ekf\.mode = 'sensor_rate'.*vectorization_mode='sync'"):
+        FinUUVVectorEnv("FinUUV-Straight-v0", num_envs=2, sensors=sensor_rate)
+    with pytest.warns(UserWarning, match="SyncVectorEnv") as warned:
+        venv = gym.make_vec("FinUUV-Straight-v0", num_envs=2, sensors=sensor_rate, autoreset_mode="SameStep")
+    assert len(warned) == 1
+    assert isinstance(venv, gym.vector.SyncVectorEnv) and venv.autoreset_mode == AutoresetMode.SAME_STEP
+    obs, _ = venv.reset(seed=3)
+    single = gym.make("FinUUV-Straight-v0", sensors=sensor_rate)
+    first, _ = single.reset(seed=4)
+    np.testing.assert_array_equal(obs[1], first)  # sub-env i is gym.make(ID) seeded with seed + i
+    assert venv.envs[0].spec.max_episode_steps == 75
     venv.close()
-    _assert_reproduces(_rollout_pair("FinUUV-Straight-v0", n=2, steps=6, sensors=sensor_rate))
+    single.close()
+    # the truth observation never runs the INS, so any INS configuration has the native env there
+    truth = gym.make_vec("FinUUV-Straight-v0", num_envs=2, sensors=sensor_rate, obs_mode="truth")
+    assert isinstance(truth, FinUUVVectorEnv)
+    truth.close()
 
 
 def test_make_vec_returns_the_native_env_with_batched_spaces_and_metadata():
