@@ -39,6 +39,7 @@ __all__ = [
     "bench_ppo",
     "bench_single_env",
     "bench_vector_env",
+    "bench_vector_paired",
     "median_of_runs",
     "median_rate",
 ]
@@ -121,10 +122,11 @@ def _actions(space: Any, n: int, seed: int = 0) -> np.ndarray:
     return rng.uniform(space.low, space.high, size=(n, *space.shape)).astype(np.float32)
 
 
-def bench_single_env(env_id: str, steps: int = 3000, repeats: int = 3, **kwargs: Any) -> float:
-    """Steps per second of ``gym.make(env_id)`` (default wrappers) under random actions.
+def _single_env_run(env_id: str, steps: int, **kwargs: Any) -> tuple[Callable[[], int], Callable[[], None]]:
+    """A timed run of ``steps`` steps of ``gym.make(env_id)`` under random actions, and the env's ``close``.
 
-    The seeded first reset happens before timing; the resets at episode ends are timed, as in training.
+    The seeded first reset and a few warm-up steps happen here, before any timing; a run resets at episode ends
+    (timed, as in training).
     """
     import gymnasium as gym
 
@@ -142,16 +144,14 @@ def bench_single_env(env_id: str, steps: int = 3000, repeats: int = 3, **kwargs:
                 env.reset()
         return steps
 
-    rate = median_rate(run, repeats)
-    env.close()
-    return rate
+    return run, env.close
 
 
-def bench_vector_env(env_id: str, num_envs: int, env_steps: int = 20_000, repeats: int = 3) -> float:
-    """Env-steps per second (num_envs × vector steps / s) of ``gym.make_vec(env_id, num_envs)``.
+def _vector_env_run(env_id: str, num_envs: int, env_steps: int) -> tuple[Callable[[], int], Callable[[], None]]:
+    """A timed run of ``gym.make_vec(env_id, num_envs)``, and the env's ``close``.
 
-    Each timed run takes about ``env_steps`` env-steps and at least two episodes (so autoresets are timed, as in
-    training); the seeded first reset happens before timing.
+    A run takes about ``env_steps`` env-steps and at least two episodes (so autoresets are timed, as in training);
+    the seeded first reset happens here.
     """
     import gymnasium as gym
 
@@ -169,9 +169,42 @@ def bench_vector_env(env_id: str, num_envs: int, env_steps: int = 20_000, repeat
             venv.step(a)
         return n_steps * num_envs
 
+    return run, venv.close
+
+
+def bench_single_env(env_id: str, steps: int = 3000, repeats: int = 3, **kwargs: Any) -> float:
+    """Steps per second of ``gym.make(env_id)`` (default wrappers) under random actions (median of ``repeats``)."""
+    run, close = _single_env_run(env_id, steps, **kwargs)
     rate = median_rate(run, repeats)
-    venv.close()
+    close()
     return rate
+
+
+def bench_vector_env(env_id: str, num_envs: int, env_steps: int = 20_000, repeats: int = 3) -> float:
+    """Env-steps per second (num_envs × vector steps / s) of ``gym.make_vec(env_id, num_envs)`` (median of runs)."""
+    run, close = _vector_env_run(env_id, num_envs, env_steps)
+    rate = median_rate(run, repeats)
+    close()
+    return rate
+
+
+def bench_vector_paired(
+    env_id: str, num_envs: int, rounds: int = 7, env_steps: int = 20_000, pendulum_steps: int = 5000
+) -> list[dict[str, float]]:
+    """Rounds of one Pendulum-v1 run then one vector-env run, both envs built once: each round's two rates.
+
+    A round's two runs are a fraction of a second apart, so a slow spell of the machine moves both alike and the
+    round's ratio (vector over Pendulum) varies less than the ratio of two figures timed minutes apart.
+    """
+    pendulum, close_pendulum = _single_env_run("Pendulum-v1", pendulum_steps)
+    vector, close_vector = _vector_env_run(env_id, num_envs, env_steps)
+    out = []
+    for _ in range(rounds):
+        p, v = median_rate(pendulum, 1), median_rate(vector, 1)
+        out.append({"pendulum": p, "vector": v})
+    close_pendulum()
+    close_vector()
+    return out
 
 
 def bench_ppo(
@@ -229,7 +262,9 @@ def bench_envs(
         ``pendulum_steps_per_s``, ``single_steps_per_s``, ``vector_steps_per_s`` (keyed by num_envs),
         ``ppo_pendulum_steps_per_s``, ``ppo_fin_steps_per_s``, ``ppo_fin_over_pendulum`` (ratio of the medians),
         ``ppo_fin_over_pendulum_paired`` (median over rounds of the ratio of a round's two runs, which a slow
-        spell of the machine shifts less), ``ppo_rounds`` (every round's two rates), ``single_over_pendulum``,
+        spell of the machine shifts less), ``ppo_rounds`` (every round's two rates), ``vector_over_pendulum_paired``
+        (keyed by the largest num_envs: the median over ``vector_rounds`` of a Pendulum run and a vector-env run
+        alternated, ``bench_vector_paired``), ``single_over_pendulum``,
         ``sim_seconds_per_wall_second`` (single env), ``vector_sim_seconds_per_wall_second``, ``cycle_s``,
         ``ppo_n_envs``, ``ppo_steps``, ``repeats``.
     """
@@ -249,6 +284,14 @@ def bench_envs(
         say(f"{env_id}, native vector env, num_envs = {n}")
         vector[str(n)] = bench_vector_env(env_id, n, env_steps=vector_env_steps, repeats=repeats)
     result["vector_steps_per_s"] = vector
+    if vector_sizes:
+        largest = max(vector_sizes)
+        say(f"Pendulum-v1 and the native vector env at {largest}, alternating")
+        pairs = bench_vector_paired(env_id, largest, max(3, 2 * repeats + 1), vector_env_steps, max(single_steps, 5000))
+        result["vector_rounds"] = pairs
+        result["vector_over_pendulum_paired"] = {
+            str(largest): statistics.median(r["vector"] / r["pendulum"] for r in pairs)
+        }
     say(f"PPO on Pendulum-v1 and on {env_id} (native vector env), n_envs = {ppo_n_envs}, alternating")
     ppo = bench_ppo(
         {
@@ -285,7 +328,8 @@ def median_of_runs(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """One result with every numeric figure of ``runs`` (``bench_envs`` results) replaced by its median.
 
     ``vector_steps_per_s`` and ``vector_sim_seconds_per_wall_second`` are medians per size; a ratio is the median of
-    the runs' ratios (not the ratio of medians); non-numeric and per-round entries (``ppo_rounds``) are dropped.
+    the runs' ratios (not the ratio of medians); non-numeric and per-round entries (``ppo_rounds``, ``vector_rounds``)
+    are dropped.
     Adds ``runs`` (every run, in order), ``n_runs`` and ``targets``: for each ``TARGETS`` key, the median, the target
     and whether the median meets it (keys missing from the runs, e.g. a vector size not timed, are left out).
     """

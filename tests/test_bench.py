@@ -30,6 +30,10 @@ def test_bench_envs_reports_every_key_of_the_contract() -> None:
     assert only["pendulum"] == result["ppo_pendulum_steps_per_s"] and only["fin"] == result["ppo_fin_steps_per_s"]
     assert result["ppo_fin_over_pendulum_paired"] == pytest.approx(only["fin"] / only["pendulum"])
     assert result["ppo_n_envs"] == 2
+    rounds = result["vector_rounds"]  # Pendulum and the largest vector env alternated: 3 rounds at repeats = 1
+    assert len(rounds) == 3 and min(min(r.values()) for r in rounds) > 0
+    ratios = sorted(r["vector"] / r["pendulum"] for r in rounds)
+    assert result["vector_over_pendulum_paired"] == {"3": pytest.approx(ratios[1])}
 
 
 def _run(pendulum: float, single: float, v1024: float, ppo_ratio: float) -> dict:
