@@ -94,9 +94,10 @@ def test_vector_env_reproduces_single_envs_at_one_env_and_across_parallel_lane_b
     _assert_reproduces(result)
 
 
-@pytest.mark.parametrize("obs_mode", ["truth", "raw_sensors"])
-def test_vector_env_reproduces_single_envs_in_other_observation_modes(obs_mode):
-    _assert_reproduces(_rollout_pair("FinUUV-Straight-v0", n=2, steps=20, obs_mode=obs_mode))
+@pytest.mark.parametrize(("obs_mode", "n", "rows"), [("truth", 18, [1, 17]), ("raw_sensors", 2, None)])
+def test_vector_env_reproduces_single_envs_in_other_observation_modes(obs_mode, n, rows):
+    """Truth observations are a flag of the fused step: 18 envs put row 17 in a second block of vehicles."""
+    _assert_reproduces(_rollout_pair("FinUUV-Straight-v0", n=n, steps=20, rows=rows, obs_mode=obs_mode))
 
 
 def test_vector_env_reproduces_the_shared_action_rate_term():
