@@ -306,17 +306,6 @@ def vehicle_cycle(
     )
 
 
-@jit
-def _blocks_are_diagonal(diagonal: np.ndarray, out: np.ndarray) -> None:
-    """``out[b]`` = every vehicle of lane block b has diagonal mass matrices (``diagonal`` per vehicle, (N,))."""
-    n = diagonal.shape[0]
-    for b in range(out.shape[0]):
-        flag = True
-        for v in range(b * LANES, min(n, (b + 1) * LANES)):
-            flag = flag and diagonal[v]
-        out[b] = flag
-
-
 @jit(parallel=True)
 def lane_cycles(plant: tuple[Any, ...]) -> None:
     """``kernel.command_and_integrate`` for every vehicle, ``LANES`` vehicles per SIMD block, blocks in parallel.
