@@ -175,6 +175,28 @@ def test_efficiency_scales_every_force(two_fin: VehicleConfig) -> None:
     assert np.allclose(plant.table[1], 0.667 * full[1], atol=1e-15)
 
 
+def test_fin_force_holds_the_end_rows_for_inflows_beyond_the_speed_grid(two_fin: VehicleConfig) -> None:
+    """Beyond either end of the kinematics sets' speed grid the fin force is that of the end row (``np.interp``'s
+    clamp, as ``KinematicsLibrary.force_history``), not a line extrapolated through the last segment."""
+    plant = Plant(two_fin)
+    grid = plant.library.speed_grid
+    t_s = plant.cycle_s * np.array([0.1, 0.3, 0.55, 0.8])
+
+    def fin_wrench(u: float) -> np.ndarray:  # the fins' share of τ at surge speed u (no rates, still water)
+        x = start_state((0.0, 0.0, 0.0), (u, 0.0, 0.0, 0.0, 0.0, 0.0))
+        latch(plant, [1.0, -1.0], [0.2, -0.3], [0.0, 0.0], [1.0, 1.0])
+        on = np.array([wrench(plant, x, t) for t in t_s])
+        latch(plant, [1.0, -1.0], [0.2, -0.3], [0.0, 0.0], [0.0, 0.0])
+        return on - np.array([wrench(plant, x, t) for t in t_s])
+
+    for end, outward in ((grid[-1], 1.0), (grid[0], -1.0)):
+        at_end = fin_wrench(end)
+        inside = fin_wrench(end - 0.1 * outward)
+        assert np.abs(inside - at_end).max() > 1e-3  # the force does change with inflow inside the grid
+        for beyond in (0.1, 0.4):
+            np.testing.assert_allclose(fin_wrench(end + beyond * outward), at_end, rtol=0, atol=1e-12)
+
+
 def test_pitch_pole_state_integrates_without_garbage(two_fin: VehicleConfig) -> None:
     plant = Plant(two_fin)
     plant.reset(euler_rad=(0.0, np.pi / 2, 0.0), nu=(0.1, 0.0, 0.0, 0.0, 0.05, 0.0))
