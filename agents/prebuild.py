@@ -15,7 +15,9 @@ The paths (``WORKLOADS``, each run in its own interpreter, two at a time):
   kernels), ``reset`` and steps across an episode's end;
 - ``paper``: the paper's acceptance table (``agents.paper.paper_table``: maneuvers, the EKF run, thrust and drag);
 - ``mpc``: one solve of the model-predictive reference (``mpc`` and ``mpc-oracle``) on every task;
-- ``plant``: the batched plant (``BatchPlant.step_cycle``) of both vehicles at 1, 3, 35 and 256 vehicles.
+- ``plant``: the batched plant (``BatchPlant.step_cycle``) of both vehicles at 1, 3, 35 and 256 vehicles, and the
+  plant's derivative at any time and one RK4 cycle of a raw state (``integrate.state_derivative``,
+  ``integrate.integrate_cycle``: what an integrator other than the plant's own calls).
 
 What they do not reach (a degradation kind's rarer branch, a user's own vehicle) still compiles on first use,
 into the user's cache, as before.
@@ -94,6 +96,7 @@ _PLANT = """
 import numpy as np
 from fin_env.config import load_vehicle
 from fin_env.dynamics.batch import BatchPlant
+from fin_env.dynamics.integrate import integrate_cycle, state_derivative
 from fin_env.dynamics.plant import Plant
 for name in ("two_fin", "four_fin"):
     vehicle = load_vehicle(name)
@@ -103,6 +106,12 @@ for name in ("two_fin", "four_fin"):
         batch.reset()
         ones = np.ones((n, nf))
         batch.step_cycle(ones, 0.2 * ones, 0.0 * ones, ones)
+    # the derivative at any time and one RK4 cycle of a raw state: for integrators other than the plant's own
+    plant = Plant(vehicle)
+    x, scratch = plant.state.copy(), np.empty(plant.table.shape[3])
+    state_derivative(x, 0.1 * plant.cycle_s, plant.params, plant.table, plant.library.speed_grid, scratch, 0 * x)
+    record = np.zeros((2, plant.n_sub, x.shape[0]))
+    integrate_cycle(x, plant.params, plant.table, plant.library.speed_grid, plant.n_sub, record[0], record[1])
 """
 
 _PAPER = """

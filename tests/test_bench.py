@@ -141,3 +141,32 @@ def test_bench_cold_takes_three_runs_unless_told_and_skips_prebuilt_code(monkeyp
     assert main(["bench", "--cold", "--json", *argv]) == 0
     assert seen == {"runs": runs, "prebuilt": prebuilt}
     assert json.loads(capsys.readouterr().out)["n_runs"] == runs
+
+
+def test_bench_against_times_two_trees_in_alternated_pairs(tmp_path) -> None:
+    """This tree against itself (two worker interpreters): every pair's ratio recorded, the figures their medians."""
+    import statistics
+    from pathlib import Path
+
+    from fin_env.bench_against import bench_against
+
+    root = Path(__file__).resolve().parent.parent
+    result = bench_against(root, num_envs=3, pairs=3, vector_steps=2, single_steps=5, pendulum_steps=20)
+    assert result["tree"] == result["against"] == str(root)
+    assert result["pairs"] == 3 and result["num_envs"] == 3
+    for env in ("vector", "single"):
+        ratios = result[f"{env}_ratios"]
+        assert len(ratios) == 3 and min(ratios) > 0
+        assert result[f"{env}_ratio"] == statistics.median(ratios)
+        assert set(result[f"{env}_over_pendulum"]) == {"tree", "against"}
+        assert min(result[f"{env}_over_pendulum"].values()) > 0
+    assert min(result["vector_ms_per_step"].values()) > 0 and min(result["single_us_per_step"].values()) > 0
+
+
+def test_bench_against_names_a_tree_that_is_not_fin_env_and_refuses_other_modes(tmp_path, capsys) -> None:
+    from fin_env.cli import main
+
+    assert main(["bench", "--against", str(tmp_path)]) == 2
+    assert f"--against: {str(tmp_path)!r} is not a fin-env source tree" in capsys.readouterr().err
+    assert main(["bench", "--against", str(tmp_path), "--plant"]) == 2
+    assert "drop --plant, --mpc, --cold and --runs" in capsys.readouterr().err

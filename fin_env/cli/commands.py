@@ -115,6 +115,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print("error: --plant and --mpc time different things: pass one", file=sys.stderr)
         return 2
     runs = args.runs if args.runs is not None else (3 if args.cold else 1)
+    if args.against is not None:
+        return _bench_against(args, runs)
     if args.cold:
         if args.plant or args.mpc:
             print("error: --cold times the cold start of the envs, not --plant or --mpc: pass one", file=sys.stderr)
@@ -163,6 +165,27 @@ def cmd_bench(args: argparse.Namespace) -> int:
         f"env speed ({args.env}, medians of {args.repeats} runs; PPO {result['ppo_steps']} steps, "
         f"n_envs {result['ppo_n_envs']})",
     )
+    return 0
+
+
+def _bench_against(args: argparse.Namespace, runs: int) -> int:
+    """``fin-env bench --against TREE``: this tree's envs against another tree's, alternated (``bench_against``)."""
+    from fin_env.bench_against import bench_against
+
+    if args.plant or args.mpc or args.cold or runs > 1:
+        print("error: --against times the envs of two trees in one run: drop --plant, --mpc, --cold and --runs",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    say = None if args.json else (lambda what: print(f"  {what} ...", file=sys.stderr, flush=True))
+    try:
+        result = bench_against(args.against, env_id=args.env, pairs=args.pairs, progress=say)
+    except (ValueError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, ValueError) else 1
+    if not args.json:
+        result = {k: v for k, v in result.items() if k not in ("vector_ratios", "single_ratios")}
+    title = f"this tree over {result['against']}: medians of {args.pairs} alternated pairs (above 1: faster)"
+    emit(args, result, title)
     return 0
 
 

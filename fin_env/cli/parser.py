@@ -95,6 +95,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="time the cold start (fresh processes, empty numba cache; medians of --runs, default 3) and compiles",
     )
+    p.add_argument(
+        "--against",
+        metavar="TREE",
+        default=None,
+        help="time this tree's vector env (1 024 envs) and single env against those of another fin-env source tree "
+        "(e.g. a git worktree of the commit before), the two alternated in pairs of short blocks",
+    )
+    p.add_argument("--pairs", type=_positive_int, default=30, help="with --against: alternated pairs (default 30)")
     p.add_argument("--no-paper", action="store_true", help="with --cold: skip the paper table's cold start")
     p.add_argument(
         "--no-prebuilt",

@@ -1,13 +1,10 @@
 """N vehicles of one design, stepped one fin cycle at a time in one compiled call, in parallel over vehicles.
 
-``integrate_cycles_batch`` runs, for each vehicle ``v`` in a ``prange`` loop, exactly the single-vehicle path of
-``Plant`` (``kernel.rk4_cycle`` on row ``v`` of every array), so it reproduces a ``Plant`` given the same parameters
-and tables to the last bit. ``BatchPlant.step_cycle`` with N > 1 runs the
-SIMD kernel ``lanes.lane_cycles`` instead (``lanes.LANES`` vehicles per vector block, blocks in parallel): about
-2–3× the vehicle cycles per second, equal to ``Plant`` to rounding (fused multiply-adds; the tests hold it to 1e-9
-over a 15 s run and observe about 1e-14). With N = 1 it runs ``Plant``'s kernel on the calling thread (bit-identical).
-Vehicles share the design (fins, kinematics library, cycle and ``n_sub``) but each has its own packed parameters
-(drag scale, mass error, buoyancy offset, current), its own commands and its own state.
+``BatchPlant.step_cycle`` with N > 1 runs the SIMD kernel ``lanes.lane_cycles`` (``lanes.LANES`` vehicles per
+vector block, blocks in parallel), equal to ``Plant`` to rounding (fused multiply-adds; the tests hold it to 1e-9
+over a 15 s run and observe about 1e-14). With N = 1 it runs ``Plant``'s kernel on the calling thread
+(bit-identical). Vehicles share the design (fins, kinematics library, cycle and ``n_sub``) but each has its own
+packed parameters (drag scale, mass error, buoyancy offset, current), its own commands and its own state.
 
 Threads: numba's default (one per core). ``BatchPlant`` starts the pool with workers that sleep between cycles
 (``_compile.launch_parallel_threads``; call it first when using the kernels below directly), which keeps it fast
@@ -24,78 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from fin_env._compile import jit, launch_parallel_threads, prange
+from fin_env._compile import jit, launch_parallel_threads
 from fin_env.config import VehicleConfig
-from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary, command_table_row
-from fin_env.dynamics.kernel import command_and_integrate, mass_matrices_are_diagonal, phase_basis_table, rk4_cycle
+from fin_env.dynamics.fins import COMPOSITION_CODES, KinematicsLibrary
+from fin_env.dynamics.kernel import command_and_integrate, mass_matrices_are_diagonal, phase_basis_table
 from fin_env.dynamics.lanes import LANE_SHAPES, LANES, lane_cycles
 from fin_env.dynamics.packing import I_NU, I_POS, I_QUAT, P_CYCLE, STATE_DIM, PlantModifiers, pack_params
 from fin_env.dynamics.rigid_body import euler_from_quaternion, quaternion_from_euler
 
-__all__ = [
-    "BatchPlant",
-    "build_command_tables",
-    "euler_angles",
-    "integrate_cycles_batch",
-    "place_vehicles",
-]
-
-
-@jit(parallel=True)
-def build_command_tables(
-    library: np.ndarray,
-    thrust_membership: np.ndarray,
-    lift_membership: np.ndarray,
-    bias_rad: np.ndarray,
-    efficiency: np.ndarray,
-    composition: int,
-    out: np.ndarray,
-) -> None:
-    """``fins.build_command_table`` for every vehicle: commands (N, n_fins) into ``out`` (N, n_fins, n_U, 2, n_coef)."""
-    for v in prange(out.shape[0]):
-        weights = np.empty(library.shape[0])
-        command_table_row(
-            library, thrust_membership, lift_membership, bias_rad, efficiency, composition, out, v, weights
-        )
-
-
-@jit(parallel=True)
-def integrate_cycles_batch(
-    states: np.ndarray,
-    params: np.ndarray,
-    tables: np.ndarray,
-    speed_grid: np.ndarray,
-    n_sub: int,
-    record_x: np.ndarray,
-    record_xdot: np.ndarray,
-) -> None:
-    """``integrate.integrate_cycle`` for every vehicle, in parallel.
-
-    Args:
-        states: (N, 13), advanced in place.
-        params: (N, P) packed parameters, one row per vehicle; every row must have the same cycle duration.
-        tables: (N, n_fins, n_U, 2, n_coef) the vehicles' fin force tables (``build_command_tables``).
-        speed_grid: the shared kinematics library's inflow-speed grid.
-        n_sub: substeps per cycle.
-        record_x: (N, n_sub, 13) out: each vehicle's state at the start of each substep.
-        record_xdot: (N, n_sub, 13) out: its derivative.
-
-    Raises:
-        ValueError: if the vehicles' cycle durations differ or an array has the wrong number of vehicles.
-    """
-    n = states.shape[0]
-    if params.shape[0] != n or tables.shape[0] != n or record_x.shape[0] != n or record_xdot.shape[0] != n:
-        raise ValueError("integrate_cycles_batch: states, params, tables and records need the same number of rows")
-    if record_x.shape[1] < n_sub or record_xdot.shape[1] < n_sub:
-        raise ValueError("integrate_cycles_batch: the records need at least n_sub rows per vehicle")
-    for v in range(n):
-        if params[v, P_CYCLE] != params[0, P_CYCLE]:
-            raise ValueError("integrate_cycles_batch: every vehicle must have the same fin cycle duration")
-    basis = np.empty((n_sub, 3, tables.shape[4]))
-    phase_basis_table(params[0, P_CYCLE], n_sub, basis)
-    for v in prange(n):
-        diagonal = mass_matrices_are_diagonal(params[v])
-        rk4_cycle(states[v], params[v], tables[v], speed_grid, basis, diagonal, record_x[v], record_xdot[v])
+__all__ = ["BatchPlant", "euler_angles", "place_vehicles"]
 
 
 @jit

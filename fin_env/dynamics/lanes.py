@@ -311,7 +311,7 @@ def lane_cycles(plant: tuple[Any, ...]) -> None:
     """``kernel.command_and_integrate`` for every vehicle, ``LANES`` vehicles per SIMD block, blocks in parallel.
 
     ``plant`` is the tuple ``lane_block`` takes (``BatchPlant.lane_arguments``). Every per-vehicle array has the
-    vehicle first, as in ``batch.integrate_cycles_batch``; the results equal ``Plant``'s (see the module docstring).
+    vehicle first (``BatchPlant``'s arrays); the results equal ``Plant``'s (see the module docstring).
     """
     per_vehicle = np.empty((0, 0, 0))  # no lane record: each block writes the plant's record_x and record_xdot
     for b in prange(n_lane_blocks(plant[7].shape[0])):  # plant[7]: the (N, 13) states

@@ -25,7 +25,7 @@ import pytest
 import yaml
 
 from fin_env.config import VehicleConfig, load_vehicle
-from fin_env.dynamics.batch import BatchPlant, build_command_tables, integrate_cycles_batch
+from fin_env.dynamics.batch import BatchPlant
 from fin_env.dynamics.fins import build_command_table, harmonic_basis
 from fin_env.dynamics.integrate import integrate_cycle, state_derivative
 from fin_env.dynamics.kernel import mass_matrices_are_diagonal, phase_basis_table
@@ -273,30 +273,6 @@ def test_batch_plant_reproduces_independent_plants(vehicle_name: str, n: int, rn
         assert np.ptp(batch.states[:, I_NU]) > 0.1
 
 
-def test_batched_functions_match_single_calls(two_fin: VehicleConfig, rng: np.random.Generator) -> None:
-    n = 4
-    modifiers, starts = per_vehicle_setup(two_fin, n)
-    plant = Plant(two_fin)
-    params = np.stack([pack_params(two_fin, m) for m in modifiers])
-    params[2] = cg_offset_params(plant, (0.01, 0.0, 0.005), cross_added_mass=-0.001)  # one dense vehicle
-    commands = random_commands(rng, (n, plant.n_fins))
-    tables = np.zeros((n, *plant.table.shape))
-    build_command_tables(plant.library.tables, *commands, plant.composition, tables)
-    states = starts.copy()
-    rec_x, rec_d = np.zeros((n, plant.n_sub, STATE_DIM)), np.zeros((n, plant.n_sub, STATE_DIM))
-    integrate_cycles_batch(states, params, tables, plant.library.speed_grid, plant.n_sub, rec_x, rec_d)
-    for i in range(n):
-        table = np.zeros_like(plant.table)
-        build_command_table(plant.library.tables, *(c[i] for c in commands), plant.composition, table)
-        assert np.array_equal(tables[i], table)
-        x = starts[i].copy()
-        ref_x, ref_d = np.zeros((plant.n_sub, STATE_DIM)), np.zeros((plant.n_sub, STATE_DIM))
-        rk4_textbook(x, params[i], table, plant.library.speed_grid, plant.n_sub, ref_x, ref_d)
-        assert np.max(np.abs(states[i] - x)) <= TOL
-        assert np.max(np.abs(rec_x[i] - ref_x)) <= TOL
-        assert np.max(np.abs(rec_d[i] - ref_d)) <= TOL
-
-
 def test_batch_reset_and_modifiers_touch_only_the_chosen_vehicles(two_fin: VehicleConfig) -> None:
     batch = BatchPlant(two_fin, 4)
     ones = np.ones((4, 2))
@@ -335,9 +311,6 @@ def test_batch_rejects_wrong_shapes_and_mixed_cycles(two_fin: VehicleConfig) -> 
     params[1, P_CYCLE] *= 1.5
     with pytest.raises(ValueError, match="cycle"):
         batch.params = params
-    rec = np.zeros((3, batch.n_sub, STATE_DIM))
-    with pytest.raises(ValueError, match="same fin cycle duration"):
-        integrate_cycles_batch(batch.states, params, batch.tables, batch.library.speed_grid, batch.n_sub, rec, rec)
 
 
 def test_python_reference_batch_matches_the_compiled_batch(two_fin: VehicleConfig) -> None:

@@ -1,0 +1,212 @@
+"""``fin-env bench --against TREE``: this tree's envs and another source tree's, timed in tight alternation.
+
+A speed change is judged against the tree before it, on a machine whose speed drifts by tens of percent within
+minutes. ``bench_against`` starts one worker interpreter per tree (``PYTHONPATH`` = the tree, so each imports its own
+``fin_env``), each builds the same envs once (the native vector env, the single env through ``gym.make``, and
+Gymnasium's Pendulum-v1), and then times them in blocks a fraction of a second long, the two trees alternating and
+their order swapped at every pair. A slow spell of the machine then falls on both trees' blocks of a pair alike, and
+the median over the pairs of each pair's ratio (this tree's rate over the other's) is the figure. Each tree's rate is
+also reported over its own Pendulum blocks, as ``fin-env bench`` reports it.
+
+The workers use public APIs only (``gymnasium.make``, ``gymnasium.make_vec``, the registered IDs), so any earlier
+tree of fin-env can be the other side; they keep each tree's own numba cache (``fin_env/__pycache__/numba`` of the
+tree, or ``$NUMBA_CACHE_DIR``) and warm up before the first timed block.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Any
+
+__all__ = ["bench_against", "check_tree"]
+
+_WORKER = """
+import sys, time
+import numpy as np, gymnasium as gym
+import fin_env  # noqa: F401  (registers the IDs)
+env_id, num_envs = sys.argv[1], int(sys.argv[2])
+rng = np.random.default_rng(0)
+venv = gym.make_vec(env_id, num_envs=num_envs)
+venv.reset(seed=0)
+vector_actions = rng.uniform(-1, 1, (400, *venv.action_space.shape)).astype(np.float32)
+single = gym.make(env_id)
+single.reset(seed=0)
+single_actions = rng.uniform(-1, 1, (4000, *single.action_space.shape)).astype(np.float32)
+pendulum = gym.make("Pendulum-v1")
+pendulum.reset(seed=0)
+pendulum_actions = rng.uniform(-2, 2, (4000, 1)).astype(np.float32)
+at = {"vector": 0, "single": 0, "pendulum": 0}
+
+def vector(k):
+    for _ in range(k):
+        venv.step(vector_actions[at["vector"] % 400])
+        at["vector"] += 1
+
+def one_env(env, actions, name):
+    def run(k):
+        for _ in range(k):
+            _, _, terminated, truncated, _ = env.step(actions[at[name] % 4000])
+            at[name] += 1
+            if terminated or truncated:
+                env.reset()
+    return run
+
+runs = {"vector": vector, "single": one_env(single, single_actions, "single"),
+        "pendulum": one_env(pendulum, pendulum_actions, "pendulum")}
+for name, k in (("vector", 60), ("single", 300), ("pendulum", 2000)):  # warm-up: compiles, caches, autoresets
+    runs[name](k)
+print("ready", fin_env.__file__, flush=True)
+for line in sys.stdin:
+    name, k = line.split()
+    t0 = time.perf_counter()
+    runs[name](int(k))
+    print(time.perf_counter() - t0, flush=True)
+"""
+
+
+def check_tree(tree: str | os.PathLike[str]) -> Path:
+    """The source tree ``tree`` resolved; ``ValueError`` naming it unless it holds a ``fin_env`` package."""
+    path = Path(tree).expanduser().resolve()
+    if not (path / "fin_env" / "__init__.py").is_file():
+        raise ValueError(f"--against: {str(tree)!r} is not a fin-env source tree (no fin_env/__init__.py in it)")
+    return path
+
+
+class _Worker:
+    """One tree's worker interpreter: ``time(name, k)`` runs k steps of env ``name`` there and returns seconds."""
+
+    def __init__(self, tree: Path, env_id: str, num_envs: int) -> None:
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]).rstrip(":"))
+        self.tree = tree
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", _WORKER, env_id, str(num_envs)],
+            cwd=tree,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+
+    def _pipes(self) -> tuple[IO[str], IO[str]]:
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        return self._proc.stdin, self._proc.stdout
+
+    def _line(self) -> str:
+        line = self._pipes()[1].readline()
+        if not line:
+            stderr = self._proc.stderr.read() if self._proc.stderr else ""
+            raise RuntimeError(f"the bench worker of {self.tree} stopped: {stderr.strip()[-2000:]}")
+        return line.strip()
+
+    def ready(self) -> None:
+        """Wait for the worker's warm-up; ``RuntimeError`` if it imported another tree's ``fin_env``."""
+        word, _, imported = self._line().partition(" ")
+        if word != "ready":
+            raise RuntimeError(f"the bench worker of {self.tree} said {word!r} instead of 'ready'")
+        if not Path(imported).resolve().is_relative_to(self.tree):
+            raise RuntimeError(f"the bench worker of {self.tree} imported fin_env from {imported}, not from that tree")
+
+    def time(self, name: str, k: int) -> float:
+        stdin = self._pipes()[0]
+        stdin.write(f"{name} {k}\n")
+        stdin.flush()
+        return float(self._line())
+
+    def close(self) -> None:
+        if self._proc.stdin:
+            self._proc.stdin.close()
+        try:
+            self._proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+
+
+def bench_against(
+    tree: str | os.PathLike[str],
+    env_id: str = "FinUUV-Straight-v0",
+    num_envs: int = 1024,
+    pairs: int = 30,
+    vector_steps: int = 50,
+    single_steps: int = 1000,
+    pendulum_steps: int = 4000,
+    this_tree: str | os.PathLike[str] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Time this tree's envs against ``tree``'s in ``pairs`` alternated pairs of blocks (see the module docstring).
+
+    A block is ``vector_steps`` steps of the ``num_envs``-env vector env, ``single_steps`` of the single env, or
+    ``pendulum_steps`` of Pendulum-v1; a pair is one block of each env in each tree, the trees' order swapped at
+    every pair.
+
+    Returns:
+        ``against`` and ``tree`` (the two source trees), ``env_id``, ``num_envs``, ``pairs``; ``vector_ratio`` and
+        ``single_ratio``: the median over the pairs of this tree's rate over the other's (above 1: this tree is
+        faster); ``vector_over_pendulum`` and ``single_over_pendulum``: ``{"tree": …, "against": …}``, each tree's
+        median over the pairs of its env's rate (env-steps per second; the vector env's counts every sub-env) over
+        its own Pendulum block's; ``vector_ms_per_step`` and ``single_us_per_step`` of each tree (medians);
+        ``vector_ratios`` and ``single_ratios``: every pair's ratio, in pair order.
+
+    Raises:
+        ValueError: ``tree`` is not a fin-env source tree, or a count is below 1.
+        RuntimeError: a worker failed (its standard error is in the message).
+    """
+    for name, value in (("pairs", pairs), ("num_envs", num_envs), ("vector_steps", vector_steps),
+                        ("single_steps", single_steps), ("pendulum_steps", pendulum_steps)):  # fmt: skip
+        if value < 1:
+            raise ValueError(f"{name} must be at least 1, got {value}")
+    against = check_tree(tree)
+    here = check_tree(this_tree if this_tree is not None else Path(__file__).resolve().parent.parent)
+    say = progress or (lambda _: None)
+    say(f"starting a worker in {here} and one in {against} (each warms up its envs)")
+    workers = {"tree": _Worker(here, env_id, num_envs), "against": _Worker(against, env_id, num_envs)}
+    blocks = {"vector": vector_steps, "single": single_steps, "pendulum": pendulum_steps}
+    seconds: dict[str, dict[str, list[float]]] = {side: {env: [] for env in blocks} for side in workers}
+    try:
+        for worker in workers.values():
+            worker.ready()
+        for i in range(pairs):
+            if i % 10 == 0:
+                say(f"pairs {i + 1}–{min(pairs, i + 10)} of {pairs}")
+            order = ("tree", "against") if i % 2 == 0 else ("against", "tree")
+            for side in order:
+                for env, k in blocks.items():
+                    seconds[side][env].append(workers[side].time(env, k))
+    finally:
+        for worker in workers.values():
+            worker.close()
+    steps = {"vector": vector_steps * num_envs, "single": single_steps, "pendulum": pendulum_steps}
+
+    def ratios(env: str) -> list[float]:  # this tree's rate over the other's, pair by pair
+        return [a / t for t, a in zip(seconds["tree"][env], seconds["against"][env], strict=True)]
+
+    def over_pendulum(side: str, env: str) -> float:
+        own = seconds[side]
+        return statistics.median(
+            (steps[env] / t) / (steps["pendulum"] / p) for t, p in zip(own[env], own["pendulum"], strict=True)
+        )
+
+    def per_step(side: str, env: str, k: int) -> float:  # the median block's seconds per (vector) step
+        return statistics.median(seconds[side][env]) / k
+
+    return {
+        "tree": str(here),
+        "against": str(against),
+        "env_id": env_id,
+        "num_envs": num_envs,
+        "pairs": pairs,
+        "blocks": blocks,
+        "vector_ratio": statistics.median(ratios("vector")),
+        "single_ratio": statistics.median(ratios("single")),
+        "vector_over_pendulum": {side: over_pendulum(side, "vector") for side in workers},
+        "single_over_pendulum": {side: over_pendulum(side, "single") for side in workers},
+        "vector_ms_per_step": {side: 1e3 * per_step(side, "vector", vector_steps) for side in workers},
+        "single_us_per_step": {side: 1e6 * per_step(side, "single", single_steps) for side in workers},
+        "vector_ratios": ratios("vector"),
+        "single_ratios": ratios("single"),
+    }
