@@ -2,15 +2,17 @@
 
 A speed change is judged against the tree before it, on a machine whose speed drifts by tens of percent within
 minutes. ``bench_against`` starts one worker interpreter per tree (``PYTHONPATH`` = the tree, so each imports its own
-``fin_env``), each builds the same envs once (the native vector env, the single env through ``gym.make``, and
-Gymnasium's Pendulum-v1), and then times them in blocks a fraction of a second long, the two trees alternating and
-their order swapped at every pair. A slow spell of the machine then falls on both trees' blocks of a pair alike, and
-the median over the pairs of each pair's ratio (this tree's rate over the other's) is the figure. Each tree's rate is
-also reported over its own Pendulum blocks, as ``fin-env bench`` reports it.
+``fin_env``), each builds the same envs once (the native vector env, the single env through ``gym.make``,
+Gymnasium's Pendulum-v1, and SB3 PPO on Pendulum-v1 and on the env, as ``fin-env bench`` trains them), and then times
+them in blocks of about a second or less, the two trees alternating and their order swapped at every pair. A slow
+spell of the machine then falls on both trees' blocks of a pair alike, and the median over the pairs of each pair's
+ratio (this tree's rate over the other's) is the figure. Each tree's rate is also reported over its own Pendulum
+blocks, as ``fin-env bench`` reports it.
 
-The workers use public APIs only (``gymnasium.make``, ``gymnasium.make_vec``, the registered IDs), so any earlier
-tree of fin-env can be the other side; they keep each tree's own numba cache (``fin_env/__pycache__/numba`` of the
-tree, or ``$NUMBA_CACHE_DIR``) and warm up before the first timed block.
+The workers use public APIs only (``gymnasium.make``, ``gymnasium.make_vec``, the registered IDs,
+``fin_env.envs.sb3.make_sb3_vec_env``), so any earlier tree of fin-env can be the other side; they keep each tree's
+own numba cache (``fin_env/__pycache__/numba`` of the tree, or ``$NUMBA_CACHE_DIR``) and warm up before the first
+timed block.
 """
 
 from __future__ import annotations
@@ -58,7 +60,26 @@ def one_env(env, actions, name):
 
 runs = {"vector": vector, "single": one_env(single, single_actions, "single"),
         "pendulum": one_env(pendulum, pendulum_actions, "pendulum")}
-for name, k in (("vector", 60), ("single", 300), ("pendulum", 2000)):  # warm-up: compiles, caches, autoresets
+warm_up = [("vector", 60), ("single", 300), ("pendulum", 2000)]  # compiles, caches, autoresets
+if sys.argv[3] == "ppo":  # PPO on each env as fin-env bench times it, one model each, learning on from block to block
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from fin_env.envs.sb3 import make_sb3_vec_env
+    torch.set_num_threads(1)
+
+    rollout = min(1024, int(sys.argv[5]))  # fin-env bench's 1 024 (a test's tiny block: its own size)
+
+    def learner(env):
+        n_steps = max(1, rollout // env.num_envs)
+        model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(256, n_steps * env.num_envs), seed=0,
+                    device="cpu")
+        return lambda k: model.learn(k, reset_num_timesteps=False)
+
+    runs["ppo_pendulum"] = learner(make_vec_env("Pendulum-v1", n_envs=int(sys.argv[4]), seed=0))
+    runs["ppo_fin"] = learner(make_sb3_vec_env(env_id, int(sys.argv[4]), seed=0))
+    warm_up += [("ppo_pendulum", rollout), ("ppo_fin", rollout)]
+for name, k in warm_up:
     runs[name](k)
 print("ready", fin_env.__file__, flush=True)
 for line in sys.stdin:
@@ -80,11 +101,20 @@ def check_tree(tree: str | os.PathLike[str]) -> Path:
 class _Worker:
     """One tree's worker interpreter: ``time(name, k)`` runs k steps of env ``name`` there and returns seconds."""
 
-    def __init__(self, tree: Path, env_id: str, num_envs: int) -> None:
+    def __init__(self, tree: Path, env_id: str, num_envs: int, ppo_n_envs: int, ppo_steps: int) -> None:
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]).rstrip(":"))
         self.tree = tree
         self._proc = subprocess.Popen(
-            [sys.executable, "-c", _WORKER, env_id, str(num_envs)],
+            [
+                sys.executable,
+                "-c",
+                _WORKER,
+                env_id,
+                str(num_envs),
+                "ppo" if ppo_n_envs else "-",
+                str(ppo_n_envs),
+                str(ppo_steps),
+            ],  # fmt: skip
             cwd=tree,
             env=env,
             stdin=subprocess.PIPE,
@@ -135,37 +165,49 @@ def bench_against(
     vector_steps: int = 50,
     single_steps: int = 1000,
     pendulum_steps: int = 4000,
+    ppo_steps: int = 1024,
+    ppo_n_envs: int = 8,
     this_tree: str | os.PathLike[str] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Time this tree's envs against ``tree``'s in ``pairs`` alternated pairs of blocks (see the module docstring).
 
-    A block is ``vector_steps`` steps of the ``num_envs``-env vector env, ``single_steps`` of the single env, or
-    ``pendulum_steps`` of Pendulum-v1; a pair is one block of each env in each tree, the trees' order swapped at
-    every pair.
+    A block is ``vector_steps`` steps of the ``num_envs``-env vector env, ``single_steps`` of the single env,
+    ``pendulum_steps`` of Pendulum-v1, or ``ppo_steps`` of SB3 PPO learning on Pendulum-v1 (``make_vec_env``) and on
+    the env (``make_sb3_vec_env``), ``ppo_n_envs`` envs each, as ``fin-env bench`` trains (rollouts of
+    min(1 024, ``ppo_steps``) steps, batch 256 or the rollout, one torch thread, one model per env learning on from
+    block to block; ``ppo_n_envs=0`` leaves PPO out). A pair is one block of each in each
+    tree, the trees' order swapped at every pair.
 
     Returns:
-        ``against`` and ``tree`` (the two source trees), ``env_id``, ``num_envs``, ``pairs``; ``vector_ratio`` and
-        ``single_ratio``: the median over the pairs of this tree's rate over the other's (above 1: this tree is
-        faster); ``vector_over_pendulum`` and ``single_over_pendulum``: ``{"tree": …, "against": …}``, each tree's
-        median over the pairs of its env's rate (env-steps per second; the vector env's counts every sub-env) over
-        its own Pendulum block's; ``vector_ms_per_step`` and ``single_us_per_step`` of each tree (medians);
-        ``vector_ratios`` and ``single_ratios``: every pair's ratio, in pair order.
+        ``against`` and ``tree`` (the two source trees), ``env_id``, ``num_envs``, ``pairs``, ``blocks``;
+        ``vector_ratio``, ``single_ratio`` and ``ppo_ratio`` (PPO on the env): the median over the pairs of this
+        tree's rate over the other's (above 1: this tree is faster); ``vector_over_pendulum``,
+        ``single_over_pendulum`` and ``ppo_over_pendulum`` (PPO on the env over PPO on Pendulum-v1): ``{"tree": …,
+        "against": …}``, each tree's median over the pairs of the ratio of its two blocks' rates (env-steps per
+        second; the vector env's counts every sub-env); ``vector_ms_per_step`` and ``single_us_per_step`` of each
+        tree (medians); ``vector_ratios``, ``single_ratios`` (and ``ppo_ratios``): every pair's ratio, in order.
 
     Raises:
-        ValueError: ``tree`` is not a fin-env source tree, or a count is below 1.
+        ValueError: ``tree`` is not a fin-env source tree, or a count is below 1 (``ppo_n_envs``: below 0).
         RuntimeError: a worker failed (its standard error is in the message).
     """
-    for name, value in (("pairs", pairs), ("num_envs", num_envs), ("vector_steps", vector_steps),
-                        ("single_steps", single_steps), ("pendulum_steps", pendulum_steps)):  # fmt: skip
+    counts = {"pairs": pairs, "num_envs": num_envs, "vector_steps": vector_steps, "single_steps": single_steps,
+              "pendulum_steps": pendulum_steps, "ppo_steps": ppo_steps}  # fmt: skip
+    for name, value in counts.items():
         if value < 1:
             raise ValueError(f"{name} must be at least 1, got {value}")
+    if ppo_n_envs < 0:
+        raise ValueError(f"ppo_n_envs must be at least 0 (0: no PPO blocks), got {ppo_n_envs}")
     against = check_tree(tree)
     here = check_tree(this_tree if this_tree is not None else Path(__file__).resolve().parent.parent)
     say = progress or (lambda _: None)
     say(f"starting a worker in {here} and one in {against} (each warms up its envs)")
-    workers = {"tree": _Worker(here, env_id, num_envs), "against": _Worker(against, env_id, num_envs)}
+    sides = (("tree", here), ("against", against))
+    workers = {side: _Worker(path, env_id, num_envs, ppo_n_envs, ppo_steps) for side, path in sides}
     blocks = {"vector": vector_steps, "single": single_steps, "pendulum": pendulum_steps}
+    if ppo_n_envs:
+        blocks.update(ppo_pendulum=ppo_steps, ppo_fin=ppo_steps)
     seconds: dict[str, dict[str, list[float]]] = {side: {env: [] for env in blocks} for side in workers}
     try:
         for worker in workers.values():
@@ -180,33 +222,36 @@ def bench_against(
     finally:
         for worker in workers.values():
             worker.close()
-    steps = {"vector": vector_steps * num_envs, "single": single_steps, "pendulum": pendulum_steps}
+    steps = dict(blocks, vector=vector_steps * num_envs)
 
     def ratios(env: str) -> list[float]:  # this tree's rate over the other's, pair by pair
         return [a / t for t, a in zip(seconds["tree"][env], seconds["against"][env], strict=True)]
 
-    def over_pendulum(side: str, env: str) -> float:
+    def over(side: str, env: str, reference: str) -> float:  # median over the pairs of env's rate over reference's
         own = seconds[side]
-        return statistics.median(
-            (steps[env] / t) / (steps["pendulum"] / p) for t, p in zip(own[env], own["pendulum"], strict=True)
-        )
+        rates = zip(own[env], own[reference], strict=True)
+        return statistics.median((steps[env] / t) / (steps[reference] / r) for t, r in rates)
 
-    def per_step(side: str, env: str, k: int) -> float:  # the median block's seconds per (vector) step
-        return statistics.median(seconds[side][env]) / k
+    def per_step(side: str, env: str) -> float:  # the median block's seconds per (vector) step
+        return statistics.median(seconds[side][env]) / blocks[env]
 
-    return {
+    result: dict[str, Any] = {
         "tree": str(here),
         "against": str(against),
         "env_id": env_id,
         "num_envs": num_envs,
         "pairs": pairs,
         "blocks": blocks,
-        "vector_ratio": statistics.median(ratios("vector")),
-        "single_ratio": statistics.median(ratios("single")),
-        "vector_over_pendulum": {side: over_pendulum(side, "vector") for side in workers},
-        "single_over_pendulum": {side: over_pendulum(side, "single") for side in workers},
-        "vector_ms_per_step": {side: 1e3 * per_step(side, "vector", vector_steps) for side in workers},
-        "single_us_per_step": {side: 1e6 * per_step(side, "single", single_steps) for side in workers},
-        "vector_ratios": ratios("vector"),
-        "single_ratios": ratios("single"),
     }
+    compared = {"vector": "pendulum", "single": "pendulum"}
+    if ppo_n_envs:
+        compared["ppo"] = "ppo_pendulum"
+        result["ppo_n_envs"] = ppo_n_envs
+    for env, reference in compared.items():
+        timed = "ppo_fin" if env == "ppo" else env
+        result[f"{env}_ratio"] = statistics.median(ratios(timed))
+        result[f"{env}_over_pendulum"] = {side: over(side, timed, reference) for side in workers}
+        result[f"{env}_ratios"] = ratios(timed)
+    result["vector_ms_per_step"] = {side: 1e3 * per_step(side, "vector") for side in workers}
+    result["single_us_per_step"] = {side: 1e6 * per_step(side, "single") for side in workers}
+    return result

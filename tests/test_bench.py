@@ -151,12 +151,14 @@ def test_bench_against_times_two_trees_in_alternated_pairs(tmp_path) -> None:
     from fin_env.bench_against import bench_against
 
     root = Path(__file__).resolve().parent.parent
-    result = bench_against(root, num_envs=3, pairs=3, vector_steps=2, single_steps=5, pendulum_steps=20)
+    result = bench_against(
+        root, num_envs=3, pairs=2, vector_steps=2, single_steps=5, pendulum_steps=20, ppo_steps=64, ppo_n_envs=2
+    )
     assert result["tree"] == result["against"] == str(root)
-    assert result["pairs"] == 3 and result["num_envs"] == 3
-    for env in ("vector", "single"):
+    assert result["pairs"] == 2 and result["num_envs"] == 3 and result["ppo_n_envs"] == 2
+    for env in ("vector", "single", "ppo"):
         ratios = result[f"{env}_ratios"]
-        assert len(ratios) == 3 and min(ratios) > 0
+        assert len(ratios) == 2 and min(ratios) > 0
         assert result[f"{env}_ratio"] == statistics.median(ratios)
         assert set(result[f"{env}_over_pendulum"]) == {"tree", "against"}
         assert min(result[f"{env}_over_pendulum"].values()) > 0
@@ -170,3 +172,7 @@ def test_bench_against_names_a_tree_that_is_not_fin_env_and_refuses_other_modes(
     assert f"--against: {str(tmp_path)!r} is not a fin-env source tree" in capsys.readouterr().err
     assert main(["bench", "--against", str(tmp_path), "--plant"]) == 2
     assert "drop --plant, --mpc, --cold and --runs" in capsys.readouterr().err
+    from fin_env.bench_against import bench_against
+
+    with pytest.raises(ValueError, match="pairs must be at least 1, got 0"):
+        bench_against(tmp_path, pairs=0)

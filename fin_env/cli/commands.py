@@ -178,12 +178,14 @@ def _bench_against(args: argparse.Namespace, runs: int) -> int:
         return 2
     say = None if args.json else (lambda what: print(f"  {what} ...", file=sys.stderr, flush=True))
     try:
-        result = bench_against(args.against, env_id=args.env, pairs=args.pairs, progress=say)
+        result = bench_against(
+            args.against, env_id=args.env, pairs=args.pairs, ppo_n_envs=args.ppo_n_envs, progress=say
+        )
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2 if isinstance(exc, ValueError) else 1
     if not args.json:
-        result = {k: v for k, v in result.items() if k not in ("vector_ratios", "single_ratios")}
+        result = {k: v for k, v in result.items() if not k.endswith("_ratios")}
     title = f"this tree over {result['against']}: medians of {args.pairs} alternated pairs (above 1: faster)"
     emit(args, result, title)
     return 0
