@@ -25,7 +25,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
-__all__ = ["bench_against", "check_tree"]
+import numpy as np
+
+__all__ = ["bench_against", "check_tree", "median_ci95", "session_pairs"]
 
 _WORKER = """
 import sys, time
@@ -88,6 +90,20 @@ for line in sys.stdin:
     runs[name](int(k))
     print(time.perf_counter() - t0, flush=True)
 """
+
+
+def session_pairs(pairs: int, sessions: int) -> list[int]:
+    """How many of ``pairs`` each of ``sessions`` runs: as even as they divide, the first sessions one more."""
+    return [pairs // sessions + (session < pairs % sessions) for session in range(sessions)]
+
+
+def median_ci95(values: list[float], resamples: int = 2000, seed: int = 0) -> list[float]:
+    """Percentile bootstrap 95 % interval of the median of ``values`` (the pairs resampled, seeded: reproducible)."""
+    data = np.asarray(values, dtype=float)
+    rng = np.random.default_rng(seed)
+    medians = np.median(data[rng.integers(0, data.size, (resamples, data.size))], axis=1)
+    low, high = np.percentile(medians, [2.5, 97.5])
+    return [float(low), float(high)]
 
 
 def check_tree(tree: str | os.PathLike[str]) -> Path:
@@ -161,7 +177,8 @@ def bench_against(
     tree: str | os.PathLike[str],
     env_id: str = "FinUUV-Straight-v0",
     num_envs: int = 1024,
-    pairs: int = 30,
+    pairs: int = 60,
+    sessions: int = 4,
     vector_steps: int = 50,
     single_steps: int = 1000,
     pendulum_steps: int = 4000,
@@ -176,52 +193,58 @@ def bench_against(
     ``pendulum_steps`` of Pendulum-v1, or ``ppo_steps`` of SB3 PPO learning on Pendulum-v1 (``make_vec_env``) and on
     the env (``make_sb3_vec_env``), ``ppo_n_envs`` envs each, as ``fin-env bench`` trains (rollouts of
     min(1 024, ``ppo_steps``) steps, batch 256 or the rollout, one torch thread, one model per env learning on from
-    block to block; ``ppo_n_envs=0`` leaves PPO out). A pair is one block of each in each
-    tree, the trees' order swapped at every pair.
+    block to block; ``ppo_n_envs=0`` leaves PPO out). A pair is one block of each in each tree, the trees' order
+    swapped at every pair. The pairs are split over ``sessions`` successive pairs of fresh worker interpreters, so
+    that no one process's speed for its whole life (its memory layout, its cores) decides: one session of 30 pairs of
+    the same tree against itself gave 1.078 (pair ratios 0.77–1.82 on the 2-core VM), hence the interval.
 
     Returns:
-        ``against`` and ``tree`` (the two source trees), ``env_id``, ``num_envs``, ``pairs``, ``blocks``;
-        ``vector_ratio``, ``single_ratio`` and ``ppo_ratio`` (PPO on the env): the median over the pairs of this
-        tree's rate over the other's (above 1: this tree is faster); ``vector_over_pendulum``,
-        ``single_over_pendulum`` and ``ppo_over_pendulum`` (PPO on the env over PPO on Pendulum-v1): ``{"tree": …,
-        "against": …}``, each tree's median over the pairs of the ratio of its two blocks' rates (env-steps per
-        second; the vector env's counts every sub-env); ``vector_ms_per_step`` and ``single_us_per_step`` of each
-        tree (medians); ``vector_ratios``, ``single_ratios`` (and ``ppo_ratios``): every pair's ratio, in order.
+        ``against`` and ``tree`` (the two source trees), ``env_id``, ``num_envs``, ``pairs``, ``sessions``,
+        ``blocks``; ``vector_ratio``, ``single_ratio`` and ``ppo_ratio`` (PPO on the env): the median over the pairs
+        of this tree's rate over the other's (above 1: this tree is faster), with ``*_ratio_ci95``
+        (``median_ci95``); ``vector_over_pendulum``, ``single_over_pendulum`` and ``ppo_over_pendulum`` (PPO on the
+        env over PPO on Pendulum-v1): ``{"tree": …, "against": …}``, each tree's median over the pairs of the ratio
+        of its two blocks' rates (env-steps per second; the vector env's counts every sub-env);
+        ``vector_ms_per_step`` and ``single_us_per_step`` of each tree (medians); ``vector_ratios``,
+        ``single_ratios`` (and ``ppo_ratios``): every pair's ratio, in order.
 
     Raises:
         ValueError: ``tree`` is not a fin-env source tree, or a count is below 1 (``ppo_n_envs``: below 0).
         RuntimeError: a worker failed (its standard error is in the message).
     """
-    counts = {"pairs": pairs, "num_envs": num_envs, "vector_steps": vector_steps, "single_steps": single_steps,
-              "pendulum_steps": pendulum_steps, "ppo_steps": ppo_steps}  # fmt: skip
+    counts = {"pairs": pairs, "sessions": sessions, "num_envs": num_envs, "vector_steps": vector_steps,
+              "single_steps": single_steps, "pendulum_steps": pendulum_steps, "ppo_steps": ppo_steps}  # fmt: skip
     for name, value in counts.items():
         if value < 1:
             raise ValueError(f"{name} must be at least 1, got {value}")
+    if sessions > pairs:
+        raise ValueError(f"sessions must be at most pairs ({pairs}), got {sessions}")
     if ppo_n_envs < 0:
         raise ValueError(f"ppo_n_envs must be at least 0 (0: no PPO blocks), got {ppo_n_envs}")
     against = check_tree(tree)
     here = check_tree(this_tree if this_tree is not None else Path(__file__).resolve().parent.parent)
     say = progress or (lambda _: None)
-    say(f"starting a worker in {here} and one in {against} (each warms up its envs)")
-    sides = (("tree", here), ("against", against))
-    workers = {side: _Worker(path, env_id, num_envs, ppo_n_envs, ppo_steps) for side, path in sides}
     blocks = {"vector": vector_steps, "single": single_steps, "pendulum": pendulum_steps}
     if ppo_n_envs:
         blocks.update(ppo_pendulum=ppo_steps, ppo_fin=ppo_steps)
-    seconds: dict[str, dict[str, list[float]]] = {side: {env: [] for env in blocks} for side in workers}
-    try:
-        for worker in workers.values():
-            worker.ready()
-        for i in range(pairs):
-            if i % 10 == 0:
-                say(f"pairs {i + 1}–{min(pairs, i + 10)} of {pairs}")
-            order = ("tree", "against") if i % 2 == 0 else ("against", "tree")
-            for side in order:
-                for env, k in blocks.items():
-                    seconds[side][env].append(workers[side].time(env, k))
-    finally:
-        for worker in workers.values():
-            worker.close()
+    sides = {"tree": here, "against": against}
+    seconds: dict[str, dict[str, list[float]]] = {side: {env: [] for env in blocks} for side in sides}
+    pair = 0
+    for session, n_pairs in enumerate(session_pairs(pairs, sessions)):  # fresh workers: no one process decides
+        say(f"session {session + 1} of {sessions}: a worker in {here} and one in {against} ({n_pairs} pairs)")
+        workers = {side: _Worker(path, env_id, num_envs, ppo_n_envs, ppo_steps) for side, path in sides.items()}
+        try:
+            for worker in workers.values():
+                worker.ready()
+            for _ in range(n_pairs):
+                order = ("tree", "against") if pair % 2 == 0 else ("against", "tree")
+                for side in order:
+                    for env, k in blocks.items():
+                        seconds[side][env].append(workers[side].time(env, k))
+                pair += 1
+        finally:
+            for worker in workers.values():
+                worker.close()
     steps = dict(blocks, vector=vector_steps * num_envs)
 
     def ratios(env: str) -> list[float]:  # this tree's rate over the other's, pair by pair
@@ -241,6 +264,7 @@ def bench_against(
         "env_id": env_id,
         "num_envs": num_envs,
         "pairs": pairs,
+        "sessions": sessions,
         "blocks": blocks,
     }
     compared = {"vector": "pendulum", "single": "pendulum"}
@@ -250,8 +274,9 @@ def bench_against(
     for env, reference in compared.items():
         timed = "ppo_fin" if env == "ppo" else env
         result[f"{env}_ratio"] = statistics.median(ratios(timed))
-        result[f"{env}_over_pendulum"] = {side: over(side, timed, reference) for side in workers}
+        result[f"{env}_ratio_ci95"] = median_ci95(ratios(timed))
+        result[f"{env}_over_pendulum"] = {side: over(side, timed, reference) for side in sides}
         result[f"{env}_ratios"] = ratios(timed)
-    result["vector_ms_per_step"] = {side: 1e3 * per_step(side, "vector") for side in workers}
-    result["single_us_per_step"] = {side: 1e6 * per_step(side, "single") for side in workers}
+    result["vector_ms_per_step"] = {side: 1e3 * per_step(side, "vector") for side in sides}
+    result["single_us_per_step"] = {side: 1e6 * per_step(side, "single") for side in sides}
     return result

@@ -152,14 +152,17 @@ def test_bench_against_times_two_trees_in_alternated_pairs(tmp_path) -> None:
 
     root = Path(__file__).resolve().parent.parent
     result = bench_against(
-        root, num_envs=3, pairs=2, vector_steps=2, single_steps=5, pendulum_steps=20, ppo_steps=64, ppo_n_envs=2
-    )
+        root, num_envs=3, pairs=3, sessions=1, vector_steps=2, single_steps=5, pendulum_steps=20, ppo_steps=64,
+        ppo_n_envs=2,
+    )  # fmt: skip
     assert result["tree"] == result["against"] == str(root)
-    assert result["pairs"] == 2 and result["num_envs"] == 3 and result["ppo_n_envs"] == 2
+    assert result["pairs"] == 3 and result["sessions"] == 1 and result["num_envs"] == 3 and result["ppo_n_envs"] == 2
     for env in ("vector", "single", "ppo"):
         ratios = result[f"{env}_ratios"]
-        assert len(ratios) == 2 and min(ratios) > 0
+        assert len(ratios) == 3 and min(ratios) > 0
         assert result[f"{env}_ratio"] == statistics.median(ratios)
+        low, high = result[f"{env}_ratio_ci95"]
+        assert min(ratios) <= low <= high <= max(ratios)
         assert set(result[f"{env}_over_pendulum"]) == {"tree", "against"}
         assert min(result[f"{env}_over_pendulum"].values()) > 0
     assert min(result["vector_ms_per_step"].values()) > 0 and min(result["single_us_per_step"].values()) > 0
@@ -176,3 +179,25 @@ def test_bench_against_names_a_tree_that_is_not_fin_env_and_refuses_other_modes(
 
     with pytest.raises(ValueError, match="pairs must be at least 1, got 0"):
         bench_against(tmp_path, pairs=0)
+    with pytest.raises(ValueError, match=r"sessions must be at most pairs \(2\), got 3"):
+        bench_against(tmp_path, pairs=2, sessions=3)
+
+
+def test_the_pairs_are_split_over_the_sessions_as_evenly_as_they_divide() -> None:
+    from fin_env.bench_against import session_pairs
+
+    assert session_pairs(60, 4) == [15, 15, 15, 15]
+    assert session_pairs(7, 3) == [3, 2, 2]
+    assert session_pairs(3, 3) == [1, 1, 1]
+
+
+def test_median_ci95_is_a_seeded_bootstrap_interval_around_the_median() -> None:
+    from fin_env.bench_against import median_ci95
+
+    assert median_ci95([1.2] * 9) == [1.2, 1.2]
+    values = [0.8, 0.9, 0.95, 1.0, 1.0, 1.05, 1.1, 1.3, 1.9]
+    low, high = median_ci95(values)
+    assert low < 1.0 < high and 0.8 <= low and high <= 1.9
+    assert median_ci95(values) == [low, high]  # seeded
+    wide = median_ci95([0.5, 2.0] * 5)
+    assert wide[1] - wide[0] > high - low

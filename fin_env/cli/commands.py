@@ -179,14 +179,19 @@ def _bench_against(args: argparse.Namespace, runs: int) -> int:
     say = None if args.json else (lambda what: print(f"  {what} ...", file=sys.stderr, flush=True))
     try:
         result = bench_against(
-            args.against, env_id=args.env, pairs=args.pairs, ppo_n_envs=args.ppo_n_envs, progress=say
+            args.against,
+            env_id=args.env,
+            pairs=args.pairs,
+            sessions=args.sessions,
+            ppo_n_envs=args.ppo_n_envs,
+            progress=say,
         )
     except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2 if isinstance(exc, ValueError) else 1
     if not args.json:
         result = {k: v for k, v in result.items() if not k.endswith("_ratios")}
-    title = f"this tree over {result['against']}: medians of {args.pairs} alternated pairs (above 1: faster)"
+    title = f"this tree over {result['against']}: medians of {args.pairs} alternated pairs in {args.sessions} sessions"
     emit(args, result, title)
     return 0
 

@@ -102,7 +102,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="time this tree's vector env (1 024 envs) and single env against those of another fin-env source tree "
         "(e.g. a git worktree of the commit before), the two alternated in pairs of short blocks",
     )
-    p.add_argument("--pairs", type=_positive_int, default=30, help="with --against: alternated pairs (default 30)")
+    p.add_argument("--pairs", type=_positive_int, default=60, help="with --against: alternated pairs (default 60)")
+    p.add_argument(
+        "--sessions",
+        type=_positive_int,
+        default=4,
+        help="with --against: fresh worker interpreters this many times, the pairs split over them (default 4)",
+    )
     p.add_argument("--no-paper", action="store_true", help="with --cold: skip the paper table's cold start")
     p.add_argument(
         "--no-prebuilt",
