@@ -99,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--against",
         metavar="TREE",
         default=None,
-        help="time this tree's vector env (1 024 envs) and single env against those of another fin-env source tree "
+        help="time this tree's vector env (1 024 envs), single env and PPO against another fin-env source tree's "
         "(e.g. a git worktree of the commit before), the two alternated in pairs of short blocks",
     )
     p.add_argument("--pairs", type=_positive_int, default=60, help="with --against: alternated pairs (default 60)")
