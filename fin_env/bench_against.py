@@ -21,6 +21,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
@@ -63,14 +64,15 @@ def one_env(env, actions, name):
 runs = {"vector": vector, "single": one_env(single, single_actions, "single"),
         "pendulum": one_env(pendulum, pendulum_actions, "pendulum")}
 warm_up = [("vector", 60), ("single", 300), ("pendulum", 2000)]  # compiles, caches, autoresets
-if sys.argv[3] == "ppo":  # PPO on each env as fin-env bench times it, one model each, learning on from block to block
+ppo_n_envs = int(sys.argv[3])
+if ppo_n_envs:  # PPO on each env as fin-env bench times it, one model each, learning on from block to block
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from fin_env.envs.sb3 import make_sb3_vec_env
     torch.set_num_threads(1)
 
-    rollout = min(1024, int(sys.argv[5]))  # fin-env bench's 1 024 (a test's tiny block: its own size)
+    rollout = min(1024, int(sys.argv[4]))  # fin-env bench's 1 024 (a test's tiny block: its own size)
 
     def learner(env):
         n_steps = max(1, rollout // env.num_envs)
@@ -78,8 +80,8 @@ if sys.argv[3] == "ppo":  # PPO on each env as fin-env bench times it, one model
                     device="cpu")
         return lambda k: model.learn(k, reset_num_timesteps=False)
 
-    runs["ppo_pendulum"] = learner(make_vec_env("Pendulum-v1", n_envs=int(sys.argv[4]), seed=0))
-    runs["ppo_fin"] = learner(make_sb3_vec_env(env_id, int(sys.argv[4]), seed=0))
+    runs["ppo_pendulum"] = learner(make_vec_env("Pendulum-v1", n_envs=ppo_n_envs, seed=0))
+    runs["ppo_fin"] = learner(make_sb3_vec_env(env_id, ppo_n_envs, seed=0))
     warm_up += [("ppo_pendulum", rollout), ("ppo_fin", rollout)]
 for name, k in warm_up:
     runs[name](k)
@@ -118,24 +120,16 @@ class _Worker:
     """One tree's worker interpreter: ``time(name, k)`` runs k steps of env ``name`` there and returns seconds."""
 
     def __init__(self, tree: Path, env_id: str, num_envs: int, ppo_n_envs: int, ppo_steps: int) -> None:
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]).rstrip(":"))
+        path = os.pathsep.join(p for p in (str(tree), os.environ.get("PYTHONPATH")) if p)
         self.tree = tree
+        self._stderr = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: a pipe nobody reads can fill and block
         self._proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-c",
-                _WORKER,
-                env_id,
-                str(num_envs),
-                "ppo" if ppo_n_envs else "-",
-                str(ppo_n_envs),
-                str(ppo_steps),
-            ],  # fmt: skip
+            [sys.executable, "-c", _WORKER, env_id, str(num_envs), str(ppo_n_envs), str(ppo_steps)],
             cwd=tree,
-            env=env,
+            env=dict(os.environ, PYTHONPATH=path),
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
+            stderr=self._stderr,
             text=True,
         )
 
@@ -145,8 +139,11 @@ class _Worker:
 
     def _line(self) -> str:
         line = self._pipes()[1].readline()
-        if not line:
-            stderr = self._proc.stderr.read() if self._proc.stderr else ""
+        if not line:  # end of file: the worker exited (or closed its output), its errors are all written
+            self._proc.kill()
+            self._proc.wait()
+            self._stderr.seek(0)
+            stderr = self._stderr.read()
             raise RuntimeError(f"the bench worker of {self.tree} stopped: {stderr.strip()[-2000:]}")
         return line.strip()
 
@@ -171,6 +168,8 @@ class _Worker:
             self._proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             self._proc.kill()
+            self._proc.wait()
+        self._stderr.close()
 
 
 def bench_against(
@@ -273,10 +272,11 @@ def bench_against(
         result["ppo_n_envs"] = ppo_n_envs
     for env, reference in compared.items():
         timed = "ppo_fin" if env == "ppo" else env
-        result[f"{env}_ratio"] = statistics.median(ratios(timed))
-        result[f"{env}_ratio_ci95"] = median_ci95(ratios(timed))
+        pair_ratios = ratios(timed)
+        result[f"{env}_ratio"] = statistics.median(pair_ratios)
+        result[f"{env}_ratio_ci95"] = median_ci95(pair_ratios)
         result[f"{env}_over_pendulum"] = {side: over(side, timed, reference) for side in sides}
-        result[f"{env}_ratios"] = ratios(timed)
+        result[f"{env}_ratios"] = pair_ratios
     result["vector_ms_per_step"] = {side: 1e3 * per_step(side, "vector") for side in sides}
     result["single_us_per_step"] = {side: 1e6 * per_step(side, "single") for side in sides}
     return result

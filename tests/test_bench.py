@@ -143,7 +143,7 @@ def test_bench_cold_takes_three_runs_unless_told_and_skips_prebuilt_code(monkeyp
     assert json.loads(capsys.readouterr().out)["n_runs"] == runs
 
 
-def test_bench_against_times_two_trees_in_alternated_pairs(tmp_path) -> None:
+def test_bench_against_times_two_trees_in_alternated_pairs() -> None:
     """This tree against itself (two worker interpreters): every pair's ratio recorded, the figures their medians."""
     import statistics
     from pathlib import Path
@@ -201,3 +201,59 @@ def test_median_ci95_is_a_seeded_bootstrap_interval_around_the_median() -> None:
     assert median_ci95(values) == [low, high]  # seeded
     wide = median_ci95([0.5, 2.0] * 5)
     assert wide[1] - wide[0] > high - low
+
+
+def test_bench_against_ratios_are_this_trees_rate_over_the_others_from_fresh_workers_per_session(monkeypatch) -> None:
+    """Workers that take fixed times: this tree's vector blocks twice as fast, its single env as fast, PPO slower."""
+    from pathlib import Path
+
+    import fin_env.bench_against as ba
+
+    root = Path(__file__).resolve().parent.parent
+    seconds = {
+        "tree": {"vector": 1.0, "single": 2.0, "pendulum": 0.5, "ppo_pendulum": 4.0, "ppo_fin": 8.0},
+        "against": {"vector": 2.0, "single": 2.0, "pendulum": 0.5, "ppo_pendulum": 4.0, "ppo_fin": 4.0},
+    }
+    started, calls = [], []
+
+    class FakeWorker:
+        def __init__(self, tree, env_id, num_envs, ppo_n_envs, ppo_steps) -> None:
+            self.side = ("tree", "against")[len(started) % 2]  # bench_against starts this tree's worker first
+            started.append(self.side)
+
+        def ready(self) -> None:
+            pass
+
+        def time(self, name: str, k: int) -> float:
+            calls.append((self.side, name))
+            return seconds[self.side][name]
+
+        def close(self) -> None:
+            pass
+
+    monkeypatch.setattr(ba, "_Worker", FakeWorker)
+    result = ba.bench_against(root, num_envs=10, pairs=5, sessions=2, vector_steps=4, single_steps=100,
+                              pendulum_steps=1000, ppo_steps=64, ppo_n_envs=2)  # fmt: skip
+    assert started == ["tree", "against"] * 2  # a fresh pair of workers per session
+    assert result["vector_ratio"] == 2.0 and result["single_ratio"] == 1.0 and result["ppo_ratio"] == 0.5
+    assert result["vector_ratios"] == [2.0] * 5 and result["vector_ratio_ci95"] == [2.0, 2.0]
+    # vector: 4 steps × 10 envs in 1 s = 40 env-steps/s over Pendulum's 1000 / 0.5 s = 2000 steps/s
+    assert result["vector_over_pendulum"] == {"tree": 0.02, "against": 0.01}
+    assert result["ppo_over_pendulum"] == {"tree": 0.5, "against": 1.0}
+    assert result["vector_ms_per_step"] == {"tree": 250.0, "against": 500.0}
+    # pairs alternate which tree goes first
+    firsts = [calls[i][0] for i in range(0, len(calls), 10)]
+    assert firsts == ["tree", "against", "tree", "against", "tree"]
+
+
+def test_a_bench_worker_that_fails_names_its_tree_and_error(tmp_path) -> None:
+    from fin_env.bench_against import _Worker
+
+    tree = tmp_path / "broken"
+    (tree / "fin_env").mkdir(parents=True)
+    (tree / "fin_env" / "__init__.py").write_text("raise ImportError('this tree is broken')\n")
+    worker = _Worker(tree, "FinUUV-Straight-v0", 2, 0, 64)
+    failed = r"(?s)the bench worker of .*broken stopped: .*ImportError: this tree is broken"
+    with pytest.raises(RuntimeError, match=failed):
+        worker.ready()
+    worker.close()
