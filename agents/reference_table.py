@@ -2,11 +2,13 @@
 
 Like rl-zoo3's benchmark page, written by a command (``fin-env reference-table``), never by hand. For each env ID
 and training seed the run of ``fin-env train --algo ALGO --env ID --seed S`` is reused when a finished one with the
-same seed and budget is already under ``logs/<algo>/`` (so an interrupted table resumes), else trained. Each final
-model then flies the same seeded nominal evaluation episodes (seeds from 10 000 000, never a training seed), and
-the table gives, per task and algorithm, steps, wall time, final return, success and the mean absolute heading and
-speed errors, as mean and 95 % Student-t interval over the training seeds, with learning curves (the runs'
-``evaluations.npz``: mean and 95 % band over the seeds) as PNG.
+same seed, budget and hyperparameters (its ``config.yml`` equal to the recipe's entry now) is already under
+``logs/<algo>/`` (so an interrupted table resumes, and a run of an older recipe is trained again), else trained.
+Each final model then flies the same seeded nominal evaluation episodes (seeds from 10 000 000, never a training
+seed), and the table gives, per task and algorithm, steps, wall time, final return, success and the mean absolute
+heading and speed errors, as mean and 95 % Student-t interval over the training seeds, with learning curves (the
+runs' ``evaluations.npz``: mean and 95 % band over the seeds) as PNG. The paper's controller (``membership``) flies
+the same episodes, one row per task beside the learner's, so the table reads against the hand design.
 """
 
 from __future__ import annotations
@@ -48,18 +50,33 @@ def t_interval(values: Sequence[float] | np.ndarray, confidence: float = 0.95) -
     return mean, mean - half, mean + half
 
 
-def find_run(log_folder: Path, algo: str, env_id: str, seed: int, timesteps: int) -> Path | None:
-    """The newest finished run of ``algo`` on ``env_id`` with this seed and budget (its ``result.yml`` written)."""
+def find_run(
+    log_folder: Path, algo: str, env_id: str, seed: int, timesteps: int, config: dict[str, Any] | None = None
+) -> Path | None:
+    """The newest finished run of ``algo`` on ``env_id`` with this seed and budget (its ``result.yml`` written).
+
+    ``config``: the hyperparameters (``Hyperparams.model_dump()``) the run must have been trained with, as its
+    ``config.yml`` records them (``n_timesteps`` aside: the budget is ``timesteps``); ``None`` accepts any.
+    """
     root = Path(log_folder) / algo
     runs = []
     for path in root.glob(f"{env_id}_*"):
         match = re.fullmatch(rf"{re.escape(env_id)}_(\d+)", path.name)
-        if match is None or not (path / "result.yml").is_file() or not (path / "args.yml").is_file():
+        if match is None or not all((path / name).is_file() for name in ("result.yml", "args.yml", "config.yml")):
             continue
         args = yaml.safe_load((path / "args.yml").read_text()) or {}
-        if args.get("seed") == seed and args.get("n_timesteps") == timesteps:
-            runs.append((int(match.group(1)), path))
+        if args.get("seed") != seed or args.get("n_timesteps") != timesteps:
+            continue
+        if config is not None and _without_budget(
+            (yaml.safe_load((path / "config.yml").read_text()) or {}).get(env_id)
+        ) != _without_budget(config):
+            continue
+        runs.append((int(match.group(1)), path))
     return max(runs)[1] if runs else None
+
+
+def _without_budget(config: Any) -> Any:
+    return {k: v for k, v in config.items() if k != "n_timesteps"} if isinstance(config, dict) else config
 
 
 def _learning_curve(run: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -122,10 +139,11 @@ def run_reference_table(
     rows: list[dict[str, Any]] = []
     curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     for env_id in env_ids:
-        budget = int(n_timesteps if n_timesteps is not None else load_hyperparams(algo, env_id, conf_file).n_timesteps)
+        params = load_hyperparams(algo, env_id, conf_file)
+        budget = int(n_timesteps if n_timesteps is not None else params.n_timesteps)
         per_seed, curves[env_id] = [], []
         for seed in seeds:
-            run = find_run(Path(log_folder), algo, env_id, seed, budget)
+            run = find_run(Path(log_folder), algo, env_id, seed, budget, params.model_dump())
             if run is None:
                 result = train(
                     algo,
@@ -145,6 +163,8 @@ def run_reference_table(
         row: dict[str, Any] = {"env": env_id, "runs": len(per_seed)}
         for key, _, _ in COLUMNS:
             row[key], row[f"{key}_ci_low"], row[f"{key}_ci_high"] = t_interval([s[key] for s in per_seed])
+        controller = evaluate("membership", env_id, episodes=episodes, seed=EVAL_SEED)
+        row["controller"] = {key: controller[key] for key, _, _ in COLUMNS if key in controller}
         rows.append(row)
     out.mkdir(parents=True, exist_ok=True)
     figure = _plot(curves, algo, out / f"learning_curves_{algo}.png")
@@ -166,12 +186,19 @@ def _markdown(algo: str, rows: list[dict[str, Any]], seeds: Sequence[int], episo
         f"Written by `fin-env reference-table --algo {algo}`: `fin-env train --algo {algo} --env ID --seed S` for "
         f"seeds {', '.join(map(str, seeds))} with the shipped config, each final model evaluated on {episodes} "
         f"nominal episodes (seeds {EVAL_SEED}…{EVAL_SEED + episodes - 1}, deterministic). Mean [95 % Student-t "
-        "interval over the training seeds]; wall time on the machine that ran the command.",
+        "interval over the training seeds]; wall time on the machine that ran the command. Under each task, the "
+        "paper's controller on the same episodes.",
         "",
         "| env | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |",
         "|---|---|" + "---|" * len(COLUMNS),
     ]
     for row in rows:
         lines.append(f"| `{row['env']}` | {row['runs']} | " + " | ".join(cell(row, k, f) for k, _, f in COLUMNS) + " |")
+        hand = row["controller"]
+        lines.append(
+            "| controller (`membership`) | — | "
+            + " | ".join(f"{hand[k]:{f}}" if k in hand else "—" for k, _, f in COLUMNS)
+            + " |"
+        )
     lines += ["", f"![learning curves]({figure.name})", ""]
     return "\n".join(lines)

@@ -43,10 +43,15 @@ def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsy
     runs = sorted(p.name for p in (tmp_path / "logs" / "ppo").iterdir())
     assert runs == ["FinUUV-Climb-v0_1", "FinUUV-Climb-v0_2"]
     assert find_run(tmp_path / "logs", "ppo", "FinUUV-Climb-v0", 1, 128) == tmp_path / "logs/ppo/FinUUV-Climb-v0_2"
+    assert row["controller"]["success_rate"] == 1.0 and row["controller"]["mean_heading_error_deg"] > 0
     table = Path(result["table"]).read_text()
     assert "| `FinUUV-Climb-v0` | 2 |" in table and "learning_curves_ppo.png" in table
+    assert "| controller (`membership`) | — | — | — |" in table
     assert Path(result["figure"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads(Path(result["json"]).read_text())["rows"] == result["rows"]
     assert main(argv) == 0  # finished runs are reused, not trained again
     assert json.loads(capsys.readouterr().out)["rows"] == result["rows"]
     assert sorted(p.name for p in (tmp_path / "logs" / "ppo").iterdir()) == runs
+    conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": {**entry, "gamma": 0.9}}))  # another recipe: not reused
+    assert main([*argv[:5], *argv[6:]]) == 0  # seed 0 only
+    assert sorted(p.name for p in (tmp_path / "logs" / "ppo").iterdir()) == [*runs, "FinUUV-Climb-v0_3"]
