@@ -19,6 +19,7 @@ import yaml
 
 from agents.policies import bundled_policies, checkpoint_vecnormalize_path, load_trained_policy
 from agents.train import LinearSchedule, _native_vec_env, _parse_dict_call, load_hyperparams, resolve_schedules
+from fin_env import ENV_IDS
 from fin_env.cli import main
 from fin_env.config import ConfigError
 
@@ -188,8 +189,6 @@ def test_lin_schedules_decay_linearly_and_bad_ones_name_the_field(tmp_path: Path
 
 
 def test_a_bundled_ppo_policy_for_every_task() -> None:
-    from fin_env import ENV_IDS
-
     tasks = [env_id.removeprefix("FinUUV-").rsplit("-v", 1)[0].lower() for env_id in ENV_IDS]
     assert {f"ppo-{task}" for task in tasks} <= set(bundled_policies())
 
@@ -333,6 +332,14 @@ def test_the_shipped_recipe_trains_end_to_end_for_each_algorithm(
     assert isinstance(policy, ResidualPolicy) and entry["vec_env_wrapper"] is not None
     assert main(["evaluate", "--policy", str(run / "FinUUV-Straight-v0.zip"), "--episodes", "1", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["episodes"] == 1
+
+
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
+def test_the_sac_recipe_is_the_ppo_recipe_for_every_task(env_id: str) -> None:
+    """Same training faults, reward weights and residual settings: only the algorithm's own settings differ."""
+    ppo, sac = load_hyperparams("ppo", env_id), load_hyperparams("sac", env_id)
+    assert sac.env_kwargs == ppo.env_kwargs and sac.vec_env_wrapper == ppo.vec_env_wrapper
+    assert sac.env_kwargs["degradation"]
 
 
 def test_residual_meta_takes_the_wrapper_s_default_scale(tmp_path: Path) -> None:
