@@ -1,4 +1,8 @@
-"""SB3 callbacks: reward terms and estimation error as TensorBoard scalars, VecNormalize statistics of best models."""
+"""SB3 callbacks: reward terms, VecNormalize statistics of best models, evaluations, the critic's warm-up.
+
+Reward terms and the estimation error go to TensorBoard scalars; evaluations fly the same episodes every time, so
+the learning curve follows the policy.
+"""
 
 from __future__ import annotations
 
@@ -6,9 +10,9 @@ from collections import defaultdict
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
-__all__ = ["CriticWarmup", "RewardTermsCallback", "SaveBestVecNormalize"]
+__all__ = ["CriticWarmup", "RewardTermsCallback", "SameEpisodesEvalCallback", "SaveBestVecNormalize"]
 
 
 class RewardTermsCallback(BaseCallback):
@@ -54,6 +58,25 @@ class SaveBestVecNormalize(BaseCallback):
         if normalizer is not None:
             normalizer.save(f"{self.folder}/best_model_vecnormalize.pkl")
         return True
+
+
+class SameEpisodesEvalCallback(EvalCallback):
+    """SB3's ``EvalCallback`` flying the same seeded episodes at every evaluation.
+
+    The eval env is reseeded with ``eval_seed`` before each evaluation, so every point of ``evaluations.npz`` (the
+    learning curve) meets the same starts and the same sampled degradations: the curve moves with the policy, not
+    with the draw of faults (SB3's callback continues the eval env's episodes, a new draw each time). The eval env
+    is separate from the training env and the policy deterministic, so training is unchanged.
+    """
+
+    def __init__(self, eval_env: Any, eval_seed: int, **kwargs: Any) -> None:
+        super().__init__(eval_env, **kwargs)
+        self.eval_seed = int(eval_seed)
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            self.eval_env.seed(self.eval_seed)
+        return super()._on_step()
 
 
 class CriticWarmup(BaseCallback):

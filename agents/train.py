@@ -1,10 +1,11 @@
 """Train PPO or SAC on a FinUUV environment with rl-zoo3's config format, flags and log layout.
 
 ``logs/<algo>/<env>_<n>/`` holds ``<env>.zip`` (final model), ``best_model.zip`` with its own
-``best_model_vecnormalize.pkl`` and ``evaluations.npz`` (EvalCallback), ``checkpoints/`` (CheckpointCallback, with
-the VecNormalize statistics), ``vecnormalize.pkl``, ``config.yml`` (the hyperparameters used), ``args.yml`` and,
-once it finished, ``result.yml`` (steps, wall time); TensorBoard runs go under ``-tb DIR``. ``--resume`` continues
-the newest run of that algorithm and environment from its last checkpoint.
+``best_model_vecnormalize.pkl`` and ``evaluations.npz`` (``SameEpisodesEvalCallback``: the same seeded episodes at
+every evaluation), ``checkpoints/`` (CheckpointCallback, with the VecNormalize statistics), ``vecnormalize.pkl``,
+``config.yml`` (the hyperparameters used), ``args.yml`` and, once it finished, ``result.yml`` (steps, wall time);
+TensorBoard runs go under ``-tb DIR``. ``--resume`` continues the newest run of that algorithm and environment from
+its last checkpoint.
 """
 
 from __future__ import annotations
@@ -334,10 +335,10 @@ def train(
     """
     import gymnasium as gym
     from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.callbacks import RewardTermsCallback, SaveBestVecNormalize
+    from agents.callbacks import RewardTermsCallback, SameEpisodesEvalCallback, SaveBestVecNormalize
     from agents.policies import checkpoint_vecnormalize_path
 
     if algo not in ALGOS:
@@ -371,7 +372,8 @@ def train(
         "wrapper_kwargs": wrapper_kwargs,
     }
     env = _training_env(env_id, params, seed, run_dir, vec_env, vec_kwargs)
-    eval_env = _training_env(env_id, params, seed + TRAIN_SEED_LIMIT // 2, None, vec_env, vec_kwargs, n_envs=1)
+    eval_seed = seed + TRAIN_SEED_LIMIT // 2
+    eval_env = _training_env(env_id, params, eval_seed, None, vec_env, vec_kwargs, n_envs=1)
     residual = _residual_meta(env_id, params)
     if residual is not None:
         (run_dir / "residual.yml").write_text(yaml.safe_dump(residual))
@@ -407,8 +409,9 @@ def train(
             save_path=str(run_dir / "checkpoints"),
             save_vecnormalize=bool(params.normalize),
         ),
-        EvalCallback(
+        SameEpisodesEvalCallback(
             eval_env,
+            eval_seed,
             best_model_save_path=str(run_dir),
             log_path=str(run_dir),
             eval_freq=max(1, eval_freq // per_env),

@@ -261,6 +261,24 @@ def test_critic_warmup_holds_the_actor_still_then_lets_it_learn() -> None:
         CriticWarmup(rollouts=-1)
 
 
+def test_every_evaluation_flies_the_same_episodes(tmp_path: Path) -> None:
+    """With the actor held still (warm-up) and no normalisation every evaluation point is the same number."""
+    from agents.train import train
+
+    conf = tmp_path / "ppo.yml"
+    entry = {"n_envs": 2, "n_timesteps": 256, "normalize": False, "n_steps": 64, "batch_size": 64}
+    entry["callback"] = [{"agents.callbacks.CriticWarmup": {"rollouts": 10}}]
+    entry["env_kwargs"] = {"degradation": [{"kind": "drag_scale", "scale": {"uniform": [0.8, 2.0]}, "probability": 1}]}
+    conf.write_text(yaml.safe_dump({"FinUUV-Straight-v0": entry}))
+    result = train(
+        "ppo", "FinUUV-Straight-v0", seed=3, log_folder=tmp_path, conf_file=conf, eval_freq=64, eval_episodes=2
+    )
+    evaluations = np.load(Path(result.run_dir) / "evaluations.npz")
+    returns = evaluations["results"]
+    assert returns.shape == (4, 2) and len(set(returns[:, 0])) == 1 and len(set(returns[:, 1])) == 1
+    assert returns[0, 0] != returns[0, 1]  # two different episodes (drag drawn per episode), the same two each time
+
+
 @pytest.mark.parametrize("history", [0, 2], ids=["memoryless", "history"])
 def test_residual_recipe_trains_on_the_native_env_and_deploys_as_a_residual_policy(
     history: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
