@@ -1,8 +1,8 @@
 # SAC hyperparameters in rl-zoo3 format, keyed by env ID (see ppo.yml): the same recipe, a residual on the
 # membership controller with the residual priced during training, over the same training distributions of
 # degradations, reward weights and residual settings as ppo.yml's entry for each task (tests/agents/test_train.py
-# holds the two files to that). SAC's own settings are the default entry's. No SAC policy is bundled (README "The
-# recipe" says what was measured).
+# holds the two files to that). SAC's own settings are the default entry's. No SAC policy is bundled: on Straight's
+# 19 grid cells (seed 0) SAC passed 1, PPO 19 (README "The recipe").
 
 faults: &faults                    # the training distribution of degradations (two-fin tasks: no dead fin, which a
                                    # two-fin vehicle cannot survive; a fin stuck at zero thrust comes closest)
