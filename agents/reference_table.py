@@ -9,6 +9,12 @@ seed), and the table gives, per task and algorithm, steps, wall time, final retu
 heading and speed errors, as mean and 95 % Student-t interval over the training seeds, with learning curves (the
 runs' ``evaluations.npz``: mean and 95 % band over the seeds) as PNG. The paper's controller (``membership``) flies
 the same episodes, one row per task beside the learner's, so the table reads against the hand design.
+
+With ``grid=True`` every seed's model also flies the task's cells of the robustness grid (``fin-env robustness``,
+``configs/robustness.yaml`` or ``grid_config``) beside the controller, and the table gives each seed's verdict
+(``agents.acceptance``): cells passed and cells strictly better, so the acceptance targets read per training seed.
+The grid of each task is written under ``<log_folder>/grid_<algo>/<env>`` (report, CSVs, plots) and resumed from
+there.
 """
 
 from __future__ import annotations
@@ -120,12 +126,17 @@ def run_reference_table(
     conf_file: str | Path | None = None,
     progress: bool = False,
     eval_freq: int = 10_000,
+    grid: bool = False,
+    grid_config: str | Path | None = None,
+    grid_episodes: int | None = None,
+    jobs: int = 1,
 ) -> dict[str, Any]:
     """Train (or reuse) every env × seed, evaluate the final models, write the table, JSON and learning curves.
 
     Returns:
-        ``{"algo", "seeds", "episodes", "rows": [per env: env, runs and for each column its mean, ci_low, ci_high],
-        "table", "json", "figure"}``.
+        ``{"algo", "seeds", "episodes", "rows": [per env: env, runs and for each column its mean, ci_low, ci_high,
+        controller, and with ``grid`` the grid's ``cells``, ``cells_passed``, ``strictly_better`` and ``failing``
+        per seed], "table", "json", "figure"}``.
     """
     from agents.evaluation import evaluate
     from agents.train import load_hyperparams, train
@@ -141,7 +152,7 @@ def run_reference_table(
     for env_id in env_ids:
         params = load_hyperparams(algo, env_id, conf_file)
         budget = int(n_timesteps if n_timesteps is not None else params.n_timesteps)
-        per_seed, curves[env_id] = [], []
+        per_seed, curves[env_id], models = [], [], []
         for seed in seeds:
             run = find_run(Path(log_folder), algo, env_id, seed, budget, params.model_dump())
             if run is None:
@@ -157,7 +168,8 @@ def run_reference_table(
                 )
                 run = Path(result.run_dir)
             trained = yaml.safe_load((run / "result.yml").read_text())
-            metrics = evaluate(str(run / f"{env_id}.zip"), env_id, episodes=episodes, seed=EVAL_SEED)
+            models.append(str(run / f"{env_id}.zip"))
+            metrics = evaluate(models[-1], env_id, episodes=episodes, seed=EVAL_SEED)
             per_seed.append({"timesteps": trained["timesteps"], "wall_time_s": trained["wall_time_s"], **metrics})
             curves[env_id].append(_learning_curve(run))
         row: dict[str, Any] = {"env": env_id, "runs": len(per_seed)}
@@ -165,6 +177,9 @@ def run_reference_table(
             row[key], row[f"{key}_ci_low"], row[f"{key}_ci_high"] = t_interval([s[key] for s in per_seed])
         controller = evaluate("membership", env_id, episodes=episodes, seed=EVAL_SEED)
         row["controller"] = {key: controller[key] for key, _, _ in COLUMNS if key in controller}
+        if grid:
+            grid_out = Path(log_folder) / f"grid_{algo}" / env_id
+            row["grid"] = _grid_verdicts(env_id, models, grid_out, grid_config, grid_episodes, jobs)
         rows.append(row)
     out.mkdir(parents=True, exist_ok=True)
     figure = _plot(curves, algo, out / f"learning_curves_{algo}.png")
@@ -173,6 +188,25 @@ def run_reference_table(
     summary = {"algo": algo, "seeds": list(seeds), "episodes": episodes, "rows": rows}
     atomic_write_text(out / f"reference_{algo}.json", json.dumps(summary, indent=2) + "\n")
     return {**summary, "table": str(table), "json": str(out / f"reference_{algo}.json"), "figure": str(figure)}
+
+
+def _grid_verdicts(
+    env_id: str, models: list[str], out: Path, config: str | Path | None, episodes: int | None, jobs: int
+) -> dict[str, Any]:
+    """Each model's verdict against the controller on the task's grid cells, in the order of ``models``."""
+    from agents.robustness import load_robustness_config, run_robustness
+
+    grid = load_robustness_config(config, policies=["membership", *models], tasks=[env_id], episodes=episodes)
+    verdicts = run_robustness(grid, out, jobs=jobs, resume=True)["verdicts"]
+    per_model = [verdicts[model] for model in models]
+    return {
+        "cells": per_model[0]["cells"],
+        "episodes_per_cell": grid.episodes,
+        "cells_passed": [v["cells_passed"] for v in per_model],
+        "strictly_better": [v["strictly_better"] for v in per_model],
+        "failing": [v["failing"] for v in per_model],
+        "report": str(out / "report.md"),
+    }
 
 
 def _markdown(algo: str, rows: list[dict[str, Any]], seeds: Sequence[int], episodes: int, figure: Path) -> str:
@@ -200,5 +234,19 @@ def _markdown(algo: str, rows: list[dict[str, Any]], seeds: Sequence[int], episo
             + " | ".join(f"{hand[k]:{f}}" if k in hand else "—" for k, _, f in COLUMNS)
             + " |"
         )
+    gridded = [row for row in rows if "grid" in row]
+    if gridded:
+        lines += [
+            "",
+            "On the robustness grid's cells of each task (`fin-env robustness`, paired episodes per cell, verdicts of "
+            "`agents.acceptance` against the controller), per training seed: cells passed (strictly better).",
+            "",
+            "| env | cells | " + " | ".join(f"seed {seed}" for seed in seeds) + " |",
+            "|---|---|" + "---|" * len(seeds),
+        ]
+        for row in gridded:
+            g = row["grid"]
+            per_seed = [f"{p} ({b})" for p, b in zip(g["cells_passed"], g["strictly_better"], strict=True)]
+            lines.append(f"| `{row['env']}` | {g['cells']} | " + " | ".join(per_seed) + " |")
     lines += ["", f"![learning curves]({figure.name})", ""]
     return "\n".join(lines)

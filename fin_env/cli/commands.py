@@ -450,6 +450,10 @@ def cmd_reference_table(args: argparse.Namespace) -> int:
         conf_file=args.conf_file,
         progress=args.progress,
         eval_freq=args.eval_freq,
+        grid=args.grid,
+        grid_config=args.grid_config,
+        grid_episodes=args.grid_episodes,
+        jobs=args.jobs,
     )
     emit(args, result, f"{args.algo} reference table: {result['table']}")
     return 0

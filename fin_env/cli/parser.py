@@ -208,6 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="docs/reference", metavar="DIR", help="output folder (default docs/reference)")
     p.add_argument("-P", "--progress", action="store_true", help="show SB3's progress bar while training")
     p.add_argument("--eval-freq", type=int, default=10_000, help="learning-curve points every N steps (10 000)")
+    p.add_argument("--grid", action="store_true", help="also fly each seed's model on the task's robustness grid cells")
+    p.add_argument("--grid-config", default=None, help="robustness grid YAML (default configs/robustness.yaml)")
+    p.add_argument("--grid-episodes", type=int, default=None, help="episodes per grid cell (default: the grid's)")
+    p.add_argument("--jobs", type=int, default=1, help="grid cells in parallel (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["tune"]
     p.add_argument("--algo", default="ppo", choices=["ppo"], help="RL algorithm (the search space is PPO's)")

@@ -55,3 +55,29 @@ def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsy
     conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": {**entry, "gamma": 0.9}}))  # another recipe: not reused
     assert main([*argv[:5], *argv[6:]]) == 0  # seed 0 only
     assert sorted(p.name for p in (tmp_path / "logs" / "ppo").iterdir()) == [*runs, "FinUUV-Climb-v0_3"]
+
+
+def test_reference_table_grid_gives_each_seed_s_verdict(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--grid``: each seed's model on the task's grid cells against the controller, its verdict in the table."""
+    conf = tmp_path / "ppo.yml"
+    entry = {"n_envs": 2, "n_timesteps": 128, "normalize": True, "n_steps": 64, "batch_size": 64}
+    conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": entry}))
+    grid = tmp_path / "grid.yaml"
+    sweep = {"name": "left_fin_efficiency", "description": "left-fin thrust efficiency", "parameter": "efficiency"}
+    sweep |= {"item": {"kind": "fin_efficiency", "fin": "left"}, "severities": [1.0, 0.4]}
+    grid.write_text(yaml.safe_dump({"policies": ["membership"], "tasks": ["FinUUV-Climb-v0"], "degradations": [sweep]}))
+    argv = ["reference-table", "--env", "FinUUV-Climb-v0", "--seeds", "0", "1", "-conf", str(conf), "--grid"]
+    argv += ["--grid-config", str(grid), "--grid-episodes", "2", "-f", str(tmp_path / "logs"), "--out"]
+    argv += [str(tmp_path / "ref"), "--episodes", "1", "--eval-freq", "64", "--json"]
+    assert main(argv) == 0
+    (row,) = json.loads(capsys.readouterr().out)["rows"]
+    verdict = row["grid"]
+    assert verdict["cells"] == 2 and verdict["episodes_per_cell"] == 2
+    assert len(verdict["cells_passed"]) == len(verdict["strictly_better"]) == len(verdict["failing"]) == 2
+    assert all(0 <= n <= 2 for n in verdict["cells_passed"])
+    assert all(passed + len(fails) == 2 for passed, fails in zip(verdict["cells_passed"], verdict["failing"]))
+    report = Path(verdict["report"])
+    assert report.is_file() and report.parent == tmp_path / "logs" / "grid_ppo" / "FinUUV-Climb-v0"
+    table = (tmp_path / "ref" / "reference_ppo.md").read_text()
+    cells = [f"{p} ({b})" for p, b in zip(verdict["cells_passed"], verdict["strictly_better"])]
+    assert f"| `FinUUV-Climb-v0` | 2 | {cells[0]} | {cells[1]} |" in table
