@@ -144,8 +144,11 @@ def run_reference_table(
 
     if not env_ids or not seeds:
         raise ConfigError("reference-table: give at least one --env and one --seeds value")
-    if episodes < 1:
-        raise ConfigError(f"--episodes {episodes}: must be ≥ 1")
+    for flag, value in (("--episodes", episodes), ("--eval-freq", eval_freq), ("--jobs", jobs)):
+        if value < 1:  # checked before any training, not after it
+            raise ConfigError(f"{flag} {value}: must be ≥ 1")
+    if grid_episodes is not None and grid_episodes < 1:
+        raise ConfigError(f"--grid-episodes {grid_episodes}: must be ≥ 1")
     out = Path(out)
     rows: list[dict[str, Any]] = []
     curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}

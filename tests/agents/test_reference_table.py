@@ -19,6 +19,20 @@ def test_t_interval_is_students() -> None:
     assert np.isnan(t_interval([5.0])[1])
 
 
+@pytest.mark.parametrize(
+    ("flag", "value"), [("--episodes", "0"), ("--eval-freq", "0"), ("--jobs", "0"), ("--grid-episodes", "-1")]
+)
+def test_reference_table_refuses_a_bad_count_before_training(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, value: str
+) -> None:
+    conf = tmp_path / "ppo.yml"  # a tiny budget, should a check be missing
+    conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": {"n_envs": 2, "n_timesteps": 64, "n_steps": 32}}))
+    argv = ["reference-table", "--env", "FinUUV-Climb-v0", "-conf", str(conf), "-f", str(tmp_path / "logs")]
+    assert main([*argv, "--out", str(tmp_path / "ref"), "--grid", flag, value]) == 2
+    assert f"{flag} {value}: must be ≥ 1" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()  # nothing trained
+
+
 def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     conf = tmp_path / "ppo.yml"
     entry = {"n_envs": 2, "n_timesteps": 128, "normalize": True, "n_steps": 64, "batch_size": 64}
