@@ -56,6 +56,8 @@ def load_trained_policy(name: str) -> Any:
     residual = path.with_name(f"{path.stem}_residual.yml")
     if not residual.is_file():
         residual = path.with_name("residual.yml")
+    if not residual.is_file() and path.parent.name == "checkpoints":  # a run's checkpoint: the run's residual.yml
+        residual = path.parent.parent / "residual.yml"
     if residual.is_file():
         from agents.residual import Residual, ResidualPolicy
         from fin_env.envs import default_vehicle

@@ -64,6 +64,10 @@ def test_train_2048_steps_writes_the_zoo_layout(
     best = load_trained_policy(str(run / "best_model.zip"))  # evaluated on the statistics it was saved with
     assert isinstance(best, ResidualPolicy)  # the shipped recipe learns a residual on the controller
     np.testing.assert_array_equal(best.model.vec_normalize.obs_rms.mean, best_stats.obs_rms.mean)
+    checkpoint = load_trained_policy(str(run / "checkpoints" / "rl_model_1024_steps.zip"))
+    assert isinstance(checkpoint, ResidualPolicy)  # a checkpoint flies as the residual it was trained as
+    with (run / "checkpoints" / "rl_model_vecnormalize_1024_steps.pkl").open("rb") as handle:
+        np.testing.assert_array_equal(checkpoint.model.vec_normalize.obs_rms.mean, pickle.load(handle).obs_rms.mean)
     evaluations = np.load(run / "evaluations.npz")
     assert list(evaluations["timesteps"]) == list(range(1024, result["timesteps"] + 1, 1024))
     config = yaml.safe_load((run / "config.yml").read_text())
