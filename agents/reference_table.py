@@ -6,8 +6,11 @@ same seed, budget and hyperparameters (its ``config.yml`` equal to the recipe's 
 ``logs/<algo>/`` (so an interrupted table resumes, and a run of an older recipe is trained again), else trained.
 Each final model then flies the same seeded nominal evaluation episodes (seeds from 10 000 000, never a training
 seed), and the table gives, per task and algorithm, steps, wall time, final return, success and the mean absolute
-heading and speed errors, as mean and 95 % Student-t interval over the training seeds, with learning curves (the
-runs' ``evaluations.npz``: mean and 95 % band over the seeds) as PNG. The paper's controller (``membership``) flies
+heading and speed errors, as mean and 95 % Student-t interval over the training seeds, with learning curves (mean
+and 95 % band over the seeds) as PNG: the runs' own ``evaluations.npz``, or with ``curves="checkpoints"`` every
+``curve_every`` steps' checkpoint flown on the same seeded nominal episodes (runs trained before
+``SameEpisodesEvalCallback`` met a new draw of episodes at every evaluation, so their ``evaluations.npz`` is noise;
+the points are kept in ``<run>/curve_checkpoints.json`` and reused). The paper's controller (``membership``) flies
 the same episodes, one row per task beside the learner's, so the table reads against the hand design.
 
 With ``grid=True`` every seed's model also flies the task's cells of the robustness grid (``fin-env robustness``,
@@ -31,7 +34,9 @@ import yaml
 
 from fin_env.config import ConfigError
 
-__all__ = ["EVAL_SEED", "find_run", "run_reference_table", "t_interval"]
+__all__ = ["CURVES", "EVAL_SEED", "checkpoint_curve", "find_run", "run_reference_table", "t_interval"]
+
+CURVES = ("evaluations", "checkpoints")  # where a learning curve's points come from
 
 EVAL_SEED = 10_000_000  # the robustness grid's first evaluation seed
 COLUMNS = (
@@ -90,7 +95,47 @@ def _learning_curve(run: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(data["timesteps"], dtype=float), np.asarray(data["results"], dtype=float).mean(axis=1)
 
 
-def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], algo: str, path: Path) -> Path:
+def _checkpoints(run: Path, every: int) -> list[tuple[int, Path]]:
+    """(steps, path) of the run's checkpoints at multiples of ``every`` steps, in order; none is an error."""
+    found = []
+    for path in (run / "checkpoints").glob("rl_model_*_steps.zip"):
+        match = re.fullmatch(r"rl_model_(\d+)_steps\.zip", path.name)
+        if match is not None and int(match.group(1)) % every == 0:
+            found.append((int(match.group(1)), path))
+    if not found:
+        raise ConfigError(f"{run}: --curves checkpoints needs a checkpoint at a multiple of {every} steps, none found")
+    return sorted(found)
+
+
+def checkpoint_curve(
+    run: Path, env_id: str, every: int, episodes: int, seed: int = EVAL_SEED, progress: Any = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, mean return): the run's checkpoints at multiples of ``every`` steps on the same nominal episodes.
+
+    Each checkpoint (``checkpoints/rl_model_<n>_steps.zip``, with its VecNormalize statistics and the run's residual)
+    flies ``episodes`` deterministic episodes from ``seed``; the points are written to ``curve_checkpoints.json``
+    as they are measured and reused by a later call with the same ``every``, ``episodes`` and ``seed``.
+    ``progress``: a tqdm bar, advanced once per checkpoint.
+    """
+    from agents.evaluation import evaluate
+    from fin_env.trajectory import atomic_write_text
+
+    found = _checkpoints(run, every)
+    key = {"every": every, "episodes": episodes, "seed": seed}
+    cache = run / "curve_checkpoints.json"
+    stored = json.loads(cache.read_text()) if cache.is_file() else {}
+    points = {int(n): float(v) for n, v in stored.get("points", {}).items()} if stored.get("key") == key else {}
+    for steps, path in found:
+        if steps not in points:
+            points[steps] = float(evaluate(str(path), env_id, episodes=episodes, seed=seed)["mean_reward"])
+            atomic_write_text(cache, json.dumps({"key": key, "points": points}, indent=1) + "\n")
+        if progress is not None:
+            progress.update(1)
+    order = sorted(n for n, _ in found)
+    return np.array(order, dtype=float), np.array([points[n] for n in order])
+
+
+def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], algo: str, path: Path, source: str) -> Path:
     from fin_env.rendering import plt, save_figure
 
     fig, axes = plt.subplots(1, len(curves), figsize=(4.0 * len(curves), 3.2), squeeze=False)
@@ -110,7 +155,7 @@ def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], algo: str, pat
         ax.set_ylabel("evaluation return")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"{algo.upper()} learning curves (EvalCallback, deterministic policy)")
+    fig.suptitle(f"{algo.upper()} learning curves ({source}, deterministic policy)")
     fig.tight_layout()
     return save_figure(fig, path)
 
@@ -130,8 +175,14 @@ def run_reference_table(
     grid_config: str | Path | None = None,
     grid_episodes: int | None = None,
     jobs: int = 1,
+    curves: str = "evaluations",
+    curve_every: int = 50_000,
+    curve_episodes: int = 10,
 ) -> dict[str, Any]:
     """Train (or reuse) every env × seed, evaluate the final models, write the table, JSON and learning curves.
+
+    ``curves``: ``"evaluations"`` (each run's ``evaluations.npz``) or ``"checkpoints"`` (``checkpoint_curve``: the
+    checkpoints every ``curve_every`` steps, each on ``curve_episodes`` nominal episodes from ``EVAL_SEED``).
 
     Returns:
         ``{"algo", "seeds", "episodes", "rows": [per env: env, runs and for each column its mean, ci_low, ci_high,
@@ -144,18 +195,22 @@ def run_reference_table(
 
     if not env_ids or not seeds:
         raise ConfigError("reference-table: give at least one --env and one --seeds value")
-    for flag, value in (("--episodes", episodes), ("--eval-freq", eval_freq), ("--jobs", jobs)):
+    if curves not in CURVES:
+        raise ConfigError(f"--curves {curves!r}: must be one of {list(CURVES)}")
+    counts = {"--episodes": episodes, "--eval-freq": eval_freq, "--jobs": jobs}
+    counts |= {"--curve-every": curve_every, "--curve-episodes": curve_episodes}
+    for flag, value in counts.items():
         if value < 1:  # checked before any training, not after it
             raise ConfigError(f"{flag} {value}: must be ≥ 1")
     if grid_episodes is not None and grid_episodes < 1:
         raise ConfigError(f"--grid-episodes {grid_episodes}: must be ≥ 1")
     out = Path(out)
     rows: list[dict[str, Any]] = []
-    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    runs: dict[str, list[Path]] = {}
     for env_id in env_ids:
         params = load_hyperparams(algo, env_id, conf_file)
         budget = int(n_timesteps if n_timesteps is not None else params.n_timesteps)
-        per_seed, curves[env_id], models = [], [], []
+        per_seed, runs[env_id], models = [], [], []
         for seed in seeds:
             run = find_run(Path(log_folder), algo, env_id, seed, budget, params.model_dump())
             if run is None:
@@ -168,13 +223,14 @@ def run_reference_table(
                     conf_file=conf_file,
                     progress=progress,
                     eval_freq=eval_freq,
+                    save_freq=eval_freq,  # a checkpoint at every learning-curve point (curves="checkpoints")
                 )
                 run = Path(result.run_dir)
             trained = yaml.safe_load((run / "result.yml").read_text())
             models.append(str(run / f"{env_id}.zip"))
             metrics = evaluate(models[-1], env_id, episodes=episodes, seed=EVAL_SEED)
             per_seed.append({"timesteps": trained["timesteps"], "wall_time_s": trained["wall_time_s"], **metrics})
-            curves[env_id].append(_learning_curve(run))
+            runs[env_id].append(run)
         row: dict[str, Any] = {"env": env_id, "runs": len(per_seed)}
         for key, _, _ in COLUMNS:
             row[key], row[f"{key}_ci_low"], row[f"{key}_ci_high"] = t_interval([s[key] for s in per_seed])
@@ -184,13 +240,47 @@ def run_reference_table(
             grid_out = Path(log_folder) / f"grid_{algo}" / env_id
             row["grid"] = _grid_verdicts(env_id, models, grid_out, grid_config, grid_episodes, jobs)
         rows.append(row)
+    if curves == "checkpoints":
+        points = _checkpoint_curves(runs, curve_every, curve_episodes, jobs)
+        source = f"checkpoints every {curve_every} steps, {curve_episodes} nominal episodes"
+    else:
+        points = {env_id: [_learning_curve(run) for run in env_runs] for env_id, env_runs in runs.items()}
+        source = "EvalCallback"
     out.mkdir(parents=True, exist_ok=True)
-    figure = _plot(curves, algo, out / f"learning_curves_{algo}.png")
+    figure = _plot(points, algo, out / f"learning_curves_{algo}.png", source)
     table = out / f"reference_{algo}.md"
-    atomic_write_text(table, _markdown(algo, rows, seeds, episodes, figure))
-    summary = {"algo": algo, "seeds": list(seeds), "episodes": episodes, "rows": rows}
+    atomic_write_text(table, _markdown(algo, rows, seeds, episodes, figure, source))
+    summary = {"algo": algo, "seeds": list(seeds), "episodes": episodes, "curves": curves, "rows": rows}
+    if curves == "checkpoints":
+        summary.update(curve_every=curve_every, curve_episodes=curve_episodes)
     atomic_write_text(out / f"reference_{algo}.json", json.dumps(summary, indent=2) + "\n")
     return {**summary, "table": str(table), "json": str(out / f"reference_{algo}.json"), "figure": str(figure)}
+
+
+def _checkpoint_curves(
+    runs: dict[str, list[Path]], every: int, episodes: int, jobs: int
+) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
+    """``checkpoint_curve`` of every run, one bar over the checkpoints; ``jobs`` > 1: runs in worker processes."""
+    import sys
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    work = [(env_id, run) for env_id, env_runs in runs.items() for run in env_runs]
+    total = sum(len(_checkpoints(run, every)) for _, run in work)  # every run has its checkpoints before any flies
+    points: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {env_id: [] for env_id in runs}
+    if jobs == 1:
+        bar = tqdm(total=total, desc="checkpoint curves", unit="checkpoint", file=sys.stderr, disable=None)
+        for env_id, run in work:
+            points[env_id].append(checkpoint_curve(run, env_id, every, episodes, progress=bar))
+        bar.close()
+        return points
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(checkpoint_curve, run, env_id, every, episodes) for env_id, run in work]
+        bar = tqdm(futures, desc="checkpoint curves", unit="run", file=sys.stderr, disable=None)
+        for (env_id, _), future in zip(work, bar, strict=True):
+            points[env_id].append(future.result())
+    return points
 
 
 def _grid_verdicts(
@@ -212,7 +302,9 @@ def _grid_verdicts(
     }
 
 
-def _markdown(algo: str, rows: list[dict[str, Any]], seeds: Sequence[int], episodes: int, figure: Path) -> str:
+def _markdown(
+    algo: str, rows: list[dict[str, Any]], seeds: Sequence[int], episodes: int, figure: Path, source: str
+) -> str:
     def cell(row: dict[str, Any], key: str, fmt: str) -> str:
         mean, low, high = row[key], row[f"{key}_ci_low"], row[f"{key}_ci_high"]
         return f"{mean:{fmt}}" if math.isnan(low) else f"{mean:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
@@ -251,5 +343,6 @@ def _markdown(algo: str, rows: list[dict[str, Any]], seeds: Sequence[int], episo
             g = row["grid"]
             per_seed = [f"{p} ({b})" for p, b in zip(g["cells_passed"], g["strictly_better"], strict=True)]
             lines.append(f"| `{row['env']}` | {g['cells']} | " + " | ".join(per_seed) + " |")
-    lines += ["", f"![learning curves]({figure.name})", ""]
+    lines += ["", f"Learning curves: mean return and 95 % band over the seeds ({source}).", ""]
+    lines += [f"![learning curves]({figure.name})", ""]
     return "\n".join(lines)

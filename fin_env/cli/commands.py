@@ -454,6 +454,9 @@ def cmd_reference_table(args: argparse.Namespace) -> int:
         grid_config=args.grid_config,
         grid_episodes=args.grid_episodes,
         jobs=args.jobs,
+        curves=args.curves,
+        curve_every=args.curve_every,
+        curve_episodes=args.curve_episodes,
     )
     emit(args, result, f"{args.algo} reference table: {result['table']}")
     return 0

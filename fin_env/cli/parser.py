@@ -211,7 +211,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", action="store_true", help="also fly each seed's model on the task's robustness grid cells")
     p.add_argument("--grid-config", default=None, help="robustness grid YAML (default configs/robustness.yaml)")
     p.add_argument("--grid-episodes", type=int, default=None, help="episodes per grid cell (default: the grid's)")
-    p.add_argument("--jobs", type=int, default=1, help="grid cells in parallel (default 1)")
+    p.add_argument("--jobs", type=int, default=1, help="grid cells (and checkpoint curves) in parallel (default 1)")
+    p.add_argument(
+        "--curves",
+        default="evaluations",
+        choices=["evaluations", "checkpoints"],
+        help="learning curves from each run's evaluations.npz, or its checkpoints on the same nominal episodes",
+    )
+    p.add_argument("--curve-every", type=int, default=50_000, help="--curves checkpoints: every N steps (50 000)")
+    p.add_argument("--curve-episodes", type=int, default=10, help="--curves checkpoints: episodes per point (10)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["tune"]
     p.add_argument("--algo", default="ppo", choices=["ppo"], help="RL algorithm (the search space is PPO's)")

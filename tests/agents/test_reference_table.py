@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from agents.reference_table import find_run, t_interval
+from agents.evaluation import evaluate
+from agents.reference_table import EVAL_SEED, checkpoint_curve, find_run, t_interval
 from fin_env.cli import main
 
 
@@ -20,7 +21,8 @@ def test_t_interval_is_students() -> None:
 
 
 @pytest.mark.parametrize(
-    ("flag", "value"), [("--episodes", "0"), ("--eval-freq", "0"), ("--jobs", "0"), ("--grid-episodes", "-1")]
+    ("flag", "value"),
+    [("--episodes", "0"), ("--eval-freq", "0"), ("--jobs", "0"), ("--grid-episodes", "-1"), ("--curve-every", "0")],
 )
 def test_reference_table_refuses_a_bad_count_before_training(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, value: str
@@ -66,6 +68,19 @@ def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsy
     assert main(argv) == 0  # finished runs are reused, not trained again
     assert json.loads(capsys.readouterr().out)["rows"] == result["rows"]
     assert sorted(p.name for p in (tmp_path / "logs" / "ppo").iterdir()) == runs
+    # learning curves from the checkpoints (one at every --eval-freq point), each on the same nominal episodes
+    assert main([*argv, "--curves", "checkpoints", "--curve-every", "64", "--curve-episodes", "1"]) == 0
+    curved = json.loads(capsys.readouterr().out)
+    assert curved["curves"] == "checkpoints" and curved["rows"] == result["rows"]  # the table itself is unchanged
+    first = tmp_path / "logs/ppo/FinUUV-Climb-v0_1"
+    stored = json.loads((first / "curve_checkpoints.json").read_text())
+    assert stored["key"] == {"every": 64, "episodes": 1, "seed": EVAL_SEED}
+    assert sorted(stored["points"]) == ["128", "64"]
+    flown = evaluate(str(first / "checkpoints/rl_model_128_steps.zip"), "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED)
+    assert stored["points"]["128"] == flown["mean_reward"]
+    steps, returns = checkpoint_curve(first, "FinUUV-Climb-v0", 128, 1)  # a point already stored is not flown again
+    assert list(steps) == [128.0] and list(returns) == [flown["mean_reward"]]
+    assert "checkpoints every 64 steps, 1 nominal episodes" in Path(curved["table"]).read_text()
     conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": {**entry, "gamma": 0.9}}))  # another recipe: not reused
     assert main([*argv[:5], *argv[6:]]) == 0  # seed 0 only
     assert sorted(p.name for p in (tmp_path / "logs" / "ppo").iterdir()) == [*runs, "FinUUV-Climb-v0_3"]
