@@ -135,7 +135,14 @@ def checkpoint_curve(
     return np.array(order, dtype=float), np.array([points[n] for n in order])
 
 
-def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], algo: str, path: Path, source: str) -> Path:
+def _plot(
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]],
+    algo: str,
+    path: Path,
+    source: str,
+    controller: dict[str, float] | None = None,
+) -> Path:
+    """Mean and 95 % band over the seeds per task; ``controller``: its return on the same episodes, dashed."""
     from fin_env.rendering import plt, save_figure
 
     fig, axes = plt.subplots(1, len(curves), figsize=(4.0 * len(curves), 3.2), squeeze=False)
@@ -150,6 +157,8 @@ def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], algo: str, pat
             ax.fill_between(
                 steps, [b[1] for b in bands], [b[2] for b in bands], color="C0", alpha=0.25, label="95 % CI"
             )
+        if controller is not None:
+            ax.axhline(controller[env_id], color="k", ls="--", lw=1.0, label="controller (membership)")
         ax.set_title(env_id, fontsize=10)
         ax.set_xlabel("timesteps")
         ax.set_ylabel("evaluation return")
@@ -243,16 +252,20 @@ def run_reference_table(
     if curves == "checkpoints":
         points = _checkpoint_curves(runs, curve_every, curve_episodes, jobs)
         source = f"checkpoints every {curve_every} steps, {curve_episodes} nominal episodes"
+        hand: dict[str, float] | None = {  # the controller on the curves' episodes, for the dashed line
+            env_id: evaluate("membership", env_id, episodes=curve_episodes, seed=EVAL_SEED)["mean_reward"]
+            for env_id in runs
+        }
     else:
         points = {env_id: [_learning_curve(run) for run in env_runs] for env_id, env_runs in runs.items()}
-        source = "EvalCallback"
+        source, hand = "EvalCallback", None  # the training faults' episodes: no controller line to compare
     out.mkdir(parents=True, exist_ok=True)
-    figure = _plot(points, algo, out / f"learning_curves_{algo}.png", source)
+    figure = _plot(points, algo, out / f"learning_curves_{algo}.png", source, hand)
     table = out / f"reference_{algo}.md"
     atomic_write_text(table, _markdown(algo, rows, seeds, episodes, figure, source))
     summary = {"algo": algo, "seeds": list(seeds), "episodes": episodes, "curves": curves, "rows": rows}
     if curves == "checkpoints":
-        summary.update(curve_every=curve_every, curve_episodes=curve_episodes)
+        summary.update(curve_every=curve_every, curve_episodes=curve_episodes, curve_controller=hand)
     atomic_write_text(out / f"reference_{algo}.json", json.dumps(summary, indent=2) + "\n")
     return {**summary, "table": str(table), "json": str(out / f"reference_{algo}.json"), "figure": str(figure)}
 

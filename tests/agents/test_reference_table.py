@@ -81,6 +81,8 @@ def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsy
     steps, returns = checkpoint_curve(first, "FinUUV-Climb-v0", 128, 1)  # a point already stored is not flown again
     assert list(steps) == [128.0] and list(returns) == [flown["mean_reward"]]
     assert "checkpoints every 64 steps, 1 nominal episodes" in Path(curved["table"]).read_text()
+    hand = evaluate("membership", "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED)["mean_reward"]
+    assert curved["curve_controller"] == {"FinUUV-Climb-v0": hand}  # the dashed line: the same episodes
     conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": {**entry, "gamma": 0.9}}))  # another recipe: not reused
     assert main([*argv[:5], *argv[6:]]) == 0  # seed 0 only
     assert sorted(p.name for p in (tmp_path / "logs" / "ppo").iterdir()) == [*runs, "FinUUV-Climb-v0_3"]
