@@ -273,27 +273,28 @@ def run_reference_table(
 def _checkpoint_curves(
     runs: dict[str, list[Path]], every: int, episodes: int, jobs: int
 ) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
-    """``checkpoint_curve`` of every run, one bar over the checkpoints; ``jobs`` > 1: runs in worker processes."""
+    """``checkpoint_curve`` of every run, one bar over the runs; ``jobs`` > 1: in worker processes (never forked)."""
     import sys
-    from concurrent.futures import ProcessPoolExecutor
 
     from tqdm import tqdm
 
-    work = [(env_id, run) for env_id, env_runs in runs.items() for run in env_runs]
-    total = sum(len(_checkpoints(run, every)) for _, run in work)  # every run has its checkpoints before any flies
-    points: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {env_id: [] for env_id in runs}
-    if jobs == 1:
-        bar = tqdm(total=total, desc="checkpoint curves", unit="checkpoint", file=sys.stderr, disable=None)
-        for env_id, run in work:
-            points[env_id].append(checkpoint_curve(run, env_id, every, episodes, progress=bar))
-        bar.close()
-        return points
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(checkpoint_curve, run, env_id, every, episodes) for env_id, run in work]
-        bar = tqdm(futures, desc="checkpoint curves", unit="run", file=sys.stderr, disable=None)
-        for (env_id, _), future in zip(work, bar, strict=True):
-            points[env_id].append(future.result())
-    return points
+    from agents.robustness import map_local
+
+    work = [(env_id, k, run, every, episodes) for env_id, env_runs in runs.items() for k, run in enumerate(env_runs)]
+    for _, _, run, _, _ in work:  # every run has its checkpoints before any flies
+        _checkpoints(run, every)
+    found: dict[tuple[str, int], tuple[np.ndarray, np.ndarray]] = {}
+    bar = tqdm(total=len(work), desc="checkpoint curves", unit="run", file=sys.stderr, disable=None)
+    for env_id, k, curve in map_local(work, jobs, _curve_job):
+        found[env_id, k] = curve
+        bar.update(1)
+    bar.close()
+    return {env_id: [found[env_id, k] for k in range(len(env_runs))] for env_id, env_runs in runs.items()}
+
+
+def _curve_job(job: tuple[str, int, Path, int, int]) -> tuple[str, int, tuple[np.ndarray, np.ndarray]]:
+    env_id, k, run, every, episodes = job
+    return env_id, k, checkpoint_curve(run, env_id, every, episodes)
 
 
 def _grid_verdicts(

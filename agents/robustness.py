@@ -76,6 +76,7 @@ __all__ = [
     "check_policies",
     "evaluation_seeds",
     "load_robustness_config",
+    "map_local",
     "resolve_policy_name",
     "rows_to_csv",
     "run_episode",
@@ -98,7 +99,7 @@ CellMapper = Callable[[Sequence[_CellJob]], Iterator[CellResult]]
 """A backend: runs ``_run_cell`` over the jobs (in any order, any batching) and yields each result once."""
 
 
-def _map_local(job_list: Sequence[Any], jobs: int, run: Callable[[Any], Any] = _run_cell) -> Iterator[Any]:
+def map_local(job_list: Sequence[Any], jobs: int, run: Callable[[Any], Any] = _run_cell) -> Iterator[Any]:
     """The local backend: ``run`` of each job in this process (``jobs = 1``) or in a pool of worker processes.
 
     If the caller stops early (an exception, Ctrl-C, ``SIGTERM`` through the CLI, or closing this generator), the
@@ -140,7 +141,7 @@ def _cell_mapper(backend: str | CellMapper, jobs: int, address: str | None) -> C
     if backend == "local":
         if address is not None:
             raise ConfigError(f"--address {address!r}: only used with --backend ray")
-        return lambda job_list: _map_local(job_list, jobs)
+        return lambda job_list: map_local(job_list, jobs)
     if backend == "ray":
         from agents.ray_backend import RayBackend
 

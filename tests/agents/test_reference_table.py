@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from agents.evaluation import evaluate
-from agents.reference_table import EVAL_SEED, checkpoint_curve, find_run, t_interval
+from agents.reference_table import EVAL_SEED, find_run, t_interval
 from fin_env.cli import main
 
 
@@ -72,15 +72,16 @@ def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsy
     assert main([*argv, "--curves", "checkpoints", "--curve-every", "64", "--curve-episodes", "1"]) == 0
     curved = json.loads(capsys.readouterr().out)
     assert curved["curves"] == "checkpoints" and curved["rows"] == result["rows"]  # the table itself is unchanged
+    assert "checkpoints every 64 steps, 1 nominal episodes" in Path(curved["table"]).read_text()
     first = tmp_path / "logs/ppo/FinUUV-Climb-v0_1"
     stored = json.loads((first / "curve_checkpoints.json").read_text())
     assert stored["key"] == {"every": 64, "episodes": 1, "seed": EVAL_SEED}
     assert sorted(stored["points"]) == ["128", "64"]
     flown = evaluate(str(first / "checkpoints/rl_model_128_steps.zip"), "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED)
     assert stored["points"]["128"] == flown["mean_reward"]
-    steps, returns = checkpoint_curve(first, "FinUUV-Climb-v0", 128, 1)  # a point already stored is not flown again
-    assert list(steps) == [128.0] and list(returns) == [flown["mean_reward"]]
-    assert "checkpoints every 64 steps, 1 nominal episodes" in Path(curved["table"]).read_text()
+    assert main([*argv, "--curves", "checkpoints", "--curve-every", "128", "--curve-episodes", "1", "--jobs", "2"]) == 0
+    assert json.loads(capsys.readouterr().out)["curve_every"] == 128  # in worker processes, the same point
+    assert json.loads((first / "curve_checkpoints.json").read_text())["points"] == {"128": flown["mean_reward"]}
     hand = evaluate("membership", "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED)["mean_reward"]
     assert curved["curve_controller"] == {"FinUUV-Climb-v0": hand}  # the dashed line: the same episodes
     conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": {**entry, "gamma": 0.9}}))  # another recipe: not reused

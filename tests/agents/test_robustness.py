@@ -484,10 +484,10 @@ def test_robustness_records_every_episode_and_each_replays(tmp_path: Path, capsy
 
 _POOL_SCRIPT = """
 import os, time
-from agents.robustness import _map_local
+from agents.robustness import map_local
 from fin_env.cli import terminate_unwinds
 with terminate_unwinds():
-    for _ in _map_local([120.0, 120.0, 120.0], 2, run=time.sleep):
+    for _ in map_local([120.0, 120.0, 120.0], 2, run=time.sleep):
         pass
 """
 
