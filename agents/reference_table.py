@@ -108,14 +108,13 @@ def _checkpoints(run: Path, every: int) -> list[tuple[int, Path]]:
 
 
 def checkpoint_curve(
-    run: Path, env_id: str, every: int, episodes: int, seed: int = EVAL_SEED, progress: Any = None
+    run: Path, env_id: str, every: int, episodes: int, seed: int = EVAL_SEED
 ) -> tuple[np.ndarray, np.ndarray]:
     """(steps, mean return): the run's checkpoints at multiples of ``every`` steps on the same nominal episodes.
 
     Each checkpoint (``checkpoints/rl_model_<n>_steps.zip``, with its VecNormalize statistics and the run's residual)
     flies ``episodes`` deterministic episodes from ``seed``; the points are written to ``curve_checkpoints.json``
     as they are measured and reused by a later call with the same ``every``, ``episodes`` and ``seed``.
-    ``progress``: a tqdm bar, advanced once per checkpoint.
     """
     from agents.evaluation import evaluate
     from fin_env.trajectory import atomic_write_text
@@ -129,8 +128,6 @@ def checkpoint_curve(
         if steps not in points:
             points[steps] = float(evaluate(str(path), env_id, episodes=episodes, seed=seed)["mean_reward"])
             atomic_write_text(cache, json.dumps({"key": key, "points": points}, indent=1) + "\n")
-        if progress is not None:
-            progress.update(1)
     order = sorted(n for n, _ in found)
     return np.array(order, dtype=float), np.array([points[n] for n in order])
 
@@ -162,6 +159,7 @@ def _plot(
         ax.set_title(env_id, fontsize=10)
         ax.set_xlabel("timesteps")
         ax.set_ylabel("evaluation return")
+        ax.ticklabel_format(axis="y", useOffset=False)  # flat curves (a dead zone) read as returns, not offsets
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"{algo.upper()} learning curves ({source}, deterministic policy)")
