@@ -115,9 +115,12 @@ def test_resume_after_a_killed_run(tmp_path: Path) -> None:
     # a checkpoint evaluates on its own VecNormalize statistics (the run's vecnormalize.pkl does not exist yet)
     with stats[saved[-1]].open("rb") as handle:
         expected = pickle.load(handle)
+    from agents.residual import ResidualPolicy
+
     checkpoint_model = load_trained_policy(str(saved[-1]))
-    assert checkpoint_model.vec_normalize is not None
-    np.testing.assert_array_equal(checkpoint_model.vec_normalize.obs_rms.mean, expected.obs_rms.mean)
+    assert isinstance(checkpoint_model, ResidualPolicy)  # the run's residual.yml, beside checkpoints/
+    assert checkpoint_model.model.vec_normalize is not None
+    np.testing.assert_array_equal(checkpoint_model.model.vec_normalize.obs_rms.mean, expected.obs_rms.mean)
     out = subprocess.run(
         [
             *argv[:8],
