@@ -34,7 +34,15 @@ import yaml
 
 from fin_env.config import ConfigError
 
-__all__ = ["CURVES", "EVAL_SEED", "checkpoint_curve", "find_run", "run_reference_table", "t_interval"]
+__all__ = [
+    "CURVES",
+    "EVAL_SEED",
+    "checkpoint_curve",
+    "find_run",
+    "run_reference_table",
+    "t_interval",
+    "training_faults",
+]
 
 CURVES = ("evaluations", "checkpoints")  # where a learning curve's points come from
 
@@ -107,26 +115,39 @@ def _checkpoints(run: Path, every: int) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
+def training_faults(run: Path, env_id: str) -> list[Any]:
+    """The degradation distribution the run trained on (its ``config.yml``'s ``env_kwargs.degradation``)."""
+    entry = (yaml.safe_load((run / "config.yml").read_text()) or {}).get(env_id) or {}
+    faults = (entry.get("env_kwargs") or {}).get("degradation")
+    if not faults:
+        raise ConfigError(f"{run}: --curve-faults needs the run's training faults, and its config.yml names none")
+    return list(faults)
+
+
 def checkpoint_curve(
-    run: Path, env_id: str, every: int, episodes: int, seed: int = EVAL_SEED
+    run: Path, env_id: str, every: int, episodes: int, seed: int = EVAL_SEED, faults: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(steps, mean return): the run's checkpoints at multiples of ``every`` steps on the same nominal episodes.
+    """(steps, mean return): the run's checkpoints at multiples of ``every`` steps on the same seeded episodes.
 
     Each checkpoint (``checkpoints/rl_model_<n>_steps.zip``, with its VecNormalize statistics and the run's residual)
-    flies ``episodes`` deterministic episodes from ``seed``; the points are written to ``curve_checkpoints.json``
-    as they are measured and reused by a later call with the same ``every``, ``episodes`` and ``seed``.
+    flies ``episodes`` deterministic episodes from ``seed``: nominal ones, or with ``faults`` episodes drawn from the
+    run's training faults (``training_faults``; the same draw for every checkpoint, the episode seed fixes it). The
+    points are written to ``curve_checkpoints.json`` (``curve_checkpoints_faults.json``) as they are measured and
+    reused by a later call with the same ``every``, ``episodes`` and ``seed``.
     """
     from agents.evaluation import evaluate
     from fin_env.trajectory import atomic_write_text
 
     found = _checkpoints(run, every)
     key = {"every": every, "episodes": episodes, "seed": seed}
-    cache = run / "curve_checkpoints.json"
+    cache = run / ("curve_checkpoints_faults.json" if faults else "curve_checkpoints.json")
+    degradation = training_faults(run, env_id) if faults else None
     stored = json.loads(cache.read_text()) if cache.is_file() else {}
     points = {int(n): float(v) for n, v in stored.get("points", {}).items()} if stored.get("key") == key else {}
     for steps, path in found:
         if steps not in points:
-            points[steps] = float(evaluate(str(path), env_id, episodes=episodes, seed=seed)["mean_reward"])
+            flown = evaluate(str(path), env_id, episodes=episodes, seed=seed, degradation=degradation)
+            points[steps] = float(flown["mean_reward"])
             atomic_write_text(cache, json.dumps({"key": key, "points": points}, indent=1) + "\n")
     order = sorted(n for n, _ in found)
     return np.array(order, dtype=float), np.array([points[n] for n in order])
@@ -185,11 +206,13 @@ def run_reference_table(
     curves: str = "evaluations",
     curve_every: int = 50_000,
     curve_episodes: int = 10,
+    curve_faults: bool = False,
 ) -> dict[str, Any]:
     """Train (or reuse) every env × seed, evaluate the final models, write the table, JSON and learning curves.
 
     ``curves``: ``"evaluations"`` (each run's ``evaluations.npz``) or ``"checkpoints"`` (``checkpoint_curve``: the
-    checkpoints every ``curve_every`` steps, each on ``curve_episodes`` nominal episodes from ``EVAL_SEED``).
+    checkpoints every ``curve_every`` steps, each on ``curve_episodes`` episodes from ``EVAL_SEED``: nominal, or with
+    ``curve_faults`` drawn from the run's training faults).
 
     Returns:
         ``{"algo", "seeds", "episodes", "rows": [per env: env, runs and for each column its mean, ci_low, ci_high,
@@ -204,6 +227,8 @@ def run_reference_table(
         raise ConfigError("reference-table: give at least one --env and one --seeds value")
     if curves not in CURVES:
         raise ConfigError(f"--curves {curves!r}: must be one of {list(CURVES)}")
+    if curve_faults and curves != "checkpoints":
+        raise ConfigError("--curve-faults: only with --curves checkpoints")
     counts = {"--episodes": episodes, "--eval-freq": eval_freq, "--jobs": jobs}
     counts |= {"--curve-every": curve_every, "--curve-episodes": curve_episodes}
     for flag, value in counts.items():
@@ -248,11 +273,18 @@ def run_reference_table(
             row["grid"] = _grid_verdicts(env_id, models, grid_out, grid_config, grid_episodes, jobs)
         rows.append(row)
     if curves == "checkpoints":
-        points = _checkpoint_curves(runs, curve_every, curve_episodes, jobs)
-        source = f"checkpoints every {curve_every} steps, {curve_episodes} nominal episodes"
+        points = _checkpoint_curves(runs, curve_every, curve_episodes, jobs, curve_faults)
+        kind = "episodes of the training faults" if curve_faults else "nominal episodes"
+        source = f"checkpoints every {curve_every} steps, {curve_episodes} {kind}"
         hand: dict[str, float] | None = {  # the controller on the curves' episodes, for the dashed line
-            env_id: evaluate("membership", env_id, episodes=curve_episodes, seed=EVAL_SEED)["mean_reward"]
-            for env_id in runs
+            env_id: evaluate(
+                "membership",
+                env_id,
+                episodes=curve_episodes,
+                seed=EVAL_SEED,
+                degradation=training_faults(env_runs[0], env_id) if curve_faults else None,
+            )["mean_reward"]
+            for env_id, env_runs in runs.items()
         }
     else:
         points = {env_id: [_learning_curve(run) for run in env_runs] for env_id, env_runs in runs.items()}
@@ -263,13 +295,14 @@ def run_reference_table(
     atomic_write_text(table, _markdown(algo, rows, seeds, episodes, figure, source))
     summary = {"algo": algo, "seeds": list(seeds), "episodes": episodes, "curves": curves, "rows": rows}
     if curves == "checkpoints":
-        summary.update(curve_every=curve_every, curve_episodes=curve_episodes, curve_controller=hand)
+        summary.update(curve_every=curve_every, curve_episodes=curve_episodes, curve_faults=curve_faults)
+        summary["curve_controller"] = hand
     atomic_write_text(out / f"reference_{algo}.json", json.dumps(summary, indent=2) + "\n")
     return {**summary, "table": str(table), "json": str(out / f"reference_{algo}.json"), "figure": str(figure)}
 
 
 def _checkpoint_curves(
-    runs: dict[str, list[Path]], every: int, episodes: int, jobs: int
+    runs: dict[str, list[Path]], every: int, episodes: int, jobs: int, faults: bool
 ) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
     """``checkpoint_curve`` of every run, one bar over the runs; ``jobs`` > 1: in worker processes (never forked)."""
     import sys
@@ -278,9 +311,13 @@ def _checkpoint_curves(
 
     from agents.robustness import map_local
 
-    work = [(env_id, k, run, every, episodes) for env_id, env_runs in runs.items() for k, run in enumerate(env_runs)]
-    for _, _, run, _, _ in work:  # every run has its checkpoints before any flies
+    work = [
+        (env_id, k, run, every, episodes, faults) for env_id, env_runs in runs.items() for k, run in enumerate(env_runs)
+    ]
+    for env_id, _, run, _, _, _ in work:  # every run has its checkpoints (and faults) before any flies
         _checkpoints(run, every)
+        if faults:
+            training_faults(run, env_id)
     found: dict[tuple[str, int], tuple[np.ndarray, np.ndarray]] = {}
     bar = tqdm(total=len(work), desc="checkpoint curves", unit="run", file=sys.stderr, disable=None)
     for env_id, k, curve in map_local(work, jobs, _curve_job):
@@ -290,9 +327,9 @@ def _checkpoint_curves(
     return {env_id: [found[env_id, k] for k in range(len(env_runs))] for env_id, env_runs in runs.items()}
 
 
-def _curve_job(job: tuple[str, int, Path, int, int]) -> tuple[str, int, tuple[np.ndarray, np.ndarray]]:
-    env_id, k, run, every, episodes = job
-    return env_id, k, checkpoint_curve(run, env_id, every, episodes)
+def _curve_job(job: tuple[str, int, Path, int, int, bool]) -> tuple[str, int, tuple[np.ndarray, np.ndarray]]:
+    env_id, k, run, every, episodes, faults = job
+    return env_id, k, checkpoint_curve(run, env_id, every, episodes, faults=faults)
 
 
 def _grid_verdicts(

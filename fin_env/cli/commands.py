@@ -457,6 +457,7 @@ def cmd_reference_table(args: argparse.Namespace) -> int:
         curves=args.curves,
         curve_every=args.curve_every,
         curve_episodes=args.curve_episodes,
+        curve_faults=args.curve_faults,
     )
     emit(args, result, f"{args.algo} reference table: {result['table']}")
     return 0

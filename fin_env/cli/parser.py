@@ -220,6 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--curve-every", type=int, default=50_000, help="--curves checkpoints: every N steps (50 000)")
     p.add_argument("--curve-episodes", type=int, default=10, help="--curves checkpoints: episodes per point (10)")
+    p.add_argument(
+        "--curve-faults", action="store_true", help="--curves checkpoints: episodes of the runs' training faults"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["tune"]
     p.add_argument("--algo", default="ppo", choices=["ppo"], help="RL algorithm (the search space is PPO's)")

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from agents.evaluation import evaluate
-from agents.reference_table import EVAL_SEED, find_run, t_interval
+from agents.reference_table import EVAL_SEED, find_run, t_interval, training_faults
 from fin_env.cli import main
 
 
@@ -35,9 +35,18 @@ def test_reference_table_refuses_a_bad_count_before_training(
     assert not (tmp_path / "logs").exists()  # nothing trained
 
 
+def test_curve_faults_need_checkpoint_curves(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["reference-table", "--env", "FinUUV-Climb-v0", "-f", str(tmp_path / "logs"), "--curve-faults"]
+    assert main([*argv, "--out", str(tmp_path / "ref")]) == 2
+    assert "--curve-faults: only with --curves checkpoints" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()
+
+
 def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     conf = tmp_path / "ppo.yml"
+    faults = [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.3, "probability": 1.0}]
     entry = {"n_envs": 2, "n_timesteps": 128, "normalize": True, "n_steps": 64, "batch_size": 64}
+    entry["env_kwargs"] = {"degradation": faults}
     conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": entry}))
     argv = ["reference-table", "--env", "FinUUV-Climb-v0", "--seeds", "0", "1", "-conf", str(conf)]
     argv += [
@@ -84,6 +93,17 @@ def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsy
     assert json.loads((first / "curve_checkpoints.json").read_text())["points"] == {"128": flown["mean_reward"]}
     hand = evaluate("membership", "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED)["mean_reward"]
     assert curved["curve_controller"] == {"FinUUV-Climb-v0": hand}  # the dashed line: the same episodes
+    # on episodes of the training faults instead (the tiny recipe's faults: a weak left fin in every episode)
+    assert training_faults(first, "FinUUV-Climb-v0") == faults
+    curve_args = ["--curves", "checkpoints", "--curve-every", "128", "--curve-episodes", "1"]
+    assert main([*argv, *curve_args, "--curve-faults"]) == 0
+    faulted = json.loads(capsys.readouterr().out)
+    weak = evaluate("membership", "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED, degradation=faults)["mean_reward"]
+    assert faulted["curve_faults"] is True and faulted["curve_controller"] == {"FinUUV-Climb-v0": weak}
+    assert weak != hand  # a weak fin costs the controller return
+    stored = json.loads((first / "curve_checkpoints_faults.json").read_text())["points"]
+    flown = evaluate(str(first / "checkpoints/rl_model_128_steps.zip"), "FinUUV-Climb-v0", 1, EVAL_SEED, faults)
+    assert stored == {"128": flown["mean_reward"]}
     conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": {**entry, "gamma": 0.9}}))  # another recipe: not reused
     assert main([*argv[:5], *argv[6:]]) == 0  # seed 0 only
     assert sorted(p.name for p in (tmp_path / "logs" / "ppo").iterdir()) == [*runs, "FinUUV-Climb-v0_3"]
@@ -92,7 +112,9 @@ def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsy
 def test_reference_table_grid_gives_each_seed_s_verdict(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """``--grid``: each seed's model on the task's grid cells against the controller, its verdict in the table."""
     conf = tmp_path / "ppo.yml"
+    faults = [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.3, "probability": 1.0}]
     entry = {"n_envs": 2, "n_timesteps": 128, "normalize": True, "n_steps": 64, "batch_size": 64}
+    entry["env_kwargs"] = {"degradation": faults}
     conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": entry}))
     grid = tmp_path / "grid.yaml"
     sweep = {"name": "left_fin_efficiency", "description": "left-fin thrust efficiency", "parameter": "efficiency"}
