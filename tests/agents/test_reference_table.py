@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -20,6 +21,18 @@ def test_t_interval_is_students() -> None:
     assert np.isnan(t_interval([5.0])[1])
 
 
+FAULTS = [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.3, "probability": 1.0}]  # the tiny recipe's
+
+
+def tiny_recipe(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
+    """A Climb recipe of 128 steps training with a weak left fin in every episode: its file and its entry."""
+    entry = {"n_envs": 2, "n_timesteps": 128, "normalize": True, "n_steps": 64, "batch_size": 64}
+    entry["env_kwargs"] = {"degradation": FAULTS}
+    conf = tmp_path / "ppo.yml"
+    conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": entry}))
+    return conf, entry
+
+
 @pytest.mark.parametrize(
     ("flag", "value"),
     [("--episodes", "0"), ("--eval-freq", "0"), ("--jobs", "0"), ("--grid-episodes", "-1"), ("--curve-every", "0")],
@@ -27,8 +40,7 @@ def test_t_interval_is_students() -> None:
 def test_reference_table_refuses_a_bad_count_before_training(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, value: str
 ) -> None:
-    conf = tmp_path / "ppo.yml"  # a tiny budget, should a check be missing
-    conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": {"n_envs": 2, "n_timesteps": 64, "n_steps": 32}}))
+    conf, _ = tiny_recipe(tmp_path)  # a tiny budget, should a check be missing
     argv = ["reference-table", "--env", "FinUUV-Climb-v0", "-conf", str(conf), "-f", str(tmp_path / "logs")]
     assert main([*argv, "--out", str(tmp_path / "ref"), "--grid", flag, value]) == 2
     assert f"{flag} {value}: must be ≥ 1" in capsys.readouterr().err
@@ -43,11 +55,7 @@ def test_curve_faults_need_checkpoint_curves(tmp_path: Path, capsys: pytest.Capt
 
 
 def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    conf = tmp_path / "ppo.yml"
-    faults = [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.3, "probability": 1.0}]
-    entry = {"n_envs": 2, "n_timesteps": 128, "normalize": True, "n_steps": 64, "batch_size": 64}
-    entry["env_kwargs"] = {"degradation": faults}
-    conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": entry}))
+    conf, entry = tiny_recipe(tmp_path)
     argv = ["reference-table", "--env", "FinUUV-Climb-v0", "--seeds", "0", "1", "-conf", str(conf)]
     argv += [
         "-f",
@@ -94,15 +102,15 @@ def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsy
     hand = evaluate("membership", "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED)["mean_reward"]
     assert curved["curve_controller"] == {"FinUUV-Climb-v0": hand}  # the dashed line: the same episodes
     # on episodes of the training faults instead (the tiny recipe's faults: a weak left fin in every episode)
-    assert training_faults(first, "FinUUV-Climb-v0") == faults
+    assert training_faults(first, "FinUUV-Climb-v0") == FAULTS
     curve_args = ["--curves", "checkpoints", "--curve-every", "128", "--curve-episodes", "1"]
     assert main([*argv, *curve_args, "--curve-faults"]) == 0
     faulted = json.loads(capsys.readouterr().out)
-    weak = evaluate("membership", "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED, degradation=faults)["mean_reward"]
+    weak = evaluate("membership", "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED, degradation=FAULTS)["mean_reward"]
     assert faulted["curve_faults"] is True and faulted["curve_controller"] == {"FinUUV-Climb-v0": weak}
     assert weak != hand  # a weak fin costs the controller return
     stored = json.loads((first / "curve_checkpoints_faults.json").read_text())["points"]
-    flown = evaluate(str(first / "checkpoints/rl_model_128_steps.zip"), "FinUUV-Climb-v0", 1, EVAL_SEED, faults)
+    flown = evaluate(str(first / "checkpoints/rl_model_128_steps.zip"), "FinUUV-Climb-v0", 1, EVAL_SEED, FAULTS)
     assert stored == {"128": flown["mean_reward"]}
     conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": {**entry, "gamma": 0.9}}))  # another recipe: not reused
     assert main([*argv[:5], *argv[6:]]) == 0  # seed 0 only
@@ -111,11 +119,7 @@ def test_reference_table_trains_two_seeds_then_reuses_them(tmp_path: Path, capsy
 
 def test_reference_table_grid_gives_each_seed_s_verdict(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """``--grid``: each seed's model on the task's grid cells against the controller, its verdict in the table."""
-    conf = tmp_path / "ppo.yml"
-    faults = [{"kind": "fin_efficiency", "fin": "left", "efficiency": 0.3, "probability": 1.0}]
-    entry = {"n_envs": 2, "n_timesteps": 128, "normalize": True, "n_steps": 64, "batch_size": 64}
-    entry["env_kwargs"] = {"degradation": faults}
-    conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": entry}))
+    conf, entry = tiny_recipe(tmp_path)
     grid = tmp_path / "grid.yaml"
     sweep = {"name": "left_fin_efficiency", "description": "left-fin thrust efficiency", "parameter": "efficiency"}
     sweep |= {"item": {"kind": "fin_efficiency", "fin": "left"}, "severities": [1.0, 0.4]}
