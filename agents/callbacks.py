@@ -85,7 +85,8 @@ class CriticWarmup(BaseCallback):
     A residual on the controller (or a behaviour-cloned actor) starts from a good policy and an untrained critic;
     PPO's first updates then follow advantages computed from that critic's noise and walk the policy away from
     where it started. With the actor's parameters (its MLP, action head and log-std) frozen for the first updates,
-    the critic is fitted to the starting policy's returns before the policy moves. rl-zoo3 form:
+    the critic is fitted to the starting policy's returns before the policy moves (a recurrent policy's actor LSTM
+    is held too, unless the actor and critic share it). rl-zoo3 form:
     ``callback: [agents.callbacks.CriticWarmup: {rollouts: 10}]``.
     """
 
@@ -102,6 +103,8 @@ class CriticWarmup(BaseCallback):
         if getattr(policy, "log_std", None) is not None:
             params.append(policy.log_std)
         params += list(policy.mlp_extractor.policy_net.parameters())
+        if getattr(policy, "lstm_actor", None) is not None and not policy.shared_lstm:  # RecurrentPPO's actor LSTM
+            params += list(policy.lstm_actor.parameters())
         return params
 
     def _set_frozen(self, frozen: bool) -> None:

@@ -123,8 +123,9 @@ def run_maneuver(
     obs, _ = env.reset(seed=seed, options={**spec.options, "degradation": items})
     recorder = TrajectoryRecorder(env.plant)
     n_steps = int(math.ceil((duration_s or spec.duration_s) / env.plant.cycle_s - 1e-9))
+    state = None  # a recurrent policy's memory, carried from step to step
     for k in range(n_steps):
-        action, _ = policy.predict(obs[None], episode_start=np.array([k == 0]), deterministic=True)
+        action, state = policy.predict(obs[None], state=state, episode_start=np.array([k == 0]), deterministic=True)
         obs, _, terminated, _, info = env.step(action[0])
         applied = obs[len(Obs) :]  # the observation ends with the applied (clipped) action
         channels = {

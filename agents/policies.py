@@ -7,9 +7,49 @@ from typing import Any
 
 from fin_env.config import ConfigError, load_vehicle, read_yaml, require_mapping
 
-__all__ = ["bundled_policies", "checkpoint_vecnormalize_path", "load_trained_policy"]
+__all__ = [
+    "ALGORITHMS",
+    "algorithm_class",
+    "bundled_policies",
+    "checkpoint_vecnormalize_path",
+    "load_trained_policy",
+    "saved_algorithm",
+]
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
+# rl-zoo3's names: ppo_lstm is sb3-contrib's RecurrentPPO (an LSTM in the actor and in the critic)
+ALGORITHMS = ("ppo", "sac", "ppo_lstm")
+_POLICY_MODULES = {  # the module of the policy class an SB3 .zip records, per algorithm
+    "sb3_contrib.common.recurrent.policies": "ppo_lstm",
+    "stable_baselines3.sac.policies": "sac",
+    "stable_baselines3.common.policies": "ppo",
+}
+
+
+def algorithm_class(algo: str) -> Any:
+    """The SB3 (or sb3-contrib) class of an algorithm of ``ALGORITHMS``."""
+    if algo == "ppo_lstm":
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+    from stable_baselines3 import PPO, SAC
+
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"--algo {algo!r}: use one of {list(ALGORITHMS)}")
+    return {"ppo": PPO, "sac": SAC}[algo]
+
+
+def saved_algorithm(path: Path) -> str | None:
+    """The algorithm of ``ALGORITHMS`` that saved the model ``path`` (read from its policy class), or None."""
+    import json
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            module = json.loads(archive.read("data"))["policy_class"]["__module__"]
+    except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile):
+        return None
+    return _POLICY_MODULES.get(str(module))
 
 
 def bundled_policies() -> list[str]:
@@ -21,11 +61,10 @@ def load_trained_policy(name: str) -> Any:
     """Load a bundled policy by name, or an SB3 model from a path (``.zip``; a ``vecnormalize.pkl`` beside it is used).
 
     An exported policy (``fin-env export``) loads too: ``DIR/model.onnx`` (onnxruntime), ``DIR`` (the float32 C export,
-    compiled with the system ``cc``) or ``DIR/fin_policy_q8.c`` (the int8 one). The algorithm is read from the name
-    (``ppo-…``, ``sac-…``) or, for a path, tried as PPO then SAC.
+    compiled with the system ``cc``) or ``DIR/fin_policy_q8.c`` (the int8 one). The algorithm (PPO, SAC or
+    RecurrentPPO) is read from the policy class the model file records (``saved_algorithm``), else tried as PPO,
+    then SAC.
     """
-    from stable_baselines3 import PPO, SAC
-
     path = Path(name)
     if path.suffix == ".onnx":
         from agents.export.onnx_export import OnnxPolicy
@@ -42,16 +81,16 @@ def load_trained_policy(name: str) -> Any:
             f"unknown policy {name!r}: use 'membership', 'random', a bundled policy {bundled_policies()} "
             "a path to an SB3 model .zip, an exported model.onnx or a C export directory"
         )
-    algos: list[Any] = [SAC, PPO] if path.stem.startswith("sac") else [PPO, SAC]
+    saved = saved_algorithm(path)
     errors = []
-    for algo in algos:
+    for algo in [algorithm_class(saved)] if saved else [algorithm_class("ppo"), algorithm_class("sac")]:
         try:
             model = algo.load(path, device="cpu")
             break
         except (ValueError, KeyError, TypeError) as exc:
             errors.append(f"{algo.__name__}: {exc}")
     else:
-        raise ConfigError(f"{path}: not a PPO or SAC model ({'; '.join(errors)})")
+        raise ConfigError(f"{path}: not a PPO, SAC or RecurrentPPO model ({'; '.join(errors)})")
     model = _attach_normalizer(model, path)
     residual = path.with_name(f"{path.stem}_residual.yml")
     if not residual.is_file():

@@ -339,7 +339,8 @@ class ResidualPolicy:
         """controller(obs) corrected by model(normalised obs) (``Residual.command``).
 
         With a ``history`` the policy remembers each row's earlier observations, as the controller remembers its
-        integrators: pass ``episode_start`` (None: every row goes on, after the first call).
+        integrators: pass ``episode_start`` (None: every row goes on, after the first call). A recurrent model's
+        LSTM state goes in as ``state`` and comes back with the action, as SB3's recurrent policies do.
         """
         obs = np.asarray(observation, dtype=np.float32)
         batch = obs[None] if obs.ndim == 1 else obs
@@ -352,6 +353,9 @@ class ResidualPolicy:
             learner_obs = batch
         stats = getattr(self.model, "vec_normalize", None)
         model_obs = stats.normalize_obs(learner_obs) if stats is not None else learner_obs
-        learner, _ = self.model.predict(model_obs, deterministic=deterministic)
+        # a recurrent model (RecurrentPPO) carries its LSTM state in ``state``; a feed-forward one returns None
+        learner, state = self.model.predict(
+            model_obs, state=state, episode_start=episode_start, deterministic=deterministic
+        )
         action = self.residual.command(base, learner)
         return (action[0] if obs.ndim == 1 else action), state

@@ -1,4 +1,4 @@
-"""Train PPO or SAC on a FinUUV environment with rl-zoo3's config format, flags and log layout.
+"""Train PPO, SAC or RecurrentPPO (``ppo_lstm``) on a FinUUV env with rl-zoo3's config format, flags and log layout.
 
 ``logs/<algo>/<env>_<n>/`` holds ``<env>.zip`` (final model), ``best_model.zip`` with its own
 ``best_model_vecnormalize.pkl`` and ``evaluations.npz`` (``SameEpisodesEvalCallback``: the same seeded episodes at
@@ -20,12 +20,13 @@ from typing import Any
 import yaml
 from pydantic import Field, ValidationError
 
+from agents.policies import ALGORITHMS, algorithm_class
 from agents.shipped import CONFIG_DIR
 from fin_env.config import ConfigError, StrictModel, format_validation_error, read_yaml, require_mapping
 
 __all__ = ["Hyperparams", "LinearSchedule", "TrainResult", "load_hyperparams", "resolve_schedules", "train"]
 
-ALGOS = ("ppo", "sac")
+ALGOS = ALGORITHMS  # ppo, sac and ppo_lstm (sb3-contrib RecurrentPPO), rl-zoo3's names
 TRAIN_SEED_LIMIT = 1_000_000  # training seeds stay below this; evaluation seeds are drawn above it
 
 
@@ -334,7 +335,6 @@ def train(
     the env has one and no ``env_wrapper`` is configured. Both give the same episodes for the same seed.
     """
     import gymnasium as gym
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -384,7 +384,7 @@ def train(
         else:
             env = VecNormalize(env, **norm_kwargs)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False, **norm_kwargs)
-    cls: Any = {"ppo": PPO, "sac": SAC}[algo]
+    cls: Any = algorithm_class(algo)
     if checkpoint is not None:
         model = cls.load(
             checkpoint, env=env, device="cpu", tensorboard_log=str(tensorboard_log) if tensorboard_log else None

@@ -173,6 +173,11 @@ def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
     model, shape, env_id = unwrap_residual(policy)
+    if getattr(getattr(model, "policy", None), "lstm_actor", None) is not None:
+        raise ConfigError(
+            f"{source}: a recurrent policy ({type(model).__name__}) cannot be exported yet (the exported network is a "
+            "feed-forward MLP, with no LSTM state from cycle to cycle)"
+        )
     if not isinstance(model, PPO | SAC):
         raise ConfigError(f"{source}: a {type(model).__name__} has no network to export (PPO or SAC only)")
     obs_space, act_space = model.observation_space, model.action_space

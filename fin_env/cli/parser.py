@@ -26,9 +26,11 @@ from fin_env.cli.commands import (
 from fin_env.cli.common import _membership, _positive_float, _positive_int, add_common
 from fin_env.envs import ENV_IDS
 
-__all__ = ["DESCRIPTION", "build_parser"]
+__all__ = ["DESCRIPTION", "TRAIN_ALGOS", "build_parser"]
 
 DESCRIPTION = "The ``fin-env`` command: thin argparse dispatch onto library functions."
+# the algorithms of `train` and `reference-table`, rl-zoo3's names (agents.train.ALGOS; a test holds the two equal)
+TRAIN_ALGOS = ("ppo", "sac", "ppo_lstm")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -162,7 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", metavar="OUT", default=None, help="also write the replay as OUT.mp4 or OUT.gif")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a line")
     p = parsers["train"]
-    p.add_argument("--algo", required=True, choices=["ppo", "sac"], help="RL algorithm")
+    p.add_argument(
+        "--algo", required=True, choices=TRAIN_ALGOS, help="RL algorithm (ppo_lstm: sb3-contrib RecurrentPPO)"
+    )
     p.add_argument("--env", required=True, help=f"environment ID {list(ENV_IDS)}")
     p.add_argument("-n", "--n-timesteps", type=int, default=None, help="override the config's n_timesteps")
     p.add_argument("--seed", type=int, default=0, help="training seed, in [0, 1 000 000) (default 0)")
@@ -198,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="reuse the cells a stopped run of this grid left in OUT/cells")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["reference-table"]
-    p.add_argument("--algo", default="ppo", choices=["ppo", "sac"], help="RL algorithm (default ppo)")
+    p.add_argument("--algo", default="ppo", choices=TRAIN_ALGOS, help="RL algorithm (default ppo)")
     p.add_argument("--env", action="append", help=f"environment ID, repeatable (default: all of {list(ENV_IDS)})")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
     p.add_argument("-n", "--n-timesteps", type=int, default=None, help="override the config's n_timesteps")

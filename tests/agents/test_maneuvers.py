@@ -131,3 +131,22 @@ def test_evaluate_cli(capsys: pytest.CaptureFixture[str]) -> None:
     assert result["success_rate"] == 1.0
     assert main(["evaluate", "--policy", "nonesuch", "--episodes", "1"]) == 2
     assert "unknown policy 'nonesuch'" in capsys.readouterr().err
+
+
+def test_a_recurrent_policy_gets_back_the_state_it_returned() -> None:
+    """The maneuver loop carries a policy's state (a RecurrentPPO's LSTM state) from each step to the next."""
+    from typing import Any
+
+    class Counting:
+        def __init__(self, env: Any) -> None:
+            self.controller, self.seen = MembershipController(env.vehicle), []
+
+        def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True):
+            self.seen.append(state)
+            action, _ = self.controller.predict(obs, episode_start=episode_start)
+            return action, (0 if state is None else state + 1)
+
+    made: list[Counting] = []
+    run_maneuver("straight", duration_s=1.0, policy_factory=lambda env: made.append(Counting(env)) or made[-1])
+    seen = made[0].seen
+    assert len(seen) >= 3 and seen == [None, *range(len(seen) - 1)]

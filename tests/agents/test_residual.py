@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -41,7 +43,9 @@ def test_residual_is_added_to_the_controller_and_clipped() -> None:
 class _ZeroModel:
     vec_normalize = None
 
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, None]:
         return np.zeros((len(obs), 6), dtype=np.float32), None
 
 
@@ -121,7 +125,9 @@ class _ConstantModel:
     def __init__(self, value: np.ndarray) -> None:
         self.value = value
 
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, None]:
         return np.tile(self.value, (len(obs), 1)), None
 
 
@@ -167,7 +173,9 @@ class _RecordingModel:
     def __init__(self, n_actions: int) -> None:
         self.n_actions, self.seen = n_actions, []
 
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, None]:
         self.seen.append(np.array(obs))
         return np.zeros((len(obs), self.n_actions), dtype=np.float32), None
 

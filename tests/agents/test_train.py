@@ -367,6 +367,23 @@ def test_the_sac_recipe_is_the_ppo_recipe_for_every_task(env_id: str) -> None:
     assert sac.env_kwargs["degradation"]
 
 
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
+def test_the_recurrent_recipe_is_the_ppo_recipe_with_an_lstm(env_id: str) -> None:
+    """configs/ppo_lstm.yml: every setting of the PPO entry, the policy an LSTM one with its own three settings."""
+    ppo, lstm = load_hyperparams("ppo", env_id).model_dump(), load_hyperparams("ppo_lstm", env_id).model_dump()
+    assert lstm.pop("policy") == "MlpLstmPolicy" and ppo.pop("policy") == "MlpPolicy"
+    extra = {k: lstm["policy_kwargs"].pop(k) for k in ("lstm_hidden_size", "n_lstm_layers", "enable_critic_lstm")}
+    assert extra == {"lstm_hidden_size": 64, "n_lstm_layers": 1, "enable_critic_lstm": True}
+    assert lstm == ppo
+
+
+def test_the_cli_offers_the_algorithms_training_knows() -> None:
+    from agents.train import ALGOS
+    from fin_env.cli.parser import TRAIN_ALGOS
+
+    assert TRAIN_ALGOS == ALGOS
+
+
 def test_residual_meta_takes_the_wrapper_s_default_scale(tmp_path: Path) -> None:
     from agents.train import _residual_meta
 

@@ -1,0 +1,130 @@
+# RecurrentPPO (sb3-contrib, rl-zoo3's `ppo_lstm`) hyperparameters in rl-zoo3 format, keyed by env ID (see ppo.yml):
+# the PPO recipe (a residual on the membership controller, the same training faults, reward weights, residual settings
+# and PPO settings per task; tests/agents/test_train.py holds the two files to that) with a memory: an LSTM of 64 units
+# before the actor's MLP and another before the critic's, its state carried through the episode, so that a fault the
+# current observation cannot show (an actuator delay, a weak fin) can show in how the vehicle answered earlier
+# commands. No recurrent policy is bundled (README "The recipe": what it measured on Hover).
+
+faults: &faults                    # the training distribution of degradations (two-fin tasks: no dead fin, which a
+                                   # two-fin vehicle cannot survive; a fin stuck at zero thrust comes closest)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.35}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.02}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.02}
+  - {kind: actuator_delay, cycles: 1, probability: 0.08}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.08}
+  - {kind: drag_scale, scale: {uniform: [0.8, 2.0]}, probability: 0.1}
+  - {kind: mass_error, mass_scale: {uniform: [0.9, 1.1]}, buoyancy_offset_n: {uniform: [-0.1, 0.1]}, probability: 0.08}
+  - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
+  - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.1}
+
+faults_wide: &faults_wide          # the same with longer delays and a dead fin (Turn, Climb, Hover)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.35}
+  - {kind: dead_fin, fin: random, probability: 0.02}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.02}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.02}
+  - {kind: actuator_delay, cycles: 1, probability: 0.12}
+  - {kind: actuator_delay, cycles: 2, probability: 0.04}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.08}
+  - {kind: drag_scale, scale: {uniform: [0.8, 2.0]}, probability: 0.1}
+  - {kind: mass_error, mass_scale: {uniform: [0.9, 1.1]}, buoyancy_offset_n: {uniform: [-0.1, 0.1]}, probability: 0.08}
+  - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
+  - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.1}
+
+faults_turn: &faults_turn          # faults_wide with stuck fins three times as often (Turn: the stuck-at-half-thrust
+                                   # cell was the one it failed with faults_wide, success 0 against the controller's 0.2)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.35}
+  - {kind: dead_fin, fin: random, probability: 0.02}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.04}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.08}
+  - {kind: actuator_delay, cycles: 1, probability: 0.12}
+  - {kind: actuator_delay, cycles: 2, probability: 0.04}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.08}
+  - {kind: drag_scale, scale: {uniform: [0.8, 2.0]}, probability: 0.1}
+  - {kind: mass_error, mass_scale: {uniform: [0.9, 1.1]}, buoyancy_offset_n: {uniform: [-0.1, 0.1]}, probability: 0.08}
+  - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
+  - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.1}
+
+faults_hover: &faults_hover        # faults_wide with dead fins 7.5 times and stuck fins 1.5 times as often, more sensor
+                                   # noise (Hover: 12 of 19 cells, 10 strictly better, against 11 and 2 with faults_wide)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.2, 1.0]}, probability: 0.35}
+  - {kind: dead_fin, fin: random, probability: 0.15}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.03}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.03}
+  - {kind: actuator_delay, cycles: 1, probability: 0.12}
+  - {kind: actuator_delay, cycles: 2, probability: 0.04}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.08}
+  - {kind: drag_scale, scale: {uniform: [0.8, 2.0]}, probability: 0.1}
+  - {kind: mass_error, mass_scale: {uniform: [0.9, 1.1]}, buoyancy_offset_n: {uniform: [-0.1, 0.1]}, probability: 0.08}
+  - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
+  - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.12}
+
+default: &default
+  n_envs: 16
+  n_timesteps: !!float 8e5         # more steps drifted away from the controller on Straight (2 M: 15 of 19 cells)
+  policy: 'MlpLstmPolicy'
+  normalize: true
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: lin_1e-4
+  clip_range: 0.1
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [128, 128]
+    log_std_init: -2.5             # exploration of about ±0.08 × scale around the controller's command
+    lstm_hidden_size: 64
+    n_lstm_layers: 1
+    enable_critic_lstm: true
+  vec_env_wrapper:                 # a dead zone of 0.08: the controller's commands, bit for bit, wherever the
+                                   # learner's correction is small (Climb: 19 of 19 cells; 0.15 with penalty 0.5:
+                                   # the learner never left the dead zone, strictly better in 0 cells)
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.2, deadzone: 0.08}
+  callback:
+    - agents.callbacks.CriticWarmup: {rollouts: 15}
+  env_kwargs:
+    degradation: *faults
+
+FinUUV-Straight-v0:
+  <<: *default
+  env_kwargs:
+    reward_weights: {heading: 1.0, speed: 1.0, attitude: 1.0, effort: 0.05, action_rate: 0.5}
+    degradation: *faults
+
+FinUUV-Turn-v0:
+  <<: *default
+  n_timesteps: !!float 2e6
+  env_kwargs:
+    reward_weights: {attitude: 1.0, action_rate: 0.5}
+    degradation: *faults_turn
+
+FinUUV-Climb-v0:
+  <<: *default
+  env_kwargs:
+    # heading at the default 0.5 let the residual trade heading for speed: 2.5 deg worse than the controller's 0.04
+    reward_weights: {heading: 5.0, action_rate: 0.5}
+    degradation: *faults_wide
+
+FinUUV-Hover-v0:
+  <<: *default
+  n_envs: 8
+  n_steps: 512
+  n_timesteps: !!float 1.6e6
+  vec_env_wrapper:                 # a narrower dead zone and a lighter penalty: with the default's the learner stayed
+                                   # in the dead zone on a weak fin (0 of 3 weak-fin cells strictly better)
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.1, deadzone: 0.04}
+  env_kwargs:
+    # heading at the default 0.5 and a residual penalty of 0.5: heading 0.03-0.8 deg worse than the controller's
+    reward_weights: {heading: 3.0, action_rate: 0.5}
+    degradation: *faults_hover
+
+FinUUV-Waypoint-v0:
+  <<: *default
+  n_envs: 8
+  n_steps: 512
+  env_kwargs:
+    # the speed term: without it (progress pays for going fast) the residual's speed error was 0.001-0.013 m/s worse
+    # than the controller's in 13 of 19 cells; with weight 1 (penalty 1.0, no dead zone) 14 of 19 cells passed
+    reward_weights: {action_rate: 0.5, speed: 1.0}
+    degradation: *faults
