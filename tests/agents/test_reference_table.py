@@ -139,3 +139,22 @@ def test_reference_table_grid_gives_each_seed_s_verdict(tmp_path: Path, capsys: 
     table = (tmp_path / "ref" / "reference_ppo.md").read_text()
     cells = [f"{p} ({b})" for p, b in zip(verdict["cells_passed"], verdict["strictly_better"])]
     assert f"| `FinUUV-Climb-v0` | 2 | {cells[0]} | {cells[1]} |" in table
+
+
+def test_reference_table_of_a_recurrent_ppo_with_checkpoint_curves(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--algo ppo_lstm``: RecurrentPPO trained, its final model and checkpoints flown with their LSTM state."""
+    _, entry = tiny_recipe(tmp_path)
+    conf = tmp_path / "ppo_lstm.yml"
+    lstm = {**entry, "policy": "MlpLstmPolicy", "policy_kwargs": {"lstm_hidden_size": 8}}
+    conf.write_text(yaml.safe_dump({"FinUUV-Climb-v0": lstm}))
+    argv = ["reference-table", "--algo", "ppo_lstm", "--env", "FinUUV-Climb-v0", "--seeds", "0", "-conf", str(conf)]
+    argv += ["-f", str(tmp_path / "logs"), "--out", str(tmp_path / "ref"), "--episodes", "1", "--eval-freq", "64"]
+    assert main([*argv, "--curves", "checkpoints", "--curve-every", "128", "--curve-episodes", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["algo"] == "ppo_lstm" and result["rows"][0]["timesteps"] == 128
+    run = tmp_path / "logs/ppo_lstm/FinUUV-Climb-v0_1"
+    flown = evaluate(str(run / "checkpoints/rl_model_128_steps.zip"), "FinUUV-Climb-v0", episodes=1, seed=EVAL_SEED)
+    assert json.loads((run / "curve_checkpoints.json").read_text())["points"] == {"128": flown["mean_reward"]}
+    assert Path(result["table"]).name == "reference_ppo_lstm.md"
