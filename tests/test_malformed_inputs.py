@@ -111,8 +111,8 @@ CASES = {
         _text("z.yml", "FinUUV-Straight-v0:\n  n_envs: many\n  n_timesteps: 64\n"),
         "n_envs: .*got 'many'",
     ),
-    "model-zip-not-a-zip": (EVALUATE, _text("m.zip", "not a zip"), "not a PPO or SAC model.*zip-file"),
-    "model-zip-bad-data": (EVALUATE, _zip("m.zip", {"data": "{not json"}), "not a PPO or SAC model"),
+    "model-zip-not-a-zip": (EVALUATE, _text("m.zip", "not a zip"), "not a PPO, SAC or RecurrentPPO model.*zip-file"),
+    "model-zip-bad-data": (EVALUATE, _zip("m.zip", {"data": "{not json"}), "not a PPO, SAC or RecurrentPPO model"),
     "model-residual-yaml": (
         EVALUATE,
         _beside_bundled_model("residual.yml", b"scale: [0.3\n"),
