@@ -1,9 +1,9 @@
 """Where the shipped defaults live, in a checkout and in an installed wheel.
 
-The zoo hyperparameter files (``ppo.yml``, ``sac.yml``) and the robustness grid (``robustness.yaml``) are the
-top-level ``configs/`` folder of the repository, the copy users read and edit. The wheel ships that same folder as
-the package data of ``agents.configs`` (``pyproject.toml`` maps it), so an installed ``fin-env`` finds it beside
-this module; a checkout (or an editable install) reads it at the repository root.
+The zoo hyperparameter files (``ppo.yml``, ``sac.yml``, ``ppo_lstm.yml``) and the robustness grid
+(``robustness.yaml``) are the top-level ``configs/`` folder of the repository, the copy users read and edit. The
+wheel ships that same folder as the package data of ``agents.configs`` (``pyproject.toml`` maps it), so an installed
+``fin-env`` finds it beside this module; a checkout (or an editable install) reads it at the repository root.
 """
 
 from __future__ import annotations
