@@ -26,7 +26,7 @@ from fin_env.config import ConfigError, StrictModel, format_validation_error, re
 
 __all__ = ["Hyperparams", "LinearSchedule", "TrainResult", "load_hyperparams", "resolve_schedules", "train"]
 
-ALGOS = ALGORITHMS  # ppo, sac and ppo_lstm (sb3-contrib RecurrentPPO), rl-zoo3's names
+ALGOS = ALGORITHMS  # ppo, sac and ppo_lstm (sb3-contrib RecurrentPPO), rl-zoo3's names; the CLI's choices
 TRAIN_SEED_LIMIT = 1_000_000  # training seeds stay below this; evaluation seeds are drawn above it
 
 
@@ -341,8 +341,7 @@ def train(
     from agents.callbacks import RewardTermsCallback, SameEpisodesEvalCallback, SaveBestVecNormalize
     from agents.policies import checkpoint_vecnormalize_path
 
-    if algo not in ALGOS:
-        raise ConfigError(f"--algo {algo!r}: use one of {list(ALGOS)}")
+    cls: Any = algorithm_class(algo)  # an unknown --algo fails here, before any file is written
     if env_id not in gym.registry:
         raise ConfigError(f"unknown environment {env_id!r}")
     if not 0 <= seed < TRAIN_SEED_LIMIT:
@@ -384,7 +383,6 @@ def train(
         else:
             env = VecNormalize(env, **norm_kwargs)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False, **norm_kwargs)
-    cls: Any = algorithm_class(algo)
     if checkpoint is not None:
         model = cls.load(
             checkpoint, env=env, device="cpu", tensorboard_log=str(tensorboard_log) if tensorboard_log else None
