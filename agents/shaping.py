@@ -6,10 +6,11 @@ scales (Hover has no speed term at all, and its heading term is −w·min((e_ψ/
 
     −heading_weight·min((e_ψ / heading_scale_deg)², 4) − speed_weight·min((e_u / speed_scale_mps)², 4)
 
-to each step's reward, from the step's ``info["heading_error_deg"]`` and ``info["speed_error_mps"]`` (the true
-errors every FinUUV env reports). It wraps one env (rl-zoo3 form, which needs ``--vec-env dummy`` or a task without a
-native vector env): ``env_wrapper: [agents.shaping.TrackingTerms: {speed_weight: 1.0}]``. The env's own reward,
-its terms in the info and its version are unchanged, so evaluation and the grid do not see it.
+(the tasks' own ``fin_env.envs.rewards.bounded_square``) to each step's reward, from the step's
+``info["heading_error_deg"]`` and ``info["speed_error_mps"]`` (the true errors every FinUUV env reports). It wraps one
+env (rl-zoo3 form, which needs ``--vec-env dummy`` or a task without a native vector env): ``env_wrapper:
+[agents.shaping.TrackingTerms: {speed_weight: 1.0}]``. The env's own reward, its terms in the info and its version are
+unchanged, so evaluation and the grid do not see it.
 """
 
 from __future__ import annotations
@@ -19,10 +20,9 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 
 from fin_env.config import ConfigError
+from fin_env.envs.rewards import bounded_square
 
 __all__ = ["TrackingTerms"]
-
-CAP = 4.0  # the tasks' bounded squares cap at 4 (fin_env.envs.rewards.bounded_square)
 
 
 def _check(name: str, value: float, positive: bool) -> float:
@@ -60,9 +60,9 @@ class TrackingTerms(gym.Wrapper[Any, Any, Any, Any]):
 
     def terms(self, info: dict[str, Any]) -> tuple[float, float]:
         """The heading and speed terms (each ≤ 0) of a step's ``info``; a step without the errors costs nothing."""
-        heading = float(info.get("heading_error_deg", 0.0)) / self.heading_scale_deg
-        speed = float(info.get("speed_error_mps", 0.0)) / self.speed_scale_mps
-        return -self.heading_weight * min(heading**2, CAP), -self.speed_weight * min(speed**2, CAP)
+        heading = bounded_square(float(info.get("heading_error_deg", 0.0)), self.heading_scale_deg)
+        speed = bounded_square(float(info.get("speed_error_mps", 0.0)), self.speed_scale_mps)
+        return -self.heading_weight * heading, -self.speed_weight * speed
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """The env's step with the tracking terms added to its reward."""
