@@ -15,6 +15,7 @@ unchanged, so evaluation and the grid do not see it.
 
 from __future__ import annotations
 
+import math
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -27,7 +28,7 @@ __all__ = ["TrackingTerms"]
 
 def _check(name: str, value: float, positive: bool) -> float:
     value = float(value)
-    if not value >= 0.0 or (positive and value == 0.0) or value == float("inf"):
+    if not (math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
         allowed = "a finite number > 0" if positive else "a finite number ≥ 0"
         raise ConfigError(f"TrackingTerms {name} = {value!r}: must be {allowed}")
     return value
