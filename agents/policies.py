@@ -112,7 +112,9 @@ def load_trained_policy(name: str) -> Any:
         try:
             if not isinstance(common_mode, bool):
                 raise ValueError(f"common_mode = {common_mode!r} must be true or false")
-            shape = Residual(scale, common_mode, float(deadzone), meta.get("history", 0))
+            shape = Residual(
+                scale, common_mode, float(deadzone), meta.get("history", 0), meta.get("critic_degradation", False)
+            )
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{residual}: {exc}") from None
         return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), shape, env_id)

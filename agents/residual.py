@@ -25,6 +25,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
+from agents.asymmetric import critic_width, degradation_features
 from baselines.membership import MembershipController
 
 __all__ = [
@@ -97,12 +98,15 @@ class Residual:
         deadzone: in [0, 1): the learner's actions of at most this magnitude correct nothing.
         history: in [0, ``MAX_HISTORY``]: the earlier observations of the episode the learner sees after the current
             one (``ObservationHistory``); 0: the current one alone.
+        critic_degradation: the learner's observation ends in the episode's degradation for its critic alone
+            (``agents.asymmetric``); deployed, ``ResidualPolicy`` fills those values with zeros.
     """
 
     scale: float = 0.3
     common_mode: bool = False
     deadzone: float = 0.0
     history: int = 0
+    critic_degradation: bool = False
 
     def __post_init__(self) -> None:
         check_scale(self.scale)
@@ -110,6 +114,8 @@ class Residual:
             raise ValueError(f"residual deadzone = {self.deadzone!r} must be in [0, 1)")
         if isinstance(self.history, bool) or not isinstance(self.history, int) or not 0 <= self.history <= MAX_HISTORY:
             raise ValueError(f"residual history = {self.history!r} must be an integer in [0, {MAX_HISTORY}]")
+        if not isinstance(self.critic_degradation, bool):
+            raise ValueError(f"residual critic_degradation = {self.critic_degradation!r} must be true or false")
 
     def command(self, base: np.ndarray, action: np.ndarray) -> np.ndarray:
         """The fin commands (float32, like ``base``) for the controller's ``base`` and the learner's ``action``."""
@@ -125,6 +131,8 @@ class Residual:
             out["deadzone"] = float(self.deadzone)
         if self.history:
             out["history"] = int(self.history)
+        if self.critic_degradation:
+            out["critic_degradation"] = True
         return out
 
 
@@ -253,6 +261,9 @@ class ResidualVecEnv(VecEnvWrapper):
         deadzone: the learner's actions of at most this magnitude correct nothing (see ``Residual``).
         history: earlier observations the learner sees after the current one (see ``Residual``); the wrapper's
             observations are the learner's, a sub-env's terminal observation too.
+        critic_degradation: end the learner's observation with the episode's degradation for an asymmetric critic
+            (``agents.asymmetric``; ``critic_width`` values, read from each reset's ``info["degradation"]``, so the
+            wrapped env must keep its ``reset_infos``, as SB3's ``DummyVecEnv`` does).
     """
 
     def __init__(
@@ -263,12 +274,21 @@ class ResidualVecEnv(VecEnvWrapper):
         common_mode: bool = False,
         deadzone: float = 0.0,
         history: int = 0,
+        critic_degradation: bool = False,
     ) -> None:
-        self.residual = Residual(scale, bool(common_mode), float(deadzone), history)
+        self.residual = Residual(scale, bool(common_mode), float(deadzone), history, critic_degradation)
         self.memory = ObservationHistory(self.residual.history)
+        learner_space = self.memory.space(venv.observation_space)
+        n_fins = len(venv.get_attr("fin_names", indices=[0])[0])
+        self._critic = np.zeros((venv.num_envs, critic_width(n_fins) if critic_degradation else 0), dtype=np.float32)
+        if critic_degradation:
+            extra = np.full(self._critic.shape[1], np.inf, dtype=np.float32)
+            learner_space = gym.spaces.Box(
+                np.concatenate([learner_space.low, -extra]), np.concatenate([learner_space.high, extra])
+            )
         super().__init__(
             venv,
-            observation_space=self.memory.space(venv.observation_space),
+            observation_space=learner_space,
             action_space=residual_space(venv.action_space, self.residual.common_mode),
         )
         self.scale = self.residual.scale
@@ -284,7 +304,27 @@ class ResidualVecEnv(VecEnvWrapper):
         """Reset every sub-env; the controller starts every episode afresh."""
         obs = self.venv.reset()
         self._obs, self._start = np.asarray(obs), np.ones(self.num_envs, dtype=bool)
-        return self.memory.learner(self._obs) if self.memory.depth else obs
+        self._read_degradation(range(self.num_envs))
+        return self._with_critic(self.memory.learner(self._obs) if self.memory.depth else obs)
+
+    def _read_degradation(self, rows: Any) -> None:
+        """The critic's degradation features of the episodes the sub-envs ``rows`` just reset into."""
+        if not self._critic.shape[1]:
+            return
+        infos = getattr(self.venv, "reset_infos", None)
+        for row in rows:
+            if not infos or "degradation" not in infos[row]:
+                raise ValueError(
+                    "ResidualVecEnv(critic_degradation=True) reads each reset's info['degradation'] from the wrapped "
+                    f"env's reset_infos; {type(self.venv).__name__} gave none (use SB3's DummyVecEnv)"
+                )
+            self._critic[row] = degradation_features(infos[row]["degradation"])
+
+    def _with_critic(self, obs: Any) -> Any:
+        """The learner's observations followed by the critic's degradation features (none: unchanged)."""
+        if not self._critic.shape[1]:
+            return obs
+        return np.concatenate([np.asarray(obs, dtype=np.float32), self._critic], axis=1)
 
     def step_async(self, actions: np.ndarray) -> None:
         """Send the controller's actions corrected by the learner's (``Residual.command``) to the wrapped env."""
@@ -301,12 +341,20 @@ class ResidualVecEnv(VecEnvWrapper):
             rewards = rewards - self._cost
             for info, cost in zip(infos, self._cost.tolist(), strict=True):
                 info["reward_residual"] = -cost
+        done = np.flatnonzero(self._start).tolist()
         if self.memory.depth:
             self.memory.advance()
-            for row in np.flatnonzero(self._start).tolist():
+            for row in done:
                 if "terminal_observation" in infos[row]:
                     infos[row]["terminal_observation"] = self.memory.final(infos[row]["terminal_observation"], row)
             obs = self.memory.learner(self._obs, self._start)
+        if self._critic.shape[1]:
+            for row in done:  # the ending episode's degradation on its last observation, the new one's after
+                if "terminal_observation" in infos[row]:
+                    last = np.asarray(infos[row]["terminal_observation"], dtype=np.float32)
+                    infos[row]["terminal_observation"] = np.concatenate([last, self._critic[row]])
+            self._read_degradation(done)
+            obs = self._with_critic(obs)
         return obs, rewards, dones, infos
 
 
@@ -327,6 +375,8 @@ class ResidualPolicy:
         self.env_id = env_id
         self.controller = MembershipController(vehicle)
         self.memory = ObservationHistory(self.residual.history)
+        # the critic's values (``critic_degradation``): zeros here, which the actor ignores
+        self._hidden = critic_width(self.controller.n_fins) if self.residual.critic_degradation else 0
         self.vec_normalize = None  # normalisation is applied inside predict
 
     def predict(
@@ -351,6 +401,8 @@ class ResidualPolicy:
             learner_obs = self.memory.learner(batch, starts if starts is not None else np.zeros(len(batch), bool))
         else:
             learner_obs = batch
+        if self._hidden:
+            learner_obs = np.concatenate([learner_obs, np.zeros((len(batch), self._hidden), np.float32)], axis=1)
         stats = getattr(self.model, "vec_normalize", None)
         model_obs = stats.normalize_obs(learner_obs) if stats is not None else learner_obs
         # a recurrent model (RecurrentPPO) carries its LSTM state in ``state``; a feed-forward one returns None

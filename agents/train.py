@@ -175,7 +175,15 @@ def resolve_wrapper(spec: str | dict[str, dict[str, Any]] | None) -> tuple[Any, 
     try:
         return getattr(importlib.import_module(module_name), attr), dict(kwargs or {})
     except (ImportError, AttributeError, ValueError):
-        raise ConfigError(f"{dotted!r}: no such class (a dotted path to a wrapper or callback class)") from None
+        raise ConfigError(f"{dotted!r}: no such class (a dotted path to a wrapper, callback or policy class)") from None
+
+
+def resolve_policy(name: str) -> Any:
+    """An algorithm's policy: SB3's name for one (``MlpPolicy``) as it is, a dotted path imported as a class."""
+    if "." not in name:
+        return name
+    policy, _ = resolve_wrapper(name)
+    return policy
 
 
 def _next_run_dir(root: Path, env_id: str) -> Path:
@@ -295,11 +303,32 @@ def _residual_meta(env_id: str, params: Hyperparams) -> dict[str, Any] | None:
             shape = Residual(
                 **{
                     key: kwargs.get(key, defaults[key].default)
-                    for key in ("scale", "common_mode", "deadzone", "history")
+                    for key in ("scale", "common_mode", "deadzone", "history", "critic_degradation")
+                    if key in defaults  # the single env's wrapper has no critic_degradation
                 }
             )
             return {"env": env_id, **shape.meta()}
     return None
+
+
+def _check_critic_view(env_id: str, params: Hyperparams, residual: dict[str, Any] | None, n_fins: int) -> None:
+    """A residual's critic-only degradation features and an ``AsymmetricPolicy`` come together, of one width."""
+    from agents.asymmetric import AsymmetricPolicy, critic_width
+
+    policy = resolve_policy(params.policy)
+    asymmetric = isinstance(policy, type) and issubclass(policy, AsymmetricPolicy)
+    wanted = critic_width(n_fins) if residual is not None and residual.get("critic_degradation") else 0
+    kwargs = params.policy_kwargs if isinstance(params.policy_kwargs, dict) else {}
+    if wanted and not asymmetric:
+        raise ConfigError(
+            f"{env_id}: the residual's critic_degradation needs policy agents.asymmetric.AsymmetricPolicy "
+            f"(with {params.policy} the actor would see the degradation, which a deployed policy does not have)"
+        )
+    if asymmetric and kwargs.get("critic_features") != wanted:
+        raise ConfigError(
+            f"{env_id}: policy_kwargs critic_features = {kwargs.get('critic_features')!r}: must be {wanted}, the "
+            f"degradation features of a {n_fins}-fin vehicle (the residual wrapper needs critic_degradation: true)"
+        )
 
 
 class TrainResult(StrictModel):
@@ -374,6 +403,7 @@ def train(
     eval_seed = seed + TRAIN_SEED_LIMIT // 2
     eval_env = _training_env(env_id, params, eval_seed, None, vec_env, vec_kwargs, n_envs=1)
     residual = _residual_meta(env_id, params)
+    _check_critic_view(env_id, params, residual, len(env.get_attr("fin_names", indices=[0])[0]))
     if residual is not None:
         (run_dir / "residual.yml").write_text(yaml.safe_dump(residual))
     norm_kwargs = params.normalize if isinstance(params.normalize, dict) else {}
@@ -389,7 +419,7 @@ def train(
         )
     else:
         model = cls(
-            params.policy,
+            resolve_policy(params.policy),
             env,
             seed=seed,
             verbose=verbose,

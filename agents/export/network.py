@@ -166,11 +166,16 @@ def unwrap_residual(policy: Any) -> tuple[Any, Residual | None, str | None]:
 def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
     """The ``PolicyNetwork`` of a loaded SB3 PPO/SAC model or a ``ResidualPolicy`` around one.
 
+    An asymmetric actor-critic's actor (``agents.asymmetric.ActorView``) is exported on the vehicle's observation
+    alone: the critic-only values it zeroes are dropped with the weights that would read them.
+
     Raises:
         ConfigError: a policy that is not an MLP over a flat Box observation (what fin-env trains), or gSDE.
     """
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    from agents.asymmetric import ActorView
 
     model, shape, env_id = unwrap_residual(policy)
     if getattr(getattr(model, "policy", None), "lstm_actor", None) is not None:
@@ -198,20 +203,21 @@ def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
     else:
         actor = model.policy.actor
         extractor, modules, head, squash = actor.features_extractor, actor.latent_pi, actor.mu, True
-    if not isinstance(extractor, FlattenExtractor):
+    if not isinstance(extractor, FlattenExtractor | ActorView):
         raise ConfigError(f"{source}: features extractor {type(extractor).__name__} cannot be exported")
-    n = int(obs_space.shape[0])
+    n = int(obs_space.shape[0]) - (extractor.hidden if isinstance(extractor, ActorView) else 0)
     mean, inv_std, clip = np.zeros(n, np.float32), np.ones(n, np.float32), float(np.inf)
     stats = getattr(model, "vec_normalize", None)
     if stats is not None and stats.norm_obs:
-        mean = np.asarray(stats.obs_rms.mean, np.float64).astype(np.float32)
-        inv_std = (1.0 / np.sqrt(np.asarray(stats.obs_rms.var, np.float64) + stats.epsilon)).astype(np.float32)
+        mean = np.asarray(stats.obs_rms.mean[:n], np.float64).astype(np.float32)
+        inv_std = (1.0 / np.sqrt(np.asarray(stats.obs_rms.var[:n], np.float64) + stats.epsilon)).astype(np.float32)
         clip = float(stats.clip_obs)
+    first, *rest = _dense_stack(list(modules), head, source)
     return PolicyNetwork(
         obs_mean=mean,
         obs_inv_std=inv_std,
         obs_clip=clip,
-        layers=_dense_stack(list(modules), head, source),
+        layers=(Dense(np.ascontiguousarray(first.weight[:, :n]), first.bias, first.activation), *rest),
         action_low=np.asarray(act_space.low, np.float32),
         action_high=np.asarray(act_space.high, np.float32),
         squash=squash,
@@ -227,6 +233,9 @@ def reference_action(policy: Any, obs: np.ndarray, controller_action: np.ndarray
     """SB3's own deterministic action for raw ``obs`` (a residual one composed with ``controller_action``)."""
     model, shape, _ = unwrap_residual(policy)
     batch = np.atleast_2d(np.asarray(obs, dtype=np.float32))
+    hidden = getattr(getattr(model, "policy", None), "critic_features", 0)  # an asymmetric actor ignores these
+    if hidden:
+        batch = np.concatenate([batch, np.zeros((len(batch), hidden), np.float32)], axis=1)
     stats = getattr(model, "vec_normalize", None)
     action, _ = model.predict(stats.normalize_obs(batch) if stats is not None else batch, deterministic=True)
     if shape is not None:
