@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -110,29 +111,15 @@ def test_actor_ignores_the_critic_s_values_and_the_critic_reads_them() -> None:
         AsymmetricPolicy(obs_space, act_space, lambda _: 1e-3, critic_features=4, share_features_extractor=True)
 
 
-def _conf(tmp_path: Path, wrapper: dict[str, Any], **entry: Any) -> Path:
-    conf = tmp_path / "ppo.yml"
-    body = {
-        "n_envs": 2,
-        "n_timesteps": 256,
-        "normalize": True,
-        "n_steps": 64,
-        "batch_size": 64,
-        "vec_env_wrapper": [{"agents.residual.ResidualVecEnv": wrapper}],
-        "callback": [{"agents.callbacks.CriticWarmup": {"rollouts": 1}}],
-        "env_kwargs": {"degradation": [{"kind": "fin_efficiency", "fin": "random", "efficiency": 0.5}]},
-        **entry,
-    }
-    conf.write_text(yaml.safe_dump({"FinUUV-Turn-v0": body}))
-    return conf
+WEAK_FINS = {"degradation": [{"kind": "fin_efficiency", "fin": "random", "efficiency": 0.5}]}
 
 
 def test_asymmetric_recipe_trains_resumes_and_deploys_on_the_vehicle_s_observation(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], residual_conf: Callable[..., Path]
 ) -> None:
-    conf = _conf(
-        tmp_path,
+    conf = residual_conf(
         {"scale": 0.25, "critic_degradation": True},
+        env_kwargs=WEAK_FINS,
         policy="agents.asymmetric.AsymmetricPolicy",
         policy_kwargs={"net_arch": [16], "critic_features": 14},
     )
@@ -190,9 +177,14 @@ def test_asymmetric_recipe_trains_resumes_and_deploys_on_the_vehicle_s_observati
     ids=["mlp-actor-would-see", "wrong-width", "no-features", "unknown-class"],
 )
 def test_trainer_refuses_a_critic_view_that_does_not_fit(
-    wrapper: dict[str, Any], entry: dict[str, Any], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    wrapper: dict[str, Any],
+    entry: dict[str, Any],
+    message: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    residual_conf: Callable[..., Path],
 ) -> None:
-    conf = _conf(tmp_path, wrapper, **entry)
+    conf = residual_conf(wrapper, **entry)
     argv = ["train", "--algo", "ppo", "--env", "FinUUV-Turn-v0", "-conf", str(conf), "-f", str(tmp_path / "logs")]
     assert main([*argv, "--vec-env", "dummy"]) == 2
     assert message in capsys.readouterr().err

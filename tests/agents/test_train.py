@@ -9,8 +9,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -288,30 +288,12 @@ def test_every_evaluation_flies_the_same_episodes(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("history", [0, 2], ids=["memoryless", "history"])
 def test_residual_recipe_trains_on_the_native_env_and_deploys_as_a_residual_policy(
-    history: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    history: int, tmp_path: Path, capsys: pytest.CaptureFixture[str], residual_conf: Callable[..., Path]
 ) -> None:
     """The residual recipe end to end (train, resume-free reload, evaluate), without and with an observation history."""
     from agents.residual import ResidualPolicy
 
-    wrapper: dict[str, Any] = {"scale": 0.25, "penalty": 0.1, **({"history": history} if history else {})}
-
-    conf = tmp_path / "ppo.yml"
-    conf.write_text(
-        yaml.safe_dump(
-            {
-                "FinUUV-Turn-v0": {
-                    "n_envs": 2,
-                    "n_timesteps": 256,
-                    "normalize": True,
-                    "n_steps": 64,
-                    "batch_size": 64,
-                    "vec_env_wrapper": [{"agents.residual.ResidualVecEnv": wrapper}],
-                    "callback": [{"agents.callbacks.CriticWarmup": {"rollouts": 1}}],
-                    "env_kwargs": {"degradation": [{"kind": "actuator_delay", "cycles": 1, "probability": 0.5}]},
-                }
-            }
-        )
-    )
+    conf = residual_conf({"scale": 0.25, "penalty": 0.1, **({"history": history} if history else {})})
     argv = ["train", "--algo", "ppo", "--env", "FinUUV-Turn-v0", "-conf", str(conf), "-f", str(tmp_path / "logs")]
     assert main([*argv, "--eval-freq", "128", "--save-freq", "128", "--json"]) == 0
     run = Path(json.loads(capsys.readouterr().out)["run_dir"])
