@@ -279,8 +279,8 @@ class ResidualVecEnv(VecEnvWrapper):
         self.residual = Residual(scale, bool(common_mode), float(deadzone), history, critic_degradation)
         self.memory = ObservationHistory(self.residual.history)
         learner_space = self.memory.space(venv.observation_space)
-        n_fins = len(venv.get_attr("fin_names", indices=[0])[0])
-        self._critic = np.zeros((venv.num_envs, critic_width(n_fins) if critic_degradation else 0), dtype=np.float32)
+        width = critic_width(len(venv.get_attr("fin_names", indices=[0])[0])) if critic_degradation else 0
+        self._critic = np.zeros((venv.num_envs, width), dtype=np.float32)
         if critic_degradation:
             extra = np.full(self._critic.shape[1], np.inf, dtype=np.float32)
             learner_space = gym.spaces.Box(
