@@ -11,7 +11,6 @@ zeros: a deployed asymmetric policy needs nothing the vehicle does not have.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -20,12 +19,12 @@ import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-__all__ = ["PER_FIN", "AsymmetricPolicy", "ActorView", "critic_width", "degradation_features"]
+__all__ = ["PER_FIN", "AsymmetricPolicy", "ActorView", "critic_width", "degradation_features", "with_critic_zeros"]
 
 PER_FIN = 3  # efficiency, stuck flag, bias offset
 SCALARS = ("delay_cycles", "sensor_noise_scale", "drag_scale", "mass_scale", "buoyancy_offset_n")
 BIAS_SCALE_DEG = 20.0  # bias offsets in units of the training range's ±20°
-CURRENT_SCALE_MPS = 0.1  # current components and buoyancy offsets in tenths (m/s, N)
+TENTHS = 0.1  # current components (m/s) and the buoyancy offset (N) in tenths
 
 
 def critic_width(n_fins: int) -> int:
@@ -51,12 +50,24 @@ def degradation_features(degradation: dict[str, Any]) -> np.ndarray:
         for fin in fins
     ]
     scalars = [float(degradation[key]) for key in SCALARS]
-    scalars[SCALARS.index("buoyancy_offset_n")] /= CURRENT_SCALE_MPS
-    current = [float(c) / CURRENT_SCALE_MPS for c in degradation["current_ned_mps"]]
+    scalars[SCALARS.index("buoyancy_offset_n")] /= TENTHS
+    current = [float(c) / TENTHS for c in degradation["current_ned_mps"]]
     out = np.array([v for triple in per_fin for v in triple] + scalars + current, dtype=np.float32)
-    if not all(math.isfinite(v) for v in out.tolist()):
+    if not np.isfinite(out).all():
         raise ValueError(f"degradation {degradation!r} has a value that is not finite")
     return out
+
+
+def with_critic_zeros(model: Any, obs: np.ndarray) -> np.ndarray:
+    """A batch of the vehicle's observations as ``model`` takes them (an asymmetric one: with its critic's zeros).
+
+    An ``AsymmetricPolicy``'s critic-only values are appended as zeros, which its actor ignores; any other model's
+    observations are returned unchanged.
+    """
+    hidden = getattr(getattr(model, "policy", None), "critic_features", 0)
+    if not hidden:
+        return obs
+    return np.concatenate([obs, np.zeros((len(obs), hidden), np.float32)], axis=1)
 
 
 class ActorView(BaseFeaturesExtractor):

@@ -25,7 +25,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
-from agents.asymmetric import critic_width, degradation_features
+from agents.asymmetric import critic_width, degradation_features, with_critic_zeros
 from baselines.membership import MembershipController
 
 __all__ = [
@@ -375,8 +375,6 @@ class ResidualPolicy:
         self.env_id = env_id
         self.controller = MembershipController(vehicle)
         self.memory = ObservationHistory(self.residual.history)
-        # the critic's values (``critic_degradation``): zeros here, which the actor ignores
-        self._hidden = critic_width(self.controller.n_fins) if self.residual.critic_degradation else 0
         self.vec_normalize = None  # normalisation is applied inside predict
 
     def predict(
@@ -401,8 +399,7 @@ class ResidualPolicy:
             learner_obs = self.memory.learner(batch, starts if starts is not None else np.zeros(len(batch), bool))
         else:
             learner_obs = batch
-        if self._hidden:
-            learner_obs = np.concatenate([learner_obs, np.zeros((len(batch), self._hidden), np.float32)], axis=1)
+        learner_obs = with_critic_zeros(self.model, learner_obs)  # an asymmetric critic's values: zeros here
         stats = getattr(self.model, "vec_normalize", None)
         model_obs = stats.normalize_obs(learner_obs) if stats is not None else learner_obs
         # a recurrent model (RecurrentPPO) carries its LSTM state in ``state``; a feed-forward one returns None

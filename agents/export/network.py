@@ -231,11 +231,10 @@ def extract_network(policy: Any, source: str = "") -> PolicyNetwork:
 
 def reference_action(policy: Any, obs: np.ndarray, controller_action: np.ndarray | None = None) -> np.ndarray:
     """SB3's own deterministic action for raw ``obs`` (a residual one composed with ``controller_action``)."""
+    from agents.asymmetric import with_critic_zeros
+
     model, shape, _ = unwrap_residual(policy)
-    batch = np.atleast_2d(np.asarray(obs, dtype=np.float32))
-    hidden = getattr(getattr(model, "policy", None), "critic_features", 0)  # an asymmetric actor ignores these
-    if hidden:
-        batch = np.concatenate([batch, np.zeros((len(batch), hidden), np.float32)], axis=1)
+    batch = with_critic_zeros(model, np.atleast_2d(np.asarray(obs, dtype=np.float32)))
     stats = getattr(model, "vec_normalize", None)
     action, _ = model.predict(stats.normalize_obs(batch) if stats is not None else batch, deterministic=True)
     if shape is not None:
