@@ -311,11 +311,12 @@ def _residual_meta(env_id: str, params: Hyperparams) -> dict[str, Any] | None:
     return None
 
 
-def _check_critic_view(env_id: str, params: Hyperparams, residual: dict[str, Any] | None, n_fins: int) -> None:
+def _check_critic_view(
+    env_id: str, params: Hyperparams, policy: Any, residual: dict[str, Any] | None, n_fins: int
+) -> None:
     """A residual's critic-only degradation features and an ``AsymmetricPolicy`` come together, of one width."""
     from agents.asymmetric import AsymmetricPolicy, critic_width
 
-    policy = resolve_policy(params.policy)
     asymmetric = isinstance(policy, type) and issubclass(policy, AsymmetricPolicy)
     wanted = critic_width(n_fins) if residual is not None and residual.get("critic_degradation") else 0
     kwargs = params.policy_kwargs if isinstance(params.policy_kwargs, dict) else {}
@@ -376,7 +377,8 @@ def train(
     if not 0 <= seed < TRAIN_SEED_LIMIT:
         raise ConfigError(f"--seed {seed}: training seeds must lie in [0, {TRAIN_SEED_LIMIT}) (evaluation uses above)")
     params = load_hyperparams(algo, env_id, conf_file)
-    configured = _configured_callbacks(params.callback)  # a bad callback fails before any file is written
+    configured = _configured_callbacks(params.callback)  # a bad callback or policy fails before any file is written
+    policy = resolve_policy(params.policy)
     total = int(n_timesteps if n_timesteps is not None else params.n_timesteps)
     root = Path(log_folder) / algo
     run_dir, checkpoint = None, None
@@ -403,7 +405,7 @@ def train(
     eval_seed = seed + TRAIN_SEED_LIMIT // 2
     eval_env = _training_env(env_id, params, eval_seed, None, vec_env, vec_kwargs, n_envs=1)
     residual = _residual_meta(env_id, params)
-    _check_critic_view(env_id, params, residual, len(env.get_attr("fin_names", indices=[0])[0]))
+    _check_critic_view(env_id, params, policy, residual, len(env.get_attr("fin_names", indices=[0])[0]))
     if residual is not None:
         (run_dir / "residual.yml").write_text(yaml.safe_dump(residual))
     norm_kwargs = params.normalize if isinstance(params.normalize, dict) else {}
@@ -419,7 +421,7 @@ def train(
         )
     else:
         model = cls(
-            resolve_policy(params.policy),
+            policy,
             env,
             seed=seed,
             verbose=verbose,

@@ -197,3 +197,12 @@ def test_the_single_env_residual_wrapper_still_records_its_residual() -> None:
         {"n_timesteps": 10, "env_wrapper": {"agents.residual.ResidualActionWrapper": {"scale": 0.2, "history": 1}}}
     )
     assert _residual_meta("FinUUV-Turn-v0", params) == {"env": "FinUUV-Turn-v0", "scale": 0.2, "history": 1}
+
+
+def test_an_unknown_policy_class_fails_before_any_file_is_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], residual_conf: Callable[..., Path]
+) -> None:
+    conf = residual_conf({}, policy="agents.asymmetric.NoSuchPolicy")
+    argv = ["train", "--algo", "ppo", "--env", "FinUUV-Turn-v0", "-conf", str(conf), "-f", str(tmp_path / "logs")]
+    assert main(argv) == 2 and "no such class" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()
