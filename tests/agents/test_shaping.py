@@ -1,4 +1,5 @@
-"""Training-only tracking terms: hand-computed values, the env's own reward untouched, errors at the edge."""
+"""Training-only tracking terms and paired terms: hand-computed values, the env's own reward untouched, errors at the
+edge, the shadow controller flying the same episode."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ import pytest
 import yaml
 
 import fin_env  # noqa: F401  (registers the IDs)
-from agents.shaping import TrackingTerms
+from agents.shaping import PairedTerms, TrackingTerms
+from baselines.membership import MembershipController
 from fin_env.cli import main
 from fin_env.config import ConfigError
 
@@ -77,3 +79,65 @@ def test_the_zoo_env_wrapper_form_trains_with_it(tmp_path: Path, capsys: pytest.
     run = Path(json.loads(capsys.readouterr().out)["run_dir"])
     recorded = yaml.safe_load((run / "config.yml").read_text())["FinUUV-Straight-v0"]["env_wrapper"]
     assert recorded == {"agents.shaping.TrackingTerms": {"heading_weight": 1.0}}
+
+
+WEAK_FIN = [{"kind": "fin_efficiency", "fin": "random", "efficiency": 0.4, "probability": 1.0}]
+
+
+def _fly(env: gym.Env, seed: int, offset: float = 0.0) -> tuple[list[float], list[float], int]:
+    """One episode of the controller's commands (plus a constant ``offset``): rewards, paired costs, steps."""
+    controller = MembershipController(env.unwrapped.vehicle)  # type: ignore[attr-defined]
+    obs, _ = env.reset(seed=seed)
+    rewards, costs, start = [], [], True
+    while True:
+        base, _ = controller.predict(obs[None], episode_start=np.array([start]))
+        start = False
+        obs, reward, terminated, truncated, info = env.step(np.clip(base[0] + offset, -1.0, 1.0))
+        rewards.append(float(reward))
+        costs.append(info.get("reward_paired", np.nan))
+        if terminated or truncated:
+            return rewards, costs, len(rewards)
+
+
+def test_the_controller_s_own_commands_cost_nothing_on_every_step_of_a_faulty_episode() -> None:
+    # the shadow is the same episode (fault, start, sensor noise): the controller's commands match it bit for bit
+    env = PairedTerms(gym.make("FinUUV-Hover-v0", degradation=WEAK_FIN), 1.0, 1.0, 1.0, 0.01, failure_weight=5.0)
+    for seed in (0, 7):
+        rewards, costs, steps = _fly(env, seed)
+        plain_rewards, _, plain_steps = _fly(gym.make("FinUUV-Hover-v0", degradation=WEAK_FIN), seed)
+        assert steps == plain_steps and costs == [0.0] * steps
+        assert rewards == plain_rewards
+
+
+def test_flying_worse_than_the_controller_costs_the_excess_and_lost_success() -> None:
+    kwargs = {"heading_weight": 2.0, "speed_weight": 0.5, "speed_scale_mps": 0.01, "failure_weight": 5.0}
+    env = PairedTerms(gym.make("FinUUV-Hover-v0"), **kwargs)
+    plain = gym.make("FinUUV-Hover-v0")
+    controller, learner = MembershipController(plain.unwrapped.vehicle), MembershipController(plain.unwrapped.vehicle)
+    shadow_obs, _ = plain.reset(seed=4)
+    obs, _ = env.reset(seed=4)
+    lost = False
+    for step in range(40):
+        base, _ = controller.predict(shadow_obs[None], episode_start=np.array([step == 0]))
+        shadow_obs, _, _, _, shadow = plain.step(base[0])  # the controller alone, by hand
+        mine, _ = learner.predict(obs[None], episode_start=np.array([step == 0]))
+        obs, _, _, _, info = env.step(np.clip(mine[0] + 0.6, -1.0, 1.0))  # a constant push off the controller's
+        heading = max(abs(info["heading_error_deg"]) - abs(shadow["heading_error_deg"]), 0.0)
+        speed = max(abs(info["speed_error_mps"]) - abs(shadow["speed_error_mps"]), 0.0)
+        expected = -(2.0 * heading + 0.5 * speed / 0.01)
+        if not info["is_success"] and shadow["is_success"] and not lost:
+            expected, lost = expected - 5.0, True
+        assert info["reward_paired"] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert lost  # the push drifts the vehicle out of its 0.1 m box while the controller holds it
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"failure_weight": -1.0}, r"PairedTerms failure_weight = -1\.0: must be a finite number ≥ 0"),
+        ({"speed_scale_mps": 0.0}, r"PairedTerms speed_scale_mps = 0\.0: must be a finite number > 0"),
+    ],
+)
+def test_paired_terms_bad_settings_name_the_field(kwargs: dict[str, float], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        PairedTerms(gym.make("FinUUV-Hover-v0"), **kwargs)
