@@ -117,7 +117,16 @@ def load_trained_policy(name: str) -> Any:
             )
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{residual}: {exc}") from None
-        return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), shape, env_id)
+        gate = None
+        if meta.get("gate") is not None:
+            from agents.gate import FaultGate
+
+            gate = FaultGate.load(residual.parent / str(meta["gate"]))
+            if gate.env != env_id:
+                raise ConfigError(
+                    f"{residual}: its gate {meta['gate']!r} was fitted on {gate.env}, the policy on {env_id}"
+                )
+        return ResidualPolicy(model, load_vehicle(default_vehicle(env_id)), shape, env_id, gate)
     return model
 
 

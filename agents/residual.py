@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from agents.asymmetric import critic_width, degradation_features, with_critic_zeros
+from agents.gate import FaultGate, GateSwitch
 from baselines.membership import MembershipController
 
 __all__ = [
@@ -366,10 +367,21 @@ class ResidualPolicy:
         vehicle: the vehicle the controller flies.
         residual: how the model was trained to correct the controller (a ``Residual``, or its scale alone).
         env_id: the environment the model was trained on (the residual file's ``env``), kept for the exporters.
+        gate: a fault gate (``agents.gate``): each episode flies the controller's commands until the gate fires, the
+            corrected ones from then on (None: always the corrected ones).
     """
 
-    def __init__(self, model: Any, vehicle: Any, residual: Residual | float, env_id: str | None = None) -> None:
+    def __init__(
+        self,
+        model: Any,
+        vehicle: Any,
+        residual: Residual | float,
+        env_id: str | None = None,
+        gate: FaultGate | None = None,
+    ) -> None:
         self.model = model
+        self.gate = gate
+        self.switch = GateSwitch(gate) if gate is not None else None
         self.residual = residual if isinstance(residual, Residual) else Residual(float(residual))
         self.scale = self.residual.scale
         self.env_id = env_id
@@ -407,4 +419,6 @@ class ResidualPolicy:
             model_obs, state=state, episode_start=episode_start, deterministic=deterministic
         )
         action = self.residual.command(base, learner)
+        if self.switch is not None:  # the controller's commands until the gate fires in the row's episode
+            action = np.where(self.switch.update(batch, episode_start)[:, None], action, base).astype(np.float32)
         return (action[0] if obs.ndim == 1 else action), state

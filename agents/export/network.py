@@ -146,8 +146,8 @@ def unwrap_residual(policy: Any) -> tuple[Any, Residual | None, str | None]:
     """``(SB3 model, residual shape or None, env ID or None)`` of a loaded policy.
 
     Raises:
-        ConfigError: a common-mode residual (one correction for every fin), or one with an observation history,
-            which the exporters do not lay out.
+        ConfigError: a common-mode residual (one correction for every fin), one with an observation history or
+            with a fault gate, which the exporters do not lay out.
     """
     from agents.residual import ResidualPolicy
 
@@ -158,6 +158,11 @@ def unwrap_residual(policy: Any) -> tuple[Any, Residual | None, str | None]:
             raise ConfigError(
                 f"a residual with a history of {policy.residual.history} observations cannot be exported yet (the "
                 "exported pipeline keeps no memory of earlier observations)"
+            )
+        if policy.gate is not None:
+            raise ConfigError(
+                "a residual with a fault gate cannot be exported yet (the exported pipeline keeps no running "
+                "statistics of the episode); export the policy without its gate (drop `gate:` from its residual file)"
             )
         return policy.model, policy.residual, policy.env_id
     return policy, None, None

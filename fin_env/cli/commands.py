@@ -26,6 +26,7 @@ __all__ = [
     "cmd_maneuver",
     "cmd_open_loop",
     "cmd_paper",
+    "cmd_fit_gate",
     "cmd_reference_table",
     "cmd_replay",
     "cmd_robustness",
@@ -432,6 +433,24 @@ def cmd_train(args: argparse.Namespace) -> int:
         vec_env=args.vec_env,
     )
     emit(args, result.model_dump(), f"trained {args.algo} on {args.env}")
+    return 0
+
+
+def cmd_fit_gate(args: argparse.Namespace) -> int:
+    """Fit a fault gate on controller-flown episodes (configs/gate.yml); with --policy, the policy loads with it."""
+    from agents.gate import run_fit_gate
+
+    result = run_fit_gate(
+        args.env,
+        seed=args.seed,
+        conf_file=args.conf_file,
+        out=args.out,
+        policy=args.policy,
+        episodes=args.episodes,
+        held_out=args.held_out,
+        progress=None if args.json else print,
+    )
+    emit(args, result, f"fault gate for {args.env}: {result['gate']}")
     return 0
 
 

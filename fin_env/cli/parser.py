@@ -13,6 +13,7 @@ from fin_env.cli.commands import (
     cmd_ekf,
     cmd_evaluate,
     cmd_export,
+    cmd_fit_gate,
     cmd_maneuver,
     cmd_open_loop,
     cmd_paper,
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
         "train": (cmd_train, "train PPO or SAC (rl-zoo3 flags, configs/<algo>.yml, logs/<algo>/<env>_<n>/)"),
         "robustness": (cmd_robustness, "benchmark policies over degradations × severities × tasks (CSV, report)"),
         "reference-table": (cmd_reference_table, "the training recipe over 3 seeds per task: table with CIs, curves"),
+        "fit-gate": (cmd_fit_gate, "fit a fault gate: the residual acts only once it sees a fin fault"),
         "tune": (cmd_tune, "hyperparameter search for PPO (Optuna or Ray Tune); writes a train -conf YAML"),
         "demo": (cmd_demo, "the main job: the paper table, then controller vs bundled PPO over fin thrust loss"),
         "ekf": (cmd_ekf, "INS run: attitude EKF vs gyro integration (Fig. 5) and dead reckoning"),
@@ -227,6 +229,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--curve-faults", action="store_true", help="--curves checkpoints: episodes of the runs' training faults"
     )
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p = parsers["fit-gate"]
+    p.add_argument("--env", required=True, help=f"environment ID {list(ENV_IDS)}")
+    p.add_argument("--seed", type=int, default=0, help="episode and fit seed (default 0)")
+    p.add_argument("-conf", "--conf-file", default=None, help="fault-gate YAML (default configs/gate.yml)")
+    p.add_argument("--policy", default=None, help="a residual policy's .zip: the gate goes beside it")
+    p.add_argument("--out", default=None, help="the gate's .npz (default with --policy: <policy>_gate.npz beside it)")
+    p.add_argument("--episodes", type=_positive_int, default=None, help="episodes per fault kind (default: config's)")
+    p.add_argument("--held-out", type=int, default=None, help="fresh episodes per kind for the report (config's)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p = parsers["tune"]
     p.add_argument("--algo", default="ppo", choices=["ppo"], help="RL algorithm (the search space is PPO's)")
