@@ -407,7 +407,12 @@ def train(
     residual = _residual_meta(env_id, params)
     _check_critic_view(env_id, params, policy, residual, len(env.get_attr("fin_names", indices=[0])[0]))
     if residual is not None:
-        (run_dir / "residual.yml").write_text(yaml.safe_dump(residual))
+        earlier = run_dir / "residual.yml"
+        if resume and earlier.is_file():  # a fault gate fitted on the run (fin-env fit-gate) stays with it
+            gate = (yaml.safe_load(earlier.read_text()) or {}).get("gate")
+            if gate is not None:
+                residual["gate"] = gate
+        earlier.write_text(yaml.safe_dump(residual))
     norm_kwargs = params.normalize if isinstance(params.normalize, dict) else {}
     if params.normalize:
         if checkpoint is not None:

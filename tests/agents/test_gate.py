@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -188,3 +189,26 @@ def test_fit_gate_cli_attaches_the_gate_to_a_policy_and_names_config_errors(
     conf.write_text(yaml.safe_dump({HOVER: entry}))
     assert main(["fit-gate", "--env", HOVER, "-conf", str(conf)]) == 2
     assert "needs --out" in capsys.readouterr().err
+
+
+def test_a_run_s_gate_survives_train_resume(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], residual_conf: Callable[..., Path]
+) -> None:
+    conf = residual_conf({"scale": 0.25}, policy_kwargs={"net_arch": [16]})
+    argv = ["train", "--algo", "ppo", "--env", "FinUUV-Turn-v0", "-conf", str(conf), "-f", str(tmp_path / "logs")]
+    argv += ["--vec-env", "dummy", "--eval-freq", "128", "--save-freq", "128", "--json"]
+    assert main(argv) == 0
+    run = Path(json.loads(capsys.readouterr().out)["run_dir"])
+    d = int(np.prod(gym.make("FinUUV-Turn-v0").observation_space.shape or (0,)))
+    dataclasses.replace(_step_gate(d, 100, 0.1), env="FinUUV-Turn-v0").save(run / "gate.npz")
+    meta = yaml.safe_load((run / "residual.yml").read_text())
+    (run / "residual.yml").write_text(yaml.safe_dump({**meta, "gate": "gate.npz"}))
+    assert main([*argv[:-1], "--resume", "--n-timesteps", "384", "--json"]) == 0
+    capsys.readouterr()
+    assert yaml.safe_load((run / "residual.yml").read_text()) == {**meta, "gate": "gate.npz"}
+    loaded = load_trained_policy(str(run / "FinUUV-Turn-v0.zip"))
+    assert isinstance(loaded, ResidualPolicy) and loaded.gate is not None and loaded.gate.env == "FinUUV-Turn-v0"
+    # a gate of another task is refused with both names
+    dataclasses.replace(_step_gate(d, 100, 0.1), env=HOVER).save(run / "gate.npz")
+    with pytest.raises(ConfigError, match="fitted on FinUUV-Hover-v0, the policy on FinUUV-Turn-v0"):
+        load_trained_policy(str(run / "FinUUV-Turn-v0.zip"))
