@@ -469,6 +469,11 @@ def run_fit_gate(
         progress=progress,
     )
     path = gate.save(Path(out))
+    if progress is not None:
+        for kind, row in gate.info.get("held_out", {}).items():
+            role = "fire on" if row["positive"] else "leave"
+            when = "" if row["median_first_step"] is None else f", median first step {row['median_first_step']:g}"
+            progress(f"  {kind} ({role}): fired in {row['fired']:.0%} of fresh episodes{when}")
     if target is not None:
         meta["gate"] = path.name if path.parent.resolve() == target.parent.resolve() else str(path.resolve())
         target.write_text(yaml.safe_dump(meta))
