@@ -37,16 +37,8 @@ def _check(owner: str, name: str, value: float, positive: bool) -> float:
     return value
 
 
-class TrackingTerms(gym.Wrapper[Any, Any, Any, Any]):
-    """Add the heading and speed tracking terms (module docstring) to the wrapped env's reward.
-
-    Args:
-        env: a FinUUV env (its step info carries ``heading_error_deg`` and ``speed_error_mps``).
-        heading_weight: w of the heading term (≥ 0; 0 leaves heading to the env's reward).
-        heading_scale_deg: the heading error that costs w (> 0, degrees).
-        speed_weight: w of the speed term (≥ 0).
-        speed_scale_mps: the speed error that costs w (> 0, m/s).
-    """
+class _Weighted(gym.Wrapper[Any, Any, Any, Any]):
+    """A shaping wrapper's heading and speed weights (≥ 0) and scales (> 0), checked with the wrapper's name."""
 
     def __init__(
         self,
@@ -57,10 +49,23 @@ class TrackingTerms(gym.Wrapper[Any, Any, Any, Any]):
         speed_scale_mps: float = 0.05,
     ) -> None:
         super().__init__(env)
-        self.heading_weight = _check("TrackingTerms", "heading_weight", heading_weight, positive=False)
-        self.heading_scale_deg = _check("TrackingTerms", "heading_scale_deg", heading_scale_deg, positive=True)
-        self.speed_weight = _check("TrackingTerms", "speed_weight", speed_weight, positive=False)
-        self.speed_scale_mps = _check("TrackingTerms", "speed_scale_mps", speed_scale_mps, positive=True)
+        owner = type(self).__name__
+        self.heading_weight = _check(owner, "heading_weight", heading_weight, positive=False)
+        self.heading_scale_deg = _check(owner, "heading_scale_deg", heading_scale_deg, positive=True)
+        self.speed_weight = _check(owner, "speed_weight", speed_weight, positive=False)
+        self.speed_scale_mps = _check(owner, "speed_scale_mps", speed_scale_mps, positive=True)
+
+
+class TrackingTerms(_Weighted):
+    """Add the heading and speed tracking terms (module docstring) to the wrapped env's reward.
+
+    Args:
+        env: a FinUUV env (its step info carries ``heading_error_deg`` and ``speed_error_mps``).
+        heading_weight: w of the heading term (≥ 0; 0 leaves heading to the env's reward).
+        heading_scale_deg: the heading error that costs w (> 0, degrees).
+        speed_weight: w of the speed term (≥ 0).
+        speed_scale_mps: the speed error that costs w (> 0, m/s).
+    """
 
     def terms(self, info: dict[str, Any]) -> tuple[float, float]:
         """The heading and speed terms (each ≤ 0) of a step's ``info``; a step without the errors costs nothing."""
@@ -75,7 +80,7 @@ class TrackingTerms(gym.Wrapper[Any, Any, Any, Any]):
         return obs, float(reward) + heading + speed, terminated, truncated, info
 
 
-class PairedTerms(gym.Wrapper[Any, Any, Any, Any]):
+class PairedTerms(_Weighted):
     """Price, each step, how much worse the learner tracks than the paper's controller on the same episode.
 
     The robustness grid asks a policy to be no worse than the controller in every cell, where the training reward
@@ -108,11 +113,7 @@ class PairedTerms(gym.Wrapper[Any, Any, Any, Any]):
         speed_scale_mps: float = 0.01,
         failure_weight: float = 0.0,
     ) -> None:
-        super().__init__(env)
-        self.heading_weight = _check("PairedTerms", "heading_weight", heading_weight, positive=False)
-        self.heading_scale_deg = _check("PairedTerms", "heading_scale_deg", heading_scale_deg, positive=True)
-        self.speed_weight = _check("PairedTerms", "speed_weight", speed_weight, positive=False)
-        self.speed_scale_mps = _check("PairedTerms", "speed_scale_mps", speed_scale_mps, positive=True)
+        super().__init__(env, heading_weight, heading_scale_deg, speed_weight, speed_scale_mps)
         self.failure_weight = _check("PairedTerms", "failure_weight", failure_weight, positive=False)
         self.controller = MembershipController(env.unwrapped.vehicle)  # type: ignore[attr-defined]
         self._shadow: Any = None
