@@ -410,12 +410,6 @@ def gate_entry(env_id: str, conf_file: str | Path | None = None) -> dict[str, An
     return entry
 
 
-def residual_file(policy: Path) -> Path:
-    """The residual file of a policy ``.zip``: ``<stem>_residual.yml`` beside it, else the run's ``residual.yml``."""
-    named = policy.with_name(f"{policy.stem}_residual.yml")
-    return named if named.is_file() else policy.with_name("residual.yml")
-
-
 def run_fit_gate(
     env_id: str,
     seed: int = 0,
@@ -439,6 +433,7 @@ def run_fit_gate(
 
     import yaml
 
+    from agents.policies import residual_file
     from fin_env.config import read_yaml, require_mapping
 
     entry = gate_entry(env_id, conf_file)
@@ -446,8 +441,8 @@ def run_fit_gate(
     if policy is not None:
         policy = Path(policy)
         target = residual_file(policy)
-        if policy.suffix != ".zip" or not target.is_file():
-            raise ConfigError(f"--policy {str(policy)!r}: not a residual policy's .zip (no {target.name} beside it)")
+        if policy.suffix != ".zip" or target is None:
+            raise ConfigError(f"--policy {str(policy)!r}: not a residual policy's .zip (no residual file beside it)")
         meta = require_mapping(read_yaml(target), target, "a residual-policy file")
         if meta.get("env") != env_id:
             raise ConfigError(f"--policy {str(policy)!r} was trained on {meta.get('env')!r}, not {env_id!r}")

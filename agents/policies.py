@@ -13,6 +13,9 @@ __all__ = [
     "bundled_policies",
     "checkpoint_vecnormalize_path",
     "load_trained_policy",
+    "normalizer_file",
+    "policy_files",
+    "residual_file",
     "saved_algorithm",
 ]
 
@@ -92,12 +95,8 @@ def load_trained_policy(name: str) -> Any:
     else:
         raise ConfigError(f"{path}: not a PPO, SAC or RecurrentPPO model ({'; '.join(errors)})")
     model = _attach_normalizer(model, path)
-    residual = path.with_name(f"{path.stem}_residual.yml")
-    if not residual.is_file():
-        residual = path.with_name("residual.yml")
-    if not residual.is_file() and path.parent.name == "checkpoints":  # a run's checkpoint: the run's residual.yml
-        residual = path.parent.parent / "residual.yml"
-    if residual.is_file():
+    residual = residual_file(path)
+    if residual is not None:
         from agents.residual import Residual, ResidualPolicy
         from fin_env.envs import default_vehicle
 
@@ -130,13 +129,20 @@ def load_trained_policy(name: str) -> Any:
     return model
 
 
-def checkpoint_vecnormalize_path(checkpoint: Path) -> Path:
-    """SB3 CheckpointCallback's VecNormalize file of `rl_model_<n>_steps.zip`: `rl_model_vecnormalize_<n>_steps.pkl`."""
-    return checkpoint.with_name(checkpoint.stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl")
+def residual_file(path: Path) -> Path | None:
+    """The residual-policy file of a model ``.zip``, if it has one.
+
+    ``<stem>_residual.yml`` beside it, else the run's ``residual.yml`` beside it or, for a checkpoint
+    (``<run>/checkpoints/``), the run's.
+    """
+    candidates = [path.with_name(f"{path.stem}_residual.yml"), path.with_name("residual.yml")]
+    if path.parent.name == "checkpoints":
+        candidates.append(path.parent.parent / "residual.yml")
+    return next((c for c in candidates if c.is_file()), None)
 
 
-def _attach_normalizer(model: Any, path: Path) -> Any:
-    """Attach the VecNormalize statistics saved beside a model.
+def normalizer_file(path: Path) -> Path | None:
+    """The VecNormalize statistics saved beside a model ``.zip``, if any.
 
     Looked for in order: ``<stem>_vecnormalize.pkl``, a checkpoint's own ``rl_model_vecnormalize_<n>_steps.pkl``
     (SB3's CheckpointCallback, for ``rl_model_<n>_steps.zip``), then the run's ``vecnormalize.pkl``.
@@ -145,8 +151,33 @@ def _attach_normalizer(model: Any, path: Path) -> Any:
     if path.stem.startswith("rl_model_"):
         candidates.append(checkpoint_vecnormalize_path(path))
     candidates.append(path.with_name("vecnormalize.pkl"))
-    stats = next((c for c in candidates if c.is_file()), candidates[-1])
-    if stats.is_file():
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def policy_files(path: Path) -> list[Path]:
+    """Every file loading the model ``.zip`` reads, as far as they exist.
+
+    The model, its statistics, its residual file and the fault gate that file names: what a cached result of the
+    policy must be keyed on.
+    """
+    residual = residual_file(path)
+    files = [path, *(f for f in (normalizer_file(path), residual) if f is not None)]
+    meta = read_yaml(residual) if residual is not None else None
+    if residual is not None and isinstance(meta, dict) and meta.get("gate") is not None:
+        gate = residual.parent / str(meta["gate"])
+        files += [gate] if gate.is_file() else []
+    return files
+
+
+def checkpoint_vecnormalize_path(checkpoint: Path) -> Path:
+    """SB3 CheckpointCallback's VecNormalize file of `rl_model_<n>_steps.zip`: `rl_model_vecnormalize_<n>_steps.pkl`."""
+    return checkpoint.with_name(checkpoint.stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl")
+
+
+def _attach_normalizer(model: Any, path: Path) -> Any:
+    """Attach the VecNormalize statistics saved beside a model (``normalizer_file``)."""
+    stats = normalizer_file(path)
+    if stats is not None:
         import pickle
 
         from stable_baselines3.common.vec_env import VecNormalize

@@ -7,7 +7,8 @@ flying them again.
 
 The key is a SHA-256 over everything that decides a job's rows: the cell (task, degradation, parameter, severity,
 degradation items), the policies with the bytes of every policy file they name (a bundled ``ppo-{task}`` resolves to
-its ``agents/trained/*.zip``; a path to its file or the files of its directory), the seeds, the representative and
+its ``agents/trained/*.zip``; a path to its file or the files of its directory; a model ``.zip`` with the files that
+load with it: ``agents.policies.policy_files``), the seeds, the representative and
 first episode, and the source of ``fin_env``, ``baselines`` and ``agents``. A checkpoint of another code version,
 model or grid is never read: it has another key. The pickles are this package's own output; load only checkpoints
 you wrote (pickle runs code on load).
@@ -44,11 +45,15 @@ def _policy_identity(label: str, task: str) -> str:
     name = resolve_policy_name(label, task)
     if name in BUILTIN_POLICIES:
         return name
-    from agents.policies import TRAINED_DIR
+    from agents.policies import TRAINED_DIR, policy_files
 
     bundled = TRAINED_DIR / f"{name}.zip"
     path = bundled if bundled.is_file() else Path(name)
-    return f"{name}:{_file_digest(path)}" if path.exists() else name
+    if not path.exists():
+        return name
+    if path.is_file() and path.suffix == ".zip":  # the model and what loads with it (statistics, residual, gate)
+        return f"{name}:" + ":".join(_file_digest(f) for f in policy_files(path))
+    return f"{name}:{_file_digest(path)}"
 
 
 @functools.cache

@@ -212,3 +212,23 @@ def test_a_run_s_gate_survives_train_resume(
     dataclasses.replace(_step_gate(d, 100, 0.1), env=HOVER).save(run / "gate.npz")
     with pytest.raises(ConfigError, match="fitted on FinUUV-Hover-v0, the policy on FinUUV-Turn-v0"):
         load_trained_policy(str(run / "FinUUV-Turn-v0.zip"))
+
+
+def test_a_cached_grid_cell_is_keyed_on_the_files_that_load_with_the_model(tmp_path: Path) -> None:
+    from agents.policies import policy_files
+    from agents.robustness_checkpoint import _policy_identity
+
+    names = ("ppo-hover.zip", "ppo-hover_vecnormalize.pkl", "ppo-hover_residual.yml", "ppo-hover_gate.npz")
+    for name in names:
+        shutil.copy(TRAINED_DIR / name, tmp_path / name)
+    model = tmp_path / "ppo-hover.zip"
+    assert policy_files(model) == [tmp_path / name for name in names]
+    before = _policy_identity(str(model), HOVER)
+    gate = FaultGate.load(tmp_path / "ppo-hover_gate.npz")
+    dataclasses.replace(gate, threshold=0.5).save(tmp_path / "ppo-hover_gate.npz")  # a refitted gate, same name
+    refitted = _policy_identity(str(model), HOVER)
+    assert refitted != before
+    residual = tmp_path / "ppo-hover_residual.yml"
+    meta = yaml.safe_load(residual.read_text())
+    residual.write_text(yaml.safe_dump({k: v for k, v in meta.items() if k != "gate"}))
+    assert len(policy_files(model)) == 3 and _policy_identity(str(model), HOVER) not in (before, refitted)
