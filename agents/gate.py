@@ -433,7 +433,7 @@ def run_fit_gate(
 
     import yaml
 
-    from agents.policies import residual_file
+    from agents.policy_files import residual_file
     from fin_env.config import read_yaml, require_mapping
 
     entry = gate_entry(env_id, conf_file)

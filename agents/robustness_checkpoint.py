@@ -45,7 +45,8 @@ def _policy_identity(label: str, task: str) -> str:
     name = resolve_policy_name(label, task)
     if name in BUILTIN_POLICIES:
         return name
-    from agents.policies import TRAINED_DIR, policy_files
+    from agents.policies import TRAINED_DIR
+    from agents.policy_files import policy_files
 
     bundled = TRAINED_DIR / f"{name}.zip"
     path = bundled if bundled.is_file() else Path(name)

@@ -215,7 +215,7 @@ def test_a_run_s_gate_survives_train_resume(
 
 
 def test_a_cached_grid_cell_is_keyed_on_the_files_that_load_with_the_model(tmp_path: Path) -> None:
-    from agents.policies import policy_files
+    from agents.policy_files import policy_files
     from agents.robustness_checkpoint import _policy_identity
 
     names = ("ppo-hover.zip", "ppo-hover_vecnormalize.pkl", "ppo-hover_residual.yml", "ppo-hover_gate.npz")
