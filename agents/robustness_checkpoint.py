@@ -8,7 +8,7 @@ flying them again.
 The key is a SHA-256 over everything that decides a job's rows: the cell (task, degradation, parameter, severity,
 degradation items), the policies with the bytes of every policy file they name (a bundled ``ppo-{task}`` resolves to
 its ``agents/trained/*.zip``; a path to its file or the files of its directory; a model ``.zip`` with the files that
-load with it: ``agents.policies.policy_files``), the seeds, the representative and
+load with it: ``agents.policy_files.policy_files``), the seeds, the representative and
 first episode, and the source of ``fin_env``, ``baselines`` and ``agents``. A checkpoint of another code version,
 model or grid is never read: it has another key. The pickles are this package's own output; load only checkpoints
 you wrote (pickle runs code on load).
