@@ -120,7 +120,7 @@ class PairedTerms(_Weighted):
         self._shadow_obs = np.zeros(0, dtype=np.float32)
         self._alive = False
         self._start = True
-        self._succeeding = (True, True)
+        self._succeeding = True  # the learner still succeeding at the last step
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         """Reset the env and start the shadow on the same episode."""
@@ -130,7 +130,7 @@ class PairedTerms(_Weighted):
             self._shadow = copy.deepcopy(self.env.unwrapped)
         self._shadow.set_state(state)
         self._shadow_obs = np.asarray(obs, dtype=np.float32).copy()
-        self._alive, self._start, self._succeeding = True, True, (True, True)
+        self._alive, self._start, self._succeeding = True, True, True
         return obs, info
 
     def excess(self, info: dict[str, Any], shadow: dict[str, Any]) -> float:
@@ -151,11 +151,10 @@ class PairedTerms(_Weighted):
         self._start = False
         self._shadow_obs, _, shadow_done, _, shadow = self._shadow.step(base[0])
         cost = self.excess(info, shadow)
-        was, was_c = self._succeeding
-        now, now_c = bool(info.get("is_success", True)), bool(shadow.get("is_success", True))
-        if was and not now and now_c:
+        succeeding = bool(info.get("is_success", True))
+        if self._succeeding and not succeeding and shadow.get("is_success", True):
             cost -= self.failure_weight
-        self._succeeding = (now, now_c)
+        self._succeeding = succeeding
         self._alive = not shadow_done
         info["reward_paired"] = cost
         return obs, float(reward) + cost, terminated, truncated, info
