@@ -39,6 +39,7 @@ __all__ = [
     "fit_gate",
     "gate_features",
     "held_out_report",
+    "kind_seeds",
 ]
 
 FORMAT = 1  # the .npz layout's version
@@ -254,12 +255,46 @@ class _Batch:
     name: str
 
 
+KIND_SEEDS = 10_000  # seeds per fault kind and purpose (training or held out)
+
+
+def kind_seeds(
+    seed: int, n_positive: int, n_negative: int, episodes: int, held_out: int
+) -> tuple[list[int], list[int]]:
+    """The first seed of each kind's training episodes and of its held-out ones, positives first.
+
+    Within ``seed``·10⁶ … ``seed``·10⁶ + 999 999: training positive j from + 10 000·j, negative j from
+    + 100 000·(positives + 1) + 10 000·j, held-out kind k from + 500 000 + 10 000·k; checked that no two blocks of
+    10 000 share a seed.
+
+    Raises:
+        ConfigError: more episodes per kind than a block holds, or more kinds than fit the million.
+    """
+    for name, value in (("episodes", episodes), ("held_out", held_out)):
+        if value > KIND_SEEDS:
+            raise ConfigError(f"fit_gate {name} = {value}: at most {KIND_SEEDS} per fault kind")
+    base = int(seed) * 1_000_000
+    negatives = base + 100_000 * (n_positive + 1)
+    train = [base + KIND_SEEDS * j for j in range(n_positive)]
+    train += [negatives + KIND_SEEDS * j for j in range(n_negative)]
+    held = [base + 500_000 + KIND_SEEDS * k for k in range(n_positive + n_negative)]
+    ends = sorted((start, start + KIND_SEEDS) for start in (*train, *held))
+    overlap = any(end > nxt for (_, end), (nxt, _) in zip(ends, ends[1:], strict=False))
+    if overlap or ends[-1][1] > base + 1_000_000:
+        raise ConfigError(
+            f"fit_gate: {n_positive} positive and {n_negative} negative fault kinds do not fit one seed's "
+            "1 000 000 seeds without sharing some"
+        )
+    return train, held
+
+
 def _collect(
-    env_id: str, kinds: Mapping[str, Any], positive: bool, episodes: int, seed: int, horizon: int
+    env_id: str, kinds: Mapping[str, Any], positive: bool, episodes: int, starts: Sequence[int], horizon: int
 ) -> list[_Batch]:
+    """Each kind's controller-flown episodes (kind j from seed ``starts[j]``) with their features."""
     out = []
-    for j, (name, degradation) in enumerate(kinds.items()):
-        obs, valid = controller_episodes(env_id, degradation, episodes, seed + 10_000 * j)
+    for start, (name, degradation) in zip(starts, kinds.items(), strict=True):
+        obs, valid = controller_episodes(env_id, degradation, episodes, start)
         out.append(_Batch(episode_features(obs, valid, horizon), valid, positive, name))
     return out
 
@@ -283,7 +318,8 @@ def fit_gate(
         positives: name → degradation spec (a list of items, ``[]`` for nominal) of the kinds to fire on.
         negatives: the same, of the kinds to leave to the controller.
         episodes: controller-flown episodes per kind.
-        seed: the episodes' seeds start at ``seed``·10⁶ (kind by kind); the fit's torch seed.
+        seed: the episodes' seeds lie in ``seed``·10⁶ … ``seed``·10⁶ + 999 999 (``kind_seeds``); the fit's torch
+            seed.
         hidden: the tanh layer's width.
         iterations: Adam steps of 4096 training steps each.
         negative_weight: how much more a negative step's error costs than a positive one's.
@@ -303,9 +339,9 @@ def fit_gate(
     spec = gym.spec(env_id)
     horizon = int(spec.max_episode_steps or 0)
     say = progress or (lambda _line: None)
-    base_seed = int(seed) * 1_000_000
-    batches = _collect(env_id, positives, True, episodes, base_seed, horizon)
-    batches += _collect(env_id, negatives, False, episodes, base_seed + 100_000 * (len(positives) + 1), horizon)
+    train, held = kind_seeds(seed, len(positives), len(negatives), episodes, held_out)
+    batches = _collect(env_id, positives, True, episodes, train[: len(positives)], horizon)
+    batches += _collect(env_id, negatives, False, episodes, train[len(positives) :], horizon)
     say(f"flew {episodes} controller episodes of each of {len(batches)} fault kinds")
     x = np.concatenate([b.features[b.valid] for b in batches])
     y = np.concatenate([np.full(int(b.valid.sum()), float(b.positive)) for b in batches])
@@ -346,23 +382,25 @@ def fit_gate(
         "negative_weight": float(negative_weight),
         "final_loss": float(loss.item()),
     }
-    gate = dataclasses.replace(gate, threshold=negative_peak, info=info)
+    gate = dataclasses.replace(gate, threshold=negative_peak)
     say(f"threshold {negative_peak:.6f}: the highest probability of any negative training step")
     if held_out:
-        info["held_out"] = held_out_report(gate, positives, negatives, held_out, base_seed + 500_000)
-    return gate
+        info["held_out"] = held_out_report(gate, positives, negatives, held_out, held)
+    return dataclasses.replace(gate, info=info)
 
 
 def held_out_report(
-    gate: FaultGate, positives: Mapping[str, Any], negatives: Mapping[str, Any], episodes: int, seed: int
+    gate: FaultGate, positives: Mapping[str, Any], negatives: Mapping[str, Any], episodes: int, starts: Sequence[int]
 ) -> dict[str, dict[str, float | None]]:
     """Per fault kind on fresh controller-flown episodes: how often the gate fires, and its median first step.
 
-    The step is None for a kind on which it never fired.
+    Kind k (positives, then negatives) flies from seed ``starts[k]``; the step is None for a kind on which it never
+    fired.
     """
     report: dict[str, dict[str, float | None]] = {}
-    for positive, kinds in ((True, positives), (False, negatives)):
-        for batch in _collect(gate.env, kinds, positive, episodes, seed + (0 if positive else 50_000), gate.horizon):
+    split = len(positives)
+    for positive, kinds, seeds in ((True, positives, starts[:split]), (False, negatives, starts[split:])):
+        for batch in _collect(gate.env, kinds, positive, episodes, seeds, gate.horizon):
             fires = (gate.probability(batch.features) > gate.threshold) & batch.valid
             fired = fires.any(axis=1)
             first = fires.argmax(axis=1)[fired]

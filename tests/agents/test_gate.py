@@ -22,6 +22,7 @@ from agents.gate import (
     episode_features,
     fit_gate,
     gate_features,
+    kind_seeds,
 )
 from agents.policies import TRAINED_DIR, load_trained_policy
 from agents.residual import ResidualPolicy
@@ -232,3 +233,15 @@ def test_a_cached_grid_cell_is_keyed_on_the_files_that_load_with_the_model(tmp_p
     meta = yaml.safe_load(residual.read_text())
     residual.write_text(yaml.safe_dump({k: v for k, v in meta.items() if k != "gate"}))
     assert len(policy_files(model)) == 3 and _policy_identity(str(model), HOVER) not in (before, refitted)
+
+
+def test_every_kind_s_training_and_held_out_episodes_have_seeds_of_their_own() -> None:
+    train, held = kind_seeds(seed=3, n_positive=6, n_negative=8, episodes=200, held_out=60)
+    blocks = [range(start, start + 200) for start in train] + [range(start, start + 60) for start in held]
+    seeds = [s for block in blocks for s in block]
+    assert len(set(seeds)) == len(seeds) and min(seeds) >= 3_000_000 and max(seeds) < 4_000_000
+    assert train[:2] == [3_000_000, 3_010_000] and train[6] == 3_700_000  # the shipped gate's training layout
+    with pytest.raises(ConfigError, match="do not fit one seed's"):
+        kind_seeds(0, 30, 30, 10, 10)
+    with pytest.raises(ConfigError, match="episodes = 10001: at most 10000 per fault kind"):
+        kind_seeds(0, 1, 1, 10_001, 10)
