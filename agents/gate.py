@@ -264,8 +264,8 @@ def kind_seeds(
     """The first seed of each kind's training episodes and of its held-out ones, positives first.
 
     Within ``seed``·10⁶ … ``seed``·10⁶ + 999 999: training positive j from + 10 000·j, negative j from
-    + 100 000·(positives + 1) + 10 000·j, held-out kind k from + 500 000 + 10 000·k; checked that no two blocks of
-    10 000 share a seed.
+    + 100 000·(positives + 1) + 10 000·j, the held-out kinds in the free blocks of 10 000 from + 500 000 on, in
+    order (with six positives or more, kind k from + 500 000 + 10 000·k); checked that no two blocks share a seed.
 
     Raises:
         ConfigError: more episodes per kind than a block holds, or more kinds than fit the million.
@@ -277,7 +277,11 @@ def kind_seeds(
     negatives = base + 100_000 * (n_positive + 1)
     train = [base + KIND_SEEDS * j for j in range(n_positive)]
     train += [negatives + KIND_SEEDS * j for j in range(n_negative)]
-    held = [base + 500_000 + KIND_SEEDS * k for k in range(n_positive + n_negative)]
+    taken = set(train)
+    free = (start for start in range(base + 500_000, base + 1_000_000, KIND_SEEDS) if start not in taken)
+    held = [start for start, _ in zip(free, range(n_positive + n_negative), strict=False)]
+    if len(held) < n_positive + n_negative:
+        held.append(base + 1_000_000)  # no room: reported below
     ends = sorted((start, start + KIND_SEEDS) for start in (*train, *held))
     overlap = any(end > nxt for (_, end), (nxt, _) in zip(ends, ends[1:], strict=False))
     if overlap or ends[-1][1] > base + 1_000_000:

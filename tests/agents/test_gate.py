@@ -21,8 +21,10 @@ from agents.gate import (
     controller_episodes,
     episode_features,
     fit_gate,
+    gate_entry,
     gate_features,
     kind_seeds,
+    kinds_of,
 )
 from agents.policies import TRAINED_DIR, load_trained_policy
 from agents.residual import ResidualPolicy
@@ -241,7 +243,31 @@ def test_every_kind_s_training_and_held_out_episodes_have_seeds_of_their_own() -
     seeds = [s for block in blocks for s in block]
     assert len(set(seeds)) == len(seeds) and min(seeds) >= 3_000_000 and max(seeds) < 4_000_000
     assert train[:2] == [3_000_000, 3_010_000] and train[6] == 3_700_000  # the shipped gate's training layout
+    assert held[:2] == [3_500_000, 3_510_000]
+    train, held = kind_seeds(seed=0, n_positive=5, n_negative=8, episodes=200, held_out=60)  # held-out skips 600k
+    blocks = [range(start, start + 200) for start in train] + [range(start, start + 60) for start in held]
+    seeds = [s for block in blocks for s in block]
+    assert len(set(seeds)) == len(seeds) and max(seeds) < 1_000_000 and held[10] == 680_000
     with pytest.raises(ConfigError, match="do not fit one seed's"):
         kind_seeds(0, 30, 30, 10, 10)
     with pytest.raises(ConfigError, match="episodes = 10001: at most 10000 per fault kind"):
         kind_seeds(0, 1, 1, 10_001, 10)
+
+
+def test_every_shipped_gate_entry_parses_and_fits_its_seed_layout() -> None:
+    """configs/gate.yml: each task's keys, its fault kinds as degradation items of its vehicle, its seed blocks."""
+    from agents.shipped import CONFIG_DIR
+    from fin_env.config import read_yaml
+    from fin_env.degradation import parse_degradation
+
+    tasks = read_yaml(CONFIG_DIR / "gate.yml")
+    assert {HOVER, "FinUUV-Waypoint-v0"} <= set(tasks)
+    for env_id in tasks:
+        entry = gate_entry(env_id)
+        env = gym.make(env_id)
+        fins = env.unwrapped.fin_names  # type: ignore[attr-defined]
+        env.close()
+        kinds = {key: kinds_of(entry, key, env_id) for key in ("positives", "negatives")}
+        for spec in (*kinds["positives"].values(), *kinds["negatives"].values()):
+            parse_degradation(spec, fins)
+        kind_seeds(0, len(kinds["positives"]), len(kinds["negatives"]), entry["episodes"], entry["held_out"])
