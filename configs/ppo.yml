@@ -6,7 +6,9 @@
 # the training-only `penalty` prices the residual itself, so it stays at zero, the controller, wherever a correction
 # does not pay). The critic is fitted before the actor moves (agents.callbacks.CriticWarmup). Episodes meet every
 # degradation kind of fin_env.degradation, each item independently with its probability (about a third of the
-# episodes are nominal). Training seeds are < 1 000 000; evaluation (fin-env robustness) uses seeds from 10 000 000.
+# episodes are nominal), except Waypoint's: its bundle is gated (agents.gate, configs/gate.yml) and its residual
+# trains on the fin faults the gate fires on. Training seeds are < 1 000 000; evaluation (fin-env robustness) uses
+# seeds from 10 000 000.
 
 faults: &faults                    # the training distribution of degradations (two-fin tasks: no dead fin, which a
                                    # two-fin vehicle cannot survive; a fin stuck at zero thrust comes closest)
@@ -60,6 +62,15 @@ faults_hover: &faults_hover        # faults_wide with dead fins 7.5 times and st
   - {kind: mass_error, mass_scale: {uniform: [0.9, 1.1]}, buoyancy_offset_n: {uniform: [-0.1, 0.1]}, probability: 0.08}
   - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
   - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.12}
+
+faults_waypoint: &faults_waypoint  # Waypoint: the fin faults its fault gate fires on (configs/gate.yml), nothing else
+                                   # the bundle flies the controller's commands until the gate fires, so the residual
+                                   # learns only where it acts (trained on every kind: at a fin of 0.2 it stayed near
+                                   # the controller, not strictly better in any of three recipes)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.15, 0.55]}, probability: 0.6}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.12}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.12}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.12}
 
 default: &default
   n_envs: 16
@@ -119,12 +130,29 @@ FinUUV-Hover-v0:                   # the bundled ppo-hover (no native vector env
     reward_weights: {heading: 3.0, action_rate: 0.5}
     degradation: *faults_hover
 
-FinUUV-Waypoint-v0:                # the bundled ppo-waypoint (DummyVecEnv)
+FinUUV-Waypoint-v0:                # the bundled ppo-waypoint (DummyVecEnv), then its gate: fin-env fit-gate --env ID
   <<: *default
   n_envs: 8
   n_steps: 512
+  # wider exploration (log-std -1.5, lin_3e-4, clip 0.2): at log-std -2.5 the residual never found the strong fin's
+  # thrust cut a weak one needs (offline, -0.2 on the right fin's thrust at a left fin of 0.4: heading RMS 79 vs 102 deg)
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  policy_kwargs:
+    net_arch: [128, 128]
+    log_std_init: -1.5
+  vec_env_wrapper:
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.05, deadzone: 0.04}
+  env_wrapper:                     # training-only tracking terms on scales the weak-fin errors reach (v0's speed term
+                                   # saturates at 0.1 m/s; the errors there are 0.09-0.15): without them the residual
+                                   # traded speed for heading (0.005-0.015 m/s worse than the controller)
+    - agents.shaping.TrackingTerms:
+        heading_weight: 0.5
+        heading_scale_deg: 60.0
+        speed_weight: 10.0
+        speed_scale_mps: 0.15
   env_kwargs:
     # the speed term: without it (progress pays for going fast) the residual's speed error was 0.001-0.013 m/s worse
     # than the controller's in 13 of 19 cells; with weight 1 (penalty 1.0, no dead zone) 14 of 19 cells passed
     reward_weights: {action_rate: 0.5, speed: 1.0}
-    degradation: *faults
+    degradation: *faults_waypoint

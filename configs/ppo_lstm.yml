@@ -58,6 +58,12 @@ faults_hover: &faults_hover        # faults_wide with dead fins 7.5 times and st
   - {kind: water_current, speed_mps: {uniform: [0.0, 0.06]}, direction_deg: {uniform: [0.0, 360.0]}, probability: 0.1}
   - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.12}
 
+faults_waypoint: &faults_waypoint  # Waypoint: the fin faults its fault gate fires on (configs/ppo.yml)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.15, 0.55]}, probability: 0.6}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.12}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.12}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.12}
+
 default: &default
   n_envs: 16
   n_timesteps: !!float 8e5         # more steps drifted away from the controller on Straight (2 M: 15 of 19 cells)
@@ -123,8 +129,22 @@ FinUUV-Waypoint-v0:
   <<: *default
   n_envs: 8
   n_steps: 512
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  policy_kwargs:
+    net_arch: [128, 128]
+    log_std_init: -1.5
+    lstm_hidden_size: 64
+    n_lstm_layers: 1
+    enable_critic_lstm: true
+  vec_env_wrapper:
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.05, deadzone: 0.04}
+  env_wrapper:
+    - agents.shaping.TrackingTerms:
+        heading_weight: 0.5
+        heading_scale_deg: 60.0
+        speed_weight: 10.0
+        speed_scale_mps: 0.15
   env_kwargs:
-    # the speed term: without it (progress pays for going fast) the residual's speed error was 0.001-0.013 m/s worse
-    # than the controller's in 13 of 19 cells; with weight 1 (penalty 1.0, no dead zone) 14 of 19 cells passed
     reward_weights: {action_rate: 0.5, speed: 1.0}
-    degradation: *faults
+    degradation: *faults_waypoint

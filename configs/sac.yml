@@ -58,6 +58,12 @@ faults_hover: &faults_hover        # faults_wide with dead fins 7.5 times and st
   - {kind: sensor_noise, scale: {uniform: [0.5, 3.0]}, probability: 0.12}
 
 
+faults_waypoint: &faults_waypoint  # Waypoint: the fin faults its fault gate fires on (configs/ppo.yml)
+  - {kind: fin_efficiency, fin: random, efficiency: {uniform: [0.15, 0.55]}, probability: 0.6}
+  - {kind: stuck_fin, fin: random, thrust: 0.0, probability: 0.12}
+  - {kind: stuck_fin, fin: random, thrust: 0.5, probability: 0.12}
+  - {kind: bias_offset, fin: random, offset_deg: {uniform: [-20.0, 20.0]}, probability: 0.12}
+
 default: &default
   n_envs: 4
   n_timesteps: !!float 2e5
@@ -108,6 +114,14 @@ FinUUV-Hover-v0:
 
 FinUUV-Waypoint-v0:
   <<: *default
+  vec_env_wrapper:
+    - agents.residual.ResidualVecEnv: {scale: 0.3, penalty: 0.05, deadzone: 0.04}
+  env_wrapper:
+    - agents.shaping.TrackingTerms:
+        heading_weight: 0.5
+        heading_scale_deg: 60.0
+        speed_weight: 10.0
+        speed_scale_mps: 0.15
   env_kwargs:
     reward_weights: {action_rate: 0.5, speed: 1.0}
-    degradation: *faults
+    degradation: *faults_waypoint

@@ -1,3 +1,4 @@
-deadzone: 0.08
+deadzone: 0.04
 env: FinUUV-Waypoint-v0
+gate: ppo-waypoint_gate.npz
 scale: 0.3
