@@ -4,8 +4,8 @@
 # currents, sensor noise) and the ones a residual has nothing to correct (nominal, a fin at 0.85-1, drag); its
 # positives the fin faults where the residual beats it (a weak fin, a dead or stuck fin, a bias offset).
 # Waypoint's positives are a severely weak fin (0.15-0.5) and a stuck one (a two-fin vehicle has no dead fin); a bias
-# offset is a negative there: with it a positive (fired on 40 % of fresh episodes) the residual's speed error was
-# 0.007-0.009 m/s worse than the controller's at 20 deg. A fin at 0.65-1 is left to the controller (at 0.8 the
+# offset is a negative there: with it a positive (fired on 40 % of fresh episodes) the upper end of the residual's
+# speed-RMS interval was 0.008-0.009 m/s over the controller's at 20 deg (limit 0.002). A fin at 0.65-1 is left to the controller (at 0.8 the
 # ungated residual's speed error was 0.004 m/s worse, one episode of twenty in another orbit of the waypoint).
 
 FinUUV-Hover-v0:

@@ -7,6 +7,7 @@ import json
 import shutil
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -99,8 +100,14 @@ def test_a_gate_file_round_trips_and_bad_files_name_the_problem(tmp_path: Path) 
         FaultGate.load(tmp_path / "future.npz")
 
 
-def _fly(policy: ResidualPolicy, seed: int) -> list[np.ndarray]:
-    env = gym.make(HOVER, degradation={"kind": "dead_fin", "fin": "front_left"})
+GATED_BUNDLES = {  # each gated bundle with a fault and an episode seed its gate fires on within a few steps
+    "ppo-hover": (HOVER, {"kind": "dead_fin", "fin": "front_left"}, 3),
+    "ppo-waypoint": ("FinUUV-Waypoint-v0", {"kind": "stuck_fin", "fin": "left", "thrust": 0.0}, 4),
+}
+
+
+def _fly(policy: ResidualPolicy, env_id: str, fault: dict[str, Any], seed: int) -> list[np.ndarray]:
+    env = gym.make(env_id, degradation=fault)
     obs, _ = env.reset(seed=seed)
     actions, start = [], True
     for _ in range(12):
@@ -111,23 +118,26 @@ def _fly(policy: ResidualPolicy, seed: int) -> list[np.ndarray]:
     return actions
 
 
-def test_the_gated_bundle_flies_the_controller_until_its_gate_fires_then_the_residual() -> None:
-    bundled = load_trained_policy("ppo-hover")
+@pytest.mark.parametrize("name", sorted(GATED_BUNDLES))
+def test_the_gated_bundle_flies_the_controller_until_its_gate_fires_then_the_residual(name: str) -> None:
+    env_id, fault, seed = GATED_BUNDLES[name]
+    bundled = load_trained_policy(name)
     assert isinstance(bundled, ResidualPolicy) and bundled.gate is not None  # the bundle ships with its gate
     vehicle, residual = bundled.controller.vehicle, bundled.residual
-    never = ResidualPolicy(bundled.model, vehicle, residual, HOVER, dataclasses.replace(bundled.gate, threshold=1.0))
-    always = ResidualPolicy(bundled.model, vehicle, residual, HOVER, dataclasses.replace(bundled.gate, threshold=-1.0))
-    ungated = ResidualPolicy(bundled.model, vehicle, residual, HOVER)
+    never = ResidualPolicy(bundled.model, vehicle, residual, env_id, dataclasses.replace(bundled.gate, threshold=1.0))
+    always = ResidualPolicy(bundled.model, vehicle, residual, env_id, dataclasses.replace(bundled.gate, threshold=-1.0))
+    ungated = ResidualPolicy(bundled.model, vehicle, residual, env_id)
     controller = MembershipController(vehicle)
-    gated_actions, never_actions = _fly(bundled, 3), _fly(never, 3)
-    env = gym.make(HOVER, degradation={"kind": "dead_fin", "fin": "front_left"})
-    obs, _ = env.reset(seed=3)
+    gated_actions, never_actions = _fly(bundled, env_id, fault, seed), _fly(never, env_id, fault, seed)
+    env = gym.make(env_id, degradation=fault)
+    obs, _ = env.reset(seed=seed)
     for t, action in enumerate(never_actions):  # a gate that never fires: the controller's commands, bit for bit
         base, _ = controller.predict(obs[None], episode_start=np.array([t == 0]))
         np.testing.assert_array_equal(action, base[0])
         obs, *_ = env.step(action)
-    np.testing.assert_array_equal(np.array(_fly(always, 3)), np.array(_fly(ungated, 3)))
-    # the bundle's gate fires within the 12 steps on a dead fin: before it, the controller's; after, the residual's
+    flown = [np.array(_fly(policy, env_id, fault, seed)) for policy in (always, ungated)]
+    np.testing.assert_array_equal(*flown)
+    # the bundle's gate fires within the 12 steps: before it, the controller's commands; after, the residual's
     differs = [not np.array_equal(a, b) for a, b in zip(gated_actions, never_actions, strict=True)]
     assert any(differs) and not differs[0]
 
