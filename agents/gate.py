@@ -21,6 +21,7 @@ named in the policy's ``residual.yml`` (``gate: <file>``), so a policy loaded by
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -279,12 +280,10 @@ def kind_seeds(
     train += [negatives + KIND_SEEDS * j for j in range(n_negative)]
     taken = set(train)
     free = (start for start in range(base + 500_000, base + 1_000_000, KIND_SEEDS) if start not in taken)
-    held = [start for start, _ in zip(free, range(n_positive + n_negative), strict=False)]
-    if len(held) < n_positive + n_negative:
-        held.append(base + 1_000_000)  # no room: reported below
+    held = list(itertools.islice(free, n_positive + n_negative))
     ends = sorted((start, start + KIND_SEEDS) for start in (*train, *held))
     overlap = any(end > nxt for (_, end), (nxt, _) in zip(ends, ends[1:], strict=False))
-    if overlap or ends[-1][1] > base + 1_000_000:
+    if overlap or ends[-1][1] > base + 1_000_000 or len(held) < n_positive + n_negative:
         raise ConfigError(
             f"fit_gate: {n_positive} positive and {n_negative} negative fault kinds do not fit one seed's "
             "1 000 000 seeds without sharing some"
